@@ -1,0 +1,1 @@
+"""Learning: CVA model and estimator, quantiser, modular Q-learning, complexity control."""

@@ -1,0 +1,1 @@
+"""Perception: pure functions from an RGB image to the feature vectors the learner observes."""

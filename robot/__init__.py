@@ -1,0 +1,1 @@
+"""The robot: control loop, safety, telemetry, configuration and the soccerbot command line."""

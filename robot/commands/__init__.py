@@ -1,0 +1,1 @@
+"""Sub-commands of ``soccerbot``; see :mod:`robot.cli`."""

@@ -1,0 +1,116 @@
+"""Trial rules shared by the pybullet world and the fast simulator: start poses and events.
+
+Everything is vectorised over trials and seeded through a ``numpy.random.Generator``, so one
+seed gives the same starts in both simulators.
+
+Events (checked after every control period, in this order of precedence):
+    * ``goal``: the ball's centre is behind the goal line by more than its radius, inside
+      the mouth.
+    * ``ball_out``: the ball's centre left the field elsewhere (only by tunnelling; the walls
+      keep it in).
+    * ``collision``: the robots' chassis boxes touch (within :data:`CONTACT_MARGIN_M`).
+      Counted once per contact (on entering it); it does not end the trial.
+    * ``timeout``: :data:`~sim.field.TRIAL_TIMEOUT_S` elapsed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from sim.field import (
+    BALL_RADIUS_M,
+    GOAL_HALF_WIDTH_M,
+    GOAL_LINE_X_M,
+    HALF_LENGTH_M,
+    HALF_WIDTH_M,
+    ROBOT_LENGTH_M,
+    ROBOT_WIDTH_M,
+)
+from sim.keeper import GUARD_X_MAX_M, KEEPER_YAW_RAD
+
+CONTACT_MARGIN_M = 0.01
+EVENT_NONE, EVENT_GOAL, EVENT_BALL_OUT, EVENT_TIMEOUT = 0, 1, 2, 3
+EVENT_NAMES = {EVENT_NONE: "none", EVENT_GOAL: "goal", EVENT_BALL_OUT: "ball_out",
+               EVENT_TIMEOUT: "timeout"}
+
+
+@dataclass(frozen=True, slots=True)
+class Starts:
+    """Start poses of a batch of trials; every field has shape (n,)."""
+
+    learner_x: np.ndarray
+    learner_y: np.ndarray
+    learner_yaw: np.ndarray
+    ball_x: np.ndarray
+    ball_y: np.ndarray
+    keeper_x: np.ndarray
+    keeper_y: np.ndarray
+    keeper_yaw: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.learner_x)
+
+    def row(self, i: int) -> dict[str, float]:
+        return {k: float(getattr(self, k)[i]) for k in self.__dataclass_fields__}
+
+
+def sample_starts(rng: np.random.Generator, n: int, difficulty: float = 1.0) -> Starts:
+    """Seeded random starts.
+
+    ``difficulty = 1`` is the full start distribution: the ball anywhere in a central region of
+    the field, the learner 0.4-1.5 m from the ball facing it within +-60 degrees, the keeper on
+    its guard line anywhere along the goal mouth. Smaller ``difficulty`` (Learning from Easy
+    Missions) puts the ball nearer the goal and the learner behind it, aligned with the goal.
+    """
+    if not 0.0 <= difficulty <= 1.0:
+        raise ValueError(f"difficulty must be in [0, 1], got {difficulty}")
+    d = float(difficulty)
+    # Ball: x from near the goal (easy) to the whole central region (hard).
+    ball_x = rng.uniform(GOAL_LINE_X_M - 1.0 - 3.0 * d, GOAL_LINE_X_M - 0.9, n)
+    ball_y = rng.uniform(-1.0, 1.0, n) * (0.3 + 1.2 * d)
+    # Learner: behind the ball on the line from the goal centre (easy), anywhere around (hard).
+    to_goal = np.arctan2(0.0 - ball_y, GOAL_LINE_X_M - ball_x)
+    spread = np.pi * d  # direction from the ball to the learner, relative to "behind"
+    back = to_goal + np.pi + rng.uniform(-spread, spread, n) * 0.75
+    dist = rng.uniform(0.35, 0.45 + 1.05 * d, n)
+    learner_x = np.clip(ball_x + dist * np.cos(back), -HALF_LENGTH_M + 0.35, HALF_LENGTH_M - 0.35)
+    learner_y = np.clip(ball_y + dist * np.sin(back), -HALF_WIDTH_M + 0.35, HALF_WIDTH_M - 0.35)
+    face = np.arctan2(ball_y - learner_y, ball_x - learner_x)
+    learner_yaw = face + rng.uniform(-1.0, 1.0, n) * (0.15 + (np.pi / 3 - 0.15) * d)
+    keeper_x = np.full(n, GUARD_X_MAX_M)
+    keeper_y = rng.uniform(-GOAL_HALF_WIDTH_M, GOAL_HALF_WIDTH_M, n)
+    keeper_yaw = np.full(n, KEEPER_YAW_RAD)
+    return Starts(learner_x, learner_y, np.angle(np.exp(1j * learner_yaw)), ball_x, ball_y,
+                  keeper_x, keeper_y, keeper_yaw)
+
+
+def ball_event(ball_x, ball_y):
+    """Per-trial ball event: EVENT_GOAL, EVENT_BALL_OUT or EVENT_NONE (arrays ok)."""
+    ball_x, ball_y = np.asarray(ball_x, float), np.asarray(ball_y, float)
+    goal = (ball_x > GOAL_LINE_X_M + BALL_RADIUS_M) & (np.abs(ball_y) < GOAL_HALF_WIDTH_M)
+    out = ~goal & ((np.abs(ball_x) > HALF_LENGTH_M + BALL_RADIUS_M) |
+                   (np.abs(ball_y) > HALF_WIDTH_M + BALL_RADIUS_M))
+    return np.where(goal, EVENT_GOAL, np.where(out, EVENT_BALL_OUT, EVENT_NONE))
+
+
+def _box_axes(yaw):
+    c, s = np.cos(yaw), np.sin(yaw)
+    return (c, s), (-s, c)
+
+
+def boxes_touch(ax, ay, ayaw, bx, by, byaw, margin: float = CONTACT_MARGIN_M):
+    """Whether two robots' chassis rectangles overlap (separating-axis test, arrays ok)."""
+    hl, hw = ROBOT_LENGTH_M / 2 + margin / 2, ROBOT_WIDTH_M / 2 + margin / 2
+    dx, dy = np.asarray(bx, float) - ax, np.asarray(by, float) - ay
+    axes_a, axes_b = _box_axes(np.asarray(ayaw, float)), _box_axes(np.asarray(byaw, float))
+    touching = np.ones(np.broadcast(dx, dy).shape, dtype=bool)
+    for ux, uy in (*axes_a, *axes_b):
+        dist = np.abs(dx * ux + dy * uy)
+        ra = hl * np.abs(axes_a[0][0] * ux + axes_a[0][1] * uy) + hw * np.abs(
+            axes_a[1][0] * ux + axes_a[1][1] * uy)
+        rb = hl * np.abs(axes_b[0][0] * ux + axes_b[0][1] * uy) + hw * np.abs(
+            axes_b[1][0] * ux + axes_b[1][1] * uy)
+        touching &= dist <= ra + rb
+    return touching
