@@ -1,0 +1,441 @@
+"""A batched numpy simulator of the soccer world, for fast training.
+
+The same world as the pybullet one (:mod:`sim.field` geometry, :mod:`sim.kinematics` motion,
+:mod:`sim.keeper` behaviour, :mod:`sim.rules` starts, events and contact test), stepped for
+``n`` independent trials at once with plain numpy arrays of shape ``(n,)``. Observations come
+only from :func:`sim.projection.project_features` (the analytic camera projection that
+perception is checked against), never from anything else, so a learner trained here sees what
+the robot will see.
+
+Physics, per sub-step of ``CONTROL_PERIOD_S / substeps`` (decisions, documented because the
+pybullet world has to agree with them):
+
+* Learner: the action's body twist is integrated exactly (constant-twist arc), as in
+  :func:`sim.kinematics.integrate_pose`. Keeper: crab mode at its fixed heading with the
+  velocity of :func:`sim.keeper.keeper_velocity`.
+* Robots are clamped inside the walls (their chassis box's extent along x and y); the goal
+  mouth is a wall for robots (their chassis is taller than the goal's opening is wide open to
+  them only in pybullet if it fits; here it never does).
+* Robot-robot: when a sub-step would make the chassis boxes overlap, both robots keep their
+  previous poses (they block each other). The contact flag is "overlapped during the step or
+  touching within ``CONTACT_MARGIN_M`` at its end"; the collision *event* is raised on entering
+  contact only (once per contact).
+* Ball-robot: the ball (a disc of ``BALL_RADIUS_M``) against each chassis rectangle. The ball is
+  pushed out along the contact normal, and its velocity relative to the contact point loses its
+  approaching normal part (restitution ``BUMPER_RESTITUTION`` for the learner,
+  ``KEEPER_RESTITUTION`` for the keeper) and a fraction ``BUMPER_GRIP`` of its tangential part.
+  The learner's front face is a flat bumper: a ball touching it is pushed straight ahead,
+  along the robot's heading, which is what makes dribbling and shooting learnable (see
+  LEARNING-NOTES).
+* Ball: rolls with a constant deceleration ``BALL_ROLL_DECEL_MPS2``; bounces off the walls and
+  the goal posts with restitution ``WALL_RESTITUTION``; the goal mouth is open to it.
+* Events after each control period, as :mod:`sim.rules`: goal, ball out, timeout end a trial
+  (the trial then stays frozen until it is reset); a collision does not.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from sim.camera import DEFAULT_CAMERA, CameraModel
+from sim.field import (
+    BALL_RADIUS_M,
+    CONTROL_PERIOD_S,
+    GOAL_HALF_WIDTH_M,
+    GOAL_LINE_X_M,
+    HALF_LENGTH_M,
+    HALF_WIDTH_M,
+    ROBOT_LENGTH_M,
+    ROBOT_WIDTH_M,
+    TRIAL_TIMEOUT_S,
+)
+from sim.keeper import keeper_velocity
+from sim.kinematics import NUM_ACTIONS, twist_of_action
+from sim.rules import (
+    CONTACT_MARGIN_M,
+    EVENT_BALL_OUT,
+    EVENT_GOAL,
+    EVENT_NONE,
+    EVENT_TIMEOUT,
+    Starts,
+    ball_event,
+    boxes_touch,
+    sample_starts,
+)
+
+SUBSTEPS = 2  #: physics sub-steps per control period
+BALL_ROLL_DECEL_MPS2 = 0.4  #: rolling resistance of the ball
+WALL_RESTITUTION = 0.5
+BUMPER_RESTITUTION = 0.1  #: learner's bumper: a push, not a kick
+BUMPER_GRIP = 0.5  #: fraction of the tangential slip the bumper removes per contact
+KEEPER_RESTITUTION = 0.3
+TIMEOUT_STEPS = int(round(TRIAL_TIMEOUT_S / CONTROL_PERIOD_S))
+FEATURE_DIM = 20
+
+_HL, _HW = ROBOT_LENGTH_M / 2, ROBOT_WIDTH_M / 2
+_R = BALL_RADIUS_M
+#: centre distance beyond which two chassis boxes cannot touch
+_BOX_REACH_M = 2 * np.hypot(_HL, _HW) + CONTACT_MARGIN_M
+
+
+@dataclass(frozen=True, slots=True)
+class StepResult:
+    """What one control period produced, per trial (all arrays of shape ``(n,)`` but
+    ``features`` ``(n, 20)``).
+
+    Attributes:
+        features: the learner's camera features after the step, perception's layout
+            (ball 0:4, goal 4:15, robot 15:20), from :func:`sim.projection.project_features`.
+        goal, ball_out, timeout: the trial ended this step with that event.
+        collision: the robots entered contact this step (once per contact).
+        done: the trial has ended (this step or before); it stays frozen until reset.
+        steps: control periods elapsed in the trial.
+    """
+
+    features: np.ndarray
+    goal: np.ndarray
+    ball_out: np.ndarray
+    timeout: np.ndarray
+    collision: np.ndarray
+    done: np.ndarray
+    steps: np.ndarray
+
+    def events(self, i: int) -> list[str]:
+        """Event names of trial ``i`` this step, as the pybullet world reports them."""
+        names = ("goal", "collision", "timeout", "ball_out")
+        flags = (self.goal, self.collision, self.timeout, self.ball_out)
+        return [nm for nm, f in zip(names, flags) if f[i]]
+
+
+def _action_table(dt: float):
+    """Per-action body-frame displacement and heading change over ``dt`` (exact arc)."""
+    vx, _, om = twist_of_action(np.arange(NUM_ACTIONS))
+    dth = om * dt
+    small = np.abs(dth) < 1e-9
+    safe = np.where(small, 1.0, dth)
+    sa = np.where(small, 1.0, np.sin(safe) / safe)
+    ca = np.where(small, 0.0, (1 - np.cos(safe)) / safe)
+    return vx * sa * dt, vx * ca * dt, dth, vx, om
+
+
+class FastSim:
+    """``n`` trials of the soccer world stepped together.
+
+    Args:
+        n: number of trials in the batch.
+        keeper_speed: the keeper's speed fraction of ``VMAX_MPS`` (scalar, or per trial
+            ``(n,)``); change it with :meth:`set_keeper_speed`.
+        seed: seeds the start sampler (``reset`` without starts draws from it).
+        camera: the learner's camera model.
+        substeps: physics sub-steps per control period.
+        difficulty: default start difficulty for :func:`sim.rules.sample_starts`.
+
+    Typical use::
+
+        sim = FastSim(4096, keeper_speed=0.0, seed=1)
+        feats = sim.reset()
+        while True:
+            res = sim.step(actions)          # actions: int array (n,) in 0..6
+            ...
+            sim.reset(mask=res.done)         # new starts for the trials that ended
+    """
+
+    def __init__(self, n: int, keeper_speed=0.0, seed: int = 0,
+                 camera: CameraModel = DEFAULT_CAMERA, substeps: int = SUBSTEPS,
+                 difficulty: float = 1.0) -> None:
+        if int(n) < 1:
+            raise ValueError(f"batch size n must be >= 1, got {n}")
+        if int(substeps) < 1:
+            raise ValueError(f"substeps must be >= 1, got {substeps}")
+        self.n = int(n)
+        self.camera = camera
+        self.substeps = int(substeps)
+        self.difficulty = float(difficulty)
+        self.rng = np.random.default_rng(seed)
+        self._dt = CONTROL_PERIOD_S / self.substeps
+        self._dxb, self._dyb, self._dth, self._vx, self._om = _action_table(self._dt)
+        z = np.zeros(self.n)
+        self.lx, self.ly, self.lyaw = z.copy(), z.copy(), z.copy()
+        self.bx, self.by, self.bvx, self.bvy = z.copy(), z.copy(), z.copy(), z.copy()
+        self.kx, self.ky, self.kyaw = z.copy(), z.copy(), z.copy()
+        self.steps = np.zeros(self.n, dtype=np.int64)
+        self.done = np.zeros(self.n, dtype=bool)
+        self.in_contact = np.zeros(self.n, dtype=bool)
+        self.keeper_speed = np.zeros(self.n)
+        self.set_keeper_speed(keeper_speed)
+        self.reset()
+
+    # --- control ---------------------------------------------------------------------------
+    def set_keeper_speed(self, speed, mask=None) -> None:
+        """Set the keeper's speed fraction (0..1 of ``VMAX_MPS``) for all trials or ``mask``.
+
+        Takes effect from the next step, also in running trials.
+        """
+        s = np.asarray(speed, dtype=float)
+        if np.any(s < 0) or np.any(s > 1) or not np.all(np.isfinite(s)):
+            raise ValueError(f"keeper speed fraction must be in [0, 1], got {speed!r}")
+        if mask is None:
+            self.keeper_speed[:] = s
+        else:
+            self.keeper_speed[np.asarray(mask, bool)] = s if s.ndim == 0 else s[mask]
+
+    def reset(self, starts: Starts | None = None, *, seed: int | None = None, mask=None,
+              difficulty: float | None = None) -> np.ndarray:
+        """Start new trials.
+
+        Args:
+            starts: start poses, one row per reset trial (``len == n`` without ``mask``, or
+                ``== mask.sum()``); ``None`` samples them with :func:`sim.rules.sample_starts`.
+            seed: re-seed the start sampler first.
+            mask: bool ``(n,)``; reset only these trials (the others keep running).
+            difficulty: start difficulty for sampled starts (default: the constructor's).
+
+        Returns:
+            The features of all trials after the reset, ``(n, 20)``.
+        """
+        if seed is not None:
+            self.rng = np.random.default_rng(seed)
+        idx = np.arange(self.n) if mask is None else np.flatnonzero(np.asarray(mask, bool))
+        if len(idx) and (mask is None or len(np.asarray(mask)) == self.n):
+            if starts is None:
+                d = self.difficulty if difficulty is None else difficulty
+                starts = sample_starts(self.rng, len(idx), difficulty=d)
+            if len(starts) != len(idx):
+                raise ValueError(f"got {len(starts)} starts for {len(idx)} trials to reset")
+            self.lx[idx], self.ly[idx] = starts.learner_x, starts.learner_y
+            self.lyaw[idx] = starts.learner_yaw
+            self.bx[idx], self.by[idx] = starts.ball_x, starts.ball_y
+            self.bvx[idx], self.bvy[idx] = 0.0, 0.0
+            self.kx[idx], self.ky[idx], self.kyaw[idx] = (starts.keeper_x, starts.keeper_y,
+                                                          starts.keeper_yaw)
+            self.steps[idx] = 0
+            self.done[idx] = False
+            self.in_contact[idx] = False
+        elif mask is not None and len(np.asarray(mask)) != self.n:
+            raise ValueError(f"mask must have shape ({self.n},), got {np.shape(mask)}")
+        return self.features()
+
+    def place(self, i: int, learner=None, ball=None, keeper=None) -> None:
+        """Teleport trial ``i``'s objects (``(x, y, yaw)``, ``(x, y)``, ``(x, y, yaw)``);
+        zeroes the ball's velocity."""
+        if learner is not None:
+            self.lx[i], self.ly[i], self.lyaw[i] = learner
+        if ball is not None:
+            self.bx[i], self.by[i] = ball
+            self.bvx[i] = self.bvy[i] = 0.0
+        if keeper is not None:
+            self.kx[i], self.ky[i], self.kyaw[i] = keeper
+
+    def poses(self) -> dict[str, np.ndarray]:
+        """Copies of the ground-truth poses (for tests and plots; learners must not read it)."""
+        return {"learner": np.stack([self.lx, self.ly, self.lyaw], -1),
+                "keeper": np.stack([self.kx, self.ky, self.kyaw], -1),
+                "ball": np.stack([self.bx, self.by], -1),
+                "ball_velocity": np.stack([self.bvx, self.bvy], -1)}
+
+    def features(self) -> np.ndarray:
+        """The learner's camera features of every trial, ``(n, 20)``."""
+        try:
+            from sim.projection import project_features
+        except ImportError:  # until sim.projection lands (helper B): a stand-in
+            project_features = _interim_features
+        ball, goal, robot = project_features(self.camera, self.lx, self.ly, self.lyaw,
+                                             self.bx, self.by, self.kx, self.ky, self.kyaw)
+        return np.concatenate([ball, goal, robot], axis=1)
+
+    def step(self, actions) -> StepResult:
+        """Advance every running trial by one control period with its action (0..6)."""
+        a = np.asarray(actions)
+        if a.shape != (self.n,):
+            raise ValueError(f"actions must have shape ({self.n},), got {a.shape}")
+        if a.dtype.kind not in "iu" or a.min() < 0 or a.max() >= NUM_ACTIONS:
+            raise ValueError(f"actions must be integers in 0..{NUM_ACTIONS - 1}")
+        live = ~self.done
+        overlap = np.zeros(self.n, dtype=bool)
+        for _ in range(self.substeps):
+            overlap |= self._substep(a, live)
+        touch = overlap.copy()
+        near = np.flatnonzero(np.hypot(self.kx - self.lx, self.ky - self.ly) < _BOX_REACH_M)
+        if len(near):
+            touch[near] |= boxes_touch(self.lx[near], self.ly[near], self.lyaw[near],
+                                       self.kx[near], self.ky[near], self.kyaw[near])
+        touch &= live
+        collision = touch & ~self.in_contact
+        self.in_contact = touch
+        self.steps[live] += 1
+        ev = ball_event(self.bx, self.by)
+        ev = np.where(live, ev, EVENT_NONE)
+        goal = ev == EVENT_GOAL
+        out = ev == EVENT_BALL_OUT
+        timeout = live & ~goal & ~out & (self.steps >= TIMEOUT_STEPS)
+        self.done |= goal | out | timeout
+        self.bvx[self.done] = 0.0
+        self.bvy[self.done] = 0.0
+        return StepResult(self.features(), goal, out, timeout, collision, self.done.copy(),
+                          self.steps.copy())
+
+    # --- physics ---------------------------------------------------------------------------
+    def _substep(self, a, live) -> np.ndarray:
+        """One physics sub-step; returns where the robots would have overlapped."""
+        dt = self._dt
+        c, s = np.cos(self.lyaw), np.sin(self.lyaw)
+        dxb, dyb = self._dxb[a], self._dyb[a]
+        nlx = np.where(live, self.lx + c * dxb - s * dyb, self.lx)
+        nly = np.where(live, self.ly + s * dxb + c * dyb, self.ly)
+        nlyaw = np.where(live, self.lyaw + self._dth[a], self.lyaw)
+        nlyaw = np.where(nlyaw > np.pi, nlyaw - 2 * np.pi,
+                         np.where(nlyaw <= -np.pi, nlyaw + 2 * np.pi, nlyaw))
+        nlx, nly = _clamp_box(nlx, nly, nlyaw)
+        moving = live & (self.keeper_speed > 0)
+        kvx, kvy = keeper_velocity(self.kx, self.ky, self.bx, self.by, self.keeper_speed)
+        kvx, kvy = np.where(moving, kvx, 0.0), np.where(moving, kvy, 0.0)
+        nkx, nky = _clamp_box(self.kx + kvx * dt, self.ky + kvy * dt, self.kyaw)
+        overlap = np.zeros(self.n, dtype=bool)
+        near = np.flatnonzero(np.hypot(nkx - nlx, nky - nly) < _BOX_REACH_M)
+        if len(near):
+            hit = boxes_touch(nlx[near], nly[near], nlyaw[near], nkx[near], nky[near],
+                              self.kyaw[near], margin=0.0)
+            blk = near[hit]
+            overlap[blk] = True
+            nlx[blk], nly[blk], nlyaw[blk] = self.lx[blk], self.ly[blk], self.lyaw[blk]
+            nkx[blk], nky[blk] = self.kx[blk], self.ky[blk]
+            kvx[blk] = kvy[blk] = 0.0
+        # Learner's actual velocity over the sub-step (after clamping and blocking).
+        lvx, lvy = (nlx - self.lx) / dt, (nly - self.ly) / dt
+        lom = np.where(overlap | ~live, 0.0, self._om[a])
+        self.lx, self.ly, self.lyaw = nlx, nly, nlyaw
+        self.kx, self.ky = nkx, nky
+        self._ball_motion(live, dt)
+        self._ball_box(self.lx, self.ly, self.lyaw, lvx, lvy, lom, BUMPER_RESTITUTION,
+                       BUMPER_GRIP)
+        self._ball_box(self.kx, self.ky, self.kyaw, kvx, kvy, np.zeros(self.n),
+                       KEEPER_RESTITUTION, 0.0)
+        self._ball_walls()
+        return overlap
+
+    def _ball_motion(self, live, dt) -> None:
+        sp = np.hypot(self.bvx, self.bvy)
+        scale = np.where(sp > 1e-12, np.maximum(sp - BALL_ROLL_DECEL_MPS2 * dt, 0.0)
+                         / np.maximum(sp, 1e-12), 0.0)
+        scale = np.where(live, scale, 0.0)
+        self.bvx *= scale
+        self.bvy *= scale
+        self.bx += self.bvx * dt
+        self.by += self.bvy * dt
+
+    def _ball_box(self, rx, ry, ryaw, rvx, rvy, rom, restitution, grip) -> None:
+        """Ball against a chassis rectangle moving with ``(rvx, rvy, rom)`` (world frame)."""
+        dx, dy = self.bx - rx, self.by - ry
+        near = np.flatnonzero(dx * dx + dy * dy < (np.hypot(_HL, _HW) + _R) ** 2)
+        if not len(near):
+            return
+        c, s = np.cos(ryaw[near]), np.sin(ryaw[near])
+        dxn, dyn = dx[near], dy[near]
+        lx, ly = c * dxn + s * dyn, -s * dxn + c * dyn
+        qx, qy = np.clip(lx, -_HL, _HL), np.clip(ly, -_HW, _HW)
+        ex, ey = lx - qx, ly - qy
+        d = np.hypot(ex, ey)
+        hit = d < _R
+        if not hit.any():
+            return
+        sel = np.flatnonzero(hit)
+        i = near[sel]
+        c, s, lx, ly, qx, qy, ex, ey, d = (v[sel] for v in (c, s, lx, ly, qx, qy, ex, ey, d))
+        inside = d < 1e-9
+        if inside.any():  # centre inside the box: leave through the nearest face
+            pen = np.stack([_HL - lx, _HL + lx, _HW - ly, _HW + ly], -1)
+            face = np.argmin(pen, -1)
+            fx = np.array([1.0, -1.0, 0.0, 0.0])[face]
+            fy = np.array([0.0, 0.0, 1.0, -1.0])[face]
+            qx = np.where(inside, np.where(fx != 0, fx * _HL, lx), qx)
+            qy = np.where(inside, np.where(fy != 0, fy * _HW, ly), qy)
+            ex, ey, d = np.where(inside, fx, ex), np.where(inside, fy, ey), np.where(inside, 1, d)
+        nbx, nby = ex / d, ey / d
+        # World normal, new ball position r from the contact point q.
+        nx, ny = c * nbx - s * nby, s * nbx + c * nby
+        qwx, qwy = c * qx - s * qy, s * qx + c * qy
+        self.bx[i] = rx[i] + qwx + nx * _R
+        self.by[i] = ry[i] + qwy + ny * _R
+        vcx = rvx[i] - rom[i] * qwy
+        vcy = rvy[i] + rom[i] * qwx
+        relx, rely = self.bvx[i] - vcx, self.bvy[i] - vcy
+        vn = relx * nx + rely * ny
+        tx, ty = relx - vn * nx, rely - vn * ny
+        vn_new = np.where(vn < 0, -restitution * vn, vn)
+        keep_t = np.where(vn < 0, 1.0 - grip, 1.0)
+        self.bvx[i] = vcx + vn_new * nx + keep_t * tx
+        self.bvy[i] = vcy + vn_new * ny + keep_t * ty
+
+    def _ball_walls(self) -> None:
+        lo_x, hi_x, hi_y = -HALF_LENGTH_M + _R, HALF_LENGTH_M - _R, HALF_WIDTH_M - _R
+        e = WALL_RESTITUTION
+        m = self.bx < lo_x
+        self.bx = np.where(m, 2 * lo_x - self.bx, self.bx)
+        self.bvx = np.where(m, -e * self.bvx, self.bvx)
+        # The far wall, except the goal mouth.
+        m = (self.bx > hi_x) & (np.abs(self.by) >= GOAL_HALF_WIDTH_M) & (self.bx < GOAL_LINE_X_M)
+        self.bx = np.where(m, 2 * hi_x - self.bx, self.bx)
+        self.bvx = np.where(m, -e * np.abs(self.bvx), self.bvx)
+        for sign in (1.0, -1.0):
+            m = sign * self.by > hi_y
+            self.by = np.where(m, sign * 2 * hi_y - self.by, self.by)
+            self.bvy = np.where(m, -e * self.bvy, self.bvy)
+        # Goal posts (vertical edges of the mouth), as points.
+        for py in (GOAL_HALF_WIDTH_M, -GOAL_HALF_WIDTH_M):
+            dx, dy = self.bx - GOAL_LINE_X_M, self.by - py
+            d = np.hypot(dx, dy)
+            m = np.flatnonzero(d < _R)
+            if len(m):
+                nx, ny = dx[m] / np.maximum(d[m], 1e-9), dy[m] / np.maximum(d[m], 1e-9)
+                self.bx[m] = GOAL_LINE_X_M + nx * _R
+                self.by[m] = py + ny * _R
+                vn = self.bvx[m] * nx + self.bvy[m] * ny
+                dv = np.where(vn < 0, -(1 + e) * vn, 0.0)
+                self.bvx[m] += dv * nx
+                self.bvy[m] += dv * ny
+
+
+def _interim_features(cam, lx, ly, lyaw, bx, by, kx, ky, kyaw):
+    """Stand-in for sim.projection.project_features until it lands (to be deleted)."""
+    from sim.field import goal_mouth_corners
+
+    def proj(px, py, pz):
+        pts = np.stack([px, py, pz], -1)[:, None, :]
+        uv, dep = cam.project(pts, lx, ly, lyaw)
+        return uv[:, 0, 0], uv[:, 0, 1], dep[:, 0]
+
+    w, h = cam.width, cam.height
+    z = np.zeros(len(lx))
+    u, v, dep = proj(bx, by, z + _R)
+    vis = (dep > 0.05) & (u >= 0) & (u < w) & (v >= 0) & (v < h)
+    r = np.where(vis, cam.fx * _R / np.maximum(dep, 0.05), 0.0)
+    ball = np.stack([np.pi * r**2 / (w * h), 2 * u / w - 1, 2 * v / h - 1, r / w], -1)
+    ball[~vis] = 0.0
+    cs = np.asarray(goal_mouth_corners())
+    uv, dep = cam.project(np.broadcast_to(cs, (len(lx), 4, 3)), lx, ly, lyaw)
+    gvis = (dep > 0.05).all(-1) & ((uv[..., 0] >= 0) & (uv[..., 0] < w)).any(-1)
+    un, vn = 2 * uv[..., 0] / w - 1, 2 * uv[..., 1] / h - 1
+    goal = np.concatenate([np.stack([np.abs(un[:, 0] - un[:, 1]) * 0.1, un.mean(-1),
+                                     vn.mean(-1)], -1), np.stack([un, vn], -1).reshape(-1, 8)],
+                          -1)
+    goal[~gvis] = 0.0
+    u, v, dep = proj(kx, ky, z + 0.1)
+    kvis = (dep > 0.05) & (u >= 0) & (u < w)
+    bw = np.where(kvis, cam.fx * 0.3 / np.maximum(dep, 0.05) / w, 0.0)
+    robot = np.stack([bw * bw, 2 * u / w - 1, 2 * v / h - 1, bw, bw * 0.5], -1)
+    robot[~kvis] = 0.0
+    return ball, np.clip(goal, -3, 3), robot
+
+
+def _clamp_box(x, y, yaw):
+    """Keep a chassis box's centre so that the box stays inside the field walls."""
+    c, s = np.abs(np.cos(yaw)), np.abs(np.sin(yaw))
+    ex, ey = _HL * c + _HW * s, _HL * s + _HW * c
+    return (np.clip(x, -HALF_LENGTH_M + ex, HALF_LENGTH_M - ex),
+            np.clip(y, -HALF_WIDTH_M + ey, HALF_WIDTH_M - ey))
+
+
+__all__ = ["FastSim", "StepResult", "SUBSTEPS", "TIMEOUT_STEPS", "FEATURE_DIM",
+           "EVENT_GOAL", "EVENT_TIMEOUT"]
