@@ -1,0 +1,193 @@
+"""The analytic projection against a brute-force ray caster, and its rules."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from sim.camera import DEFAULT_CAMERA, CameraModel
+from sim.field import (
+    BALL_RADIUS_M,
+    ROBOT_CLEARANCE_M,
+    ROBOT_HEIGHT_M,
+    ROBOT_LENGTH_M,
+    ROBOT_WIDTH_M,
+    goal_mouth_corners,
+)
+from sim.projection import FEATURE_SIZES, MIN_AREA_FRAC, project_features
+
+CAM = DEFAULT_CAMERA
+
+
+def _rays(camera: CameraModel, lx, ly, lyaw):
+    """World origin (3,) and unit directions (H, W, 3) through every pixel centre."""
+    origin = np.array([float(v) for v in camera.camera_position(lx, ly, lyaw)])
+    basis = camera.world_to_camera(origin + np.eye(3), lx, ly, lyaw)  # rows: R @ e_i
+    rot = basis.T  # camera = rot @ (world - origin)
+    u = np.arange(camera.width) + 0.5
+    v = np.arange(camera.height) + 0.5
+    uu, vv = np.meshgrid(u, v)
+    dc = np.stack([(uu - camera.cx) / camera.fx, (vv - camera.cy) / camera.fy,
+                   np.ones_like(uu)], axis=-1)
+    dw = dc @ rot  # rot.T @ d for each pixel
+    return origin, dw / np.linalg.norm(dw, axis=-1, keepdims=True)
+
+
+def _ray_mask_ball(camera, pose, ball):
+    o, d = _rays(camera, *pose)
+    c = np.array([ball[0], ball[1], BALL_RADIUS_M]) - o
+    tc = d @ c
+    dist2 = c @ c - tc**2
+    return (tc > 0) & (dist2 <= BALL_RADIUS_M**2)
+
+
+def _ray_mask_goal(camera, pose):
+    o, d = _rays(camera, *pose)
+    x0 = goal_mouth_corners()[0][0]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = (x0 - o[0]) / d[..., 0]
+    p = o + t[..., None] * d
+    (_, yl, zt), (_, yr, _), _, _ = goal_mouth_corners()
+    return (t > 0) & (p[..., 1] <= yl) & (p[..., 1] >= yr) & (p[..., 2] >= 0) & (p[..., 2] <= zt)
+
+
+def _ray_mask_box(camera, pose, keeper):
+    o, d = _rays(camera, *pose)
+    kx, ky, kyaw = keeper
+    c, s = math.cos(kyaw), math.sin(kyaw)
+    rel = o - np.array([kx, ky, 0.0])
+    ol = np.array([c * rel[0] + s * rel[1], -s * rel[0] + c * rel[1], rel[2]])
+    dl = np.stack([c * d[..., 0] + s * d[..., 1], -s * d[..., 0] + c * d[..., 1], d[..., 2]], -1)
+    lo = np.array([-ROBOT_LENGTH_M / 2, -ROBOT_WIDTH_M / 2, ROBOT_CLEARANCE_M])
+    hi = np.array([ROBOT_LENGTH_M / 2, ROBOT_WIDTH_M / 2, ROBOT_CLEARANCE_M + ROBOT_HEIGHT_M])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t1, t2 = (lo - ol) / dl, (hi - ol) / dl
+    tmin = np.nanmax(np.minimum(t1, t2), axis=-1)
+    tmax = np.nanmin(np.maximum(t1, t2), axis=-1)
+    return (tmax >= np.maximum(tmin, 0.0))
+
+
+def _mask_stats(mask, camera):
+    w, h = camera.width, camera.height
+    vv, uu = np.nonzero(mask)
+    area = mask.sum()
+    cu, cv = uu.mean() + 0.5, vv.mean() + 0.5
+    return area / (w * h), (cu - w / 2) / (w / 2), (cv - h / 2) / (h / 2), uu, vv
+
+
+SCENES = [
+    # learner (x, y, yaw), ball (x, y), keeper (x, y, yaw)
+    ((0.0, 0.0, 0.0), (1.0, 0.0), (2.75, 0.0, math.pi)),
+    ((1.0, 0.5, -0.2), (1.8, 0.1), (2.6, 0.3, math.pi)),
+    ((0.5, -1.0, 0.5), (1.2, -0.5), (2.7, -0.4, 2.5)),
+    ((-1.0, 1.2, -0.3), (0.2, 0.9), (1.0, 0.4, 1.0)),
+]
+
+
+@pytest.mark.parametrize("scene", SCENES)
+def test_features_match_ray_casting_when_fully_visible(scene):
+    cam = CAM.with_resolution(640, 480)
+    pose, ball_xy, keeper = scene
+    ball, goal, robot = (f[0] for f in project_features(cam, *pose, *ball_xy, *keeper))
+    bm = _ray_mask_ball(cam, pose, ball_xy)
+    a, x, y, _, _ = _mask_stats(bm, cam)
+    assert ball[0] == pytest.approx(a, rel=0.03)
+    assert ball[1:3] == pytest.approx([x, y], abs=2 / 320)
+    assert ball[3] == pytest.approx(math.sqrt(a * cam.height / cam.width / math.pi), rel=0.02)
+    gm = _ray_mask_goal(cam, pose)
+    a, x, y, _, _ = _mask_stats(gm, cam)
+    assert goal[0] == pytest.approx(a, rel=0.03)
+    assert goal[1:3] == pytest.approx([x, y], abs=2 / 320)
+    km = _ray_mask_box(cam, pose, keeper)
+    a, x, y, uu, vv = _mask_stats(km, cam)
+    assert robot[0] == pytest.approx(a, rel=0.05)
+    assert robot[1:3] == pytest.approx([x, y], abs=2 / 320)
+    assert robot[3] == pytest.approx((uu.max() - uu.min() + 1) / cam.width, abs=3 / 640)
+    assert robot[4] == pytest.approx((vv.max() - vv.min() + 1) / cam.height, abs=3 / 480)
+
+
+def test_goal_corners_are_in_feature_order_when_facing_the_goal():
+    _, goal, _ = project_features(CAM, 0.0, 0.3, 0.1, 1.0, 0.0, 2.75, 0.0, math.pi)
+    tl, tr, br, bl = goal[0, 3:].reshape(4, 2)
+    assert tl[0] < tr[0] and bl[0] < br[0]
+    assert tl[1] < bl[1] and tr[1] < br[1]
+    # The corners are the mouth corners' own projections when the goal is wholly in view.
+    uv, _ = CAM.project(np.array(goal_mouth_corners()), 0.0, 0.3, 0.1)
+    xy = (uv - [CAM.width / 2, CAM.height / 2]) / [CAM.width / 2, CAM.height / 2]
+    np.testing.assert_allclose(goal[0, 3:].reshape(4, 2), xy, atol=1e-9)
+
+
+def test_objects_behind_the_camera_are_not_visible_zero_vectors():
+    ball, goal, robot, vis = project_features(CAM, 0.0, 0.0, math.pi, 1.0, 0.0, 2.75, 0.0,
+                                              math.pi, return_visible=True)
+    assert not vis.any()
+    assert not ball.any() and not goal.any() and not robot.any()
+
+
+def test_cut_ball_keeps_its_whole_ellipse_when_centre_in_view():
+    # Yaw so that the ball sits at the image's left edge region.
+    pose = (0.0, 0.0, -0.40)
+    ball, _, _, vis = project_features(CAM, *pose, 1.0, 0.0, 2.75, 0.0, math.pi,
+                                       return_visible=True)
+    assert vis[0, 0]
+    left_edge = ball[0, 1] - ball[0, 3] * 2  # centre minus radius, in x units (W/2 per unit)
+    assert left_edge < -1.0 < ball[0, 1]  # cut by the border, centre inside
+    full, _, _ = project_features(CAM, 0.0, 0.0, 0.0, 1.0, 0.0, 2.75, 0.0, math.pi)
+    assert ball[0, 0] > full[0, 0]  # off-axis sphere looks larger, not clipped
+
+
+def test_ball_hidden_behind_keeper_is_not_visible():
+    _, _, robot, vis = project_features(CAM, 0.0, 0.0, 0.0, 1.8, 0.0, 1.4, 0.0, math.pi,
+                                        return_visible=True)
+    assert vis[0, 2] and not vis[0, 0]
+    _, _, _, vis = project_features(CAM, 0.0, 0.0, 0.0, 0.9, 0.0, 1.4, 0.0, math.pi,
+                                    return_visible=True)
+    assert vis[0, 0]  # in front of the keeper: visible
+
+
+def test_features_are_resolution_independent():
+    rng = np.random.default_rng(3)
+    n = 200
+    args = (rng.uniform(-2, 2, n), rng.uniform(-1.5, 1.5, n), rng.uniform(-1, 1, n),
+            rng.uniform(-2, 2.5, n), rng.uniform(-1.5, 1.5, n), rng.uniform(1, 2.8, n),
+            rng.uniform(-1, 1, n), rng.uniform(-3, 3, n))
+    small = project_features(CAM.with_resolution(160, 120), *args, return_visible=True)
+    large = project_features(CAM.with_resolution(640, 480), *args, return_visible=True)
+    same = small[3] == large[3]
+    assert same.mean() > 0.97  # only objects at the visibility threshold may differ
+    for k, obj in enumerate(("ball", "goal", "robot")):
+        rows = same[:, k]
+        np.testing.assert_allclose(small[k][rows], large[k][rows], atol=1e-9, err_msg=obj)
+
+
+def test_batched_equals_one_scene_at_a_time_and_is_finite():
+    rng = np.random.default_rng(5)
+    n = 300
+    args = [rng.uniform(-3, 3, n), rng.uniform(-2, 2, n), rng.uniform(-np.pi, np.pi, n),
+            rng.uniform(-3, 3, n), rng.uniform(-2, 2, n), rng.uniform(-3, 3, n),
+            rng.uniform(-2, 2, n), rng.uniform(-np.pi, np.pi, n)]
+    batch = project_features(CAM, *args, return_visible=True)
+    assert [b.shape for b in batch[:3]] == [(n, FEATURE_SIZES[k]) for k in ("ball", "goal",
+                                                                          "robot")]
+    for arr in batch[:3]:
+        assert np.isfinite(arr).all()
+    for i in range(0, n, 37):
+        one = project_features(CAM, *(a[i] for a in args), return_visible=True)
+        for b, o in zip(batch, one):
+            np.testing.assert_allclose(b[i], o[0], atol=1e-12)
+    # visible <=> area > 0, and visible goal/robot areas are at least the threshold
+    for k in range(3):
+        assert np.array_equal(batch[3][:, k], batch[k][:, 0] > 0)
+    for k in (1, 2):
+        assert (batch[k][batch[3][:, k], 0] >= MIN_AREA_FRAC).all()
+
+
+def test_keeper_straddling_the_near_plane_gives_finite_clipped_features():
+    # Keeper right in front of and beside the camera: part of its box is behind the camera.
+    _, _, robot, vis = project_features(CAM, 0.0, 0.0, 0.0, 1.0, 1.0, 0.15, 0.25, 0.3,
+                                        return_visible=True)
+    assert np.isfinite(robot).all()
+    if vis[0, 2]:
+        assert 0 < robot[0, 0] <= 1.0 and 0 < robot[0, 3] <= 1.0 and 0 < robot[0, 4] <= 1.0
