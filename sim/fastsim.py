@@ -237,10 +237,8 @@ class FastSim:
 
     def features(self) -> np.ndarray:
         """The learner's camera features of every trial, ``(n, 20)``."""
-        try:
-            from sim.projection import project_features
-        except ImportError:  # until sim.projection lands (helper B): a stand-in
-            project_features = _interim_features
+        from sim.projection import project_features
+
         ball, goal, robot = project_features(self.camera, self.lx, self.ly, self.lyaw,
                                              self.bx, self.by, self.kx, self.ky, self.kyaw)
         return np.concatenate([ball, goal, robot], axis=1)
@@ -395,38 +393,6 @@ class FastSim:
                 dv = np.where(vn < 0, -(1 + e) * vn, 0.0)
                 self.bvx[m] += dv * nx
                 self.bvy[m] += dv * ny
-
-
-def _interim_features(cam, lx, ly, lyaw, bx, by, kx, ky, kyaw):
-    """Stand-in for sim.projection.project_features until it lands (to be deleted)."""
-    from sim.field import goal_mouth_corners
-
-    def proj(px, py, pz):
-        pts = np.stack([px, py, pz], -1)[:, None, :]
-        uv, dep = cam.project(pts, lx, ly, lyaw)
-        return uv[:, 0, 0], uv[:, 0, 1], dep[:, 0]
-
-    w, h = cam.width, cam.height
-    z = np.zeros(len(lx))
-    u, v, dep = proj(bx, by, z + _R)
-    vis = (dep > 0.05) & (u >= 0) & (u < w) & (v >= 0) & (v < h)
-    r = np.where(vis, cam.fx * _R / np.maximum(dep, 0.05), 0.0)
-    ball = np.stack([np.pi * r**2 / (w * h), 2 * u / w - 1, 2 * v / h - 1, r / w], -1)
-    ball[~vis] = 0.0
-    cs = np.asarray(goal_mouth_corners())
-    uv, dep = cam.project(np.broadcast_to(cs, (len(lx), 4, 3)), lx, ly, lyaw)
-    gvis = (dep > 0.05).all(-1) & ((uv[..., 0] >= 0) & (uv[..., 0] < w)).any(-1)
-    un, vn = 2 * uv[..., 0] / w - 1, 2 * uv[..., 1] / h - 1
-    goal = np.concatenate([np.stack([np.abs(un[:, 0] - un[:, 1]) * 0.1, un.mean(-1),
-                                     vn.mean(-1)], -1), np.stack([un, vn], -1).reshape(-1, 8)],
-                          -1)
-    goal[~gvis] = 0.0
-    u, v, dep = proj(kx, ky, z + 0.1)
-    kvis = (dep > 0.05) & (u >= 0) & (u < w)
-    bw = np.where(kvis, cam.fx * 0.3 / np.maximum(dep, 0.05) / w, 0.0)
-    robot = np.stack([bw * bw, 2 * u / w - 1, 2 * v / h - 1, bw, bw * 0.5], -1)
-    robot[~kvis] = 0.0
-    return ball, np.clip(goal, -3, 3), robot
 
 
 def _clamp_box(x, y, yaw):
