@@ -1,1 +1,40 @@
-"""Logs: MCAP recording, reading, replay and recovery."""
+"""Logs: MCAP recording, reading, replay and recovery.
+
+Imports nothing of the project (see DESIGN.md). The heavy parts (mcap, cv2, protobuf) are
+imported when first used.
+
+* :class:`~logs.recorder.Recorder` - bounded hand-off + writer thread -> MCAP (zstd chunks).
+* :mod:`logs.channels` - every topic and its schema.
+* :func:`~logs.reader.read_messages` - by topic and time range, seeking or streaming.
+* :func:`~logs.recover.recover` - rebuild an indexed file from one cut short.
+* :func:`~logs.info.file_info` - what ``mcap info`` shows.
+"""
+
+from logs.channels import CHANNELS, ChannelSpec
+from logs.errors import (
+    LogDecodeError,
+    LogError,
+    LogFormatError,
+    LogTruncatedError,
+    LogWriteError,
+    UnknownTopicError,
+)
+from logs.reader import LogMessage, read_messages, read_metadata
+from logs.recorder import Recorder, RecorderConfig, RecorderStats
+
+__all__ = [
+    "CHANNELS",
+    "ChannelSpec",
+    "LogDecodeError",
+    "LogError",
+    "LogFormatError",
+    "LogMessage",
+    "LogTruncatedError",
+    "LogWriteError",
+    "Recorder",
+    "RecorderConfig",
+    "RecorderStats",
+    "UnknownTopicError",
+    "read_messages",
+    "read_metadata",
+]
