@@ -390,6 +390,14 @@ class PybulletWorld:
     def trial_time_s(self) -> float:
         return (self._steps - self._trial_start_step) * self.config.physics_step_s
 
+    def touching(self, a: str, b: str) -> bool:
+        """Whether bodies ``a`` and ``b`` (``"learner"``, ``"keeper"``, ``"ball"``) touch now."""
+        ids = {**self._bodies, "ball": self._ball}
+        for name in (a, b):
+            if name not in ids:
+                raise ValueError(f"unknown body {name!r}; valid: {', '.join(sorted(ids))}")
+        return bool(self._p.getContactPoints(ids[a], ids[b]))
+
     def _robots_touch(self) -> bool:
         return bool(self._p.getContactPoints(self._bodies["learner"], self._bodies["keeper"], -1,
                                              -1))
