@@ -1,0 +1,246 @@
+"""A learned policy and the state pipeline it was learned on; save and load.
+
+State pipeline (the same in training and on the robot, batched over ``B`` trials):
+``features (B, 20)`` -> per-object CVA state estimators (ball from the ball block, goal from
+the goal block, keeper from the robot block; input = the learner's previous action codes
+``(v, phi)``) -> lost flags from the features' visibility (``area > 0``) -> quantiser ->
+codes. While an object is out of view its estimator is fed its own predicted output (zero
+innovation: the state coasts on the model) instead of the all-zero feature vector, and its
+code is the lost-left / lost-right code.
+
+State used: the first ``keeper_dim`` keeper components (``1..n_keeper``), all ball and goal
+components of the model.
+
+A :class:`LearnedPolicy` bundles the model, the quantiser, the modular Q tables and the
+settings the tables were learned with. Its file (``.npz``) embeds the model, so a policy is
+self-contained; loading it together with a separately given model file checks that the model
+is the one the policy was learned with (fingerprint over the model's matrices) and refuses
+otherwise.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from learning.modular import ModularQ
+from learning.quantiser import LostTracker, Quantiser
+from sim.kinematics import ACTION_PHI, ACTION_V
+
+FORMAT = "soccerbot.policy"
+VERSION = 1
+OBJECTS = ("ball", "goal", "keeper")
+#: feature blocks of each object in the 20-vector (perception's layout)
+FEATURE_SLICES = {"ball": slice(0, 4), "goal": slice(4, 15), "keeper": slice(15, 20)}
+
+
+class PolicyError(ValueError):
+    """A policy or model file that cannot be used (missing, wrong format, mismatched)."""
+
+
+def action_codes(actions) -> np.ndarray:
+    """``(B, 2)`` codes ``(v, phi)`` of action indices (the CVA models' inputs)."""
+    a = np.asarray(actions, np.int64)
+    return np.stack([ACTION_V[a], ACTION_PHI[a]], axis=-1)
+
+
+def model_fingerprint(models: dict) -> str:
+    """sha256 over every object's model matrices and scaling (hex, 16 chars)."""
+    h = hashlib.sha256()
+    for obj in sorted(models):
+        m = models[obj]
+        h.update(obj.encode())
+        for arr in (m.A, m.B, m.C, m.D, m.K, m.scaling.u_mean, m.scaling.u_std,
+                    m.scaling.y_mean, m.scaling.y_std):
+            h.update(np.ascontiguousarray(arr, dtype=np.float64).tobytes())
+    return h.hexdigest()[:16]
+
+
+class _Estimator:
+    """Batched innovation-form state estimator ``x <- (A-KC) x + (B-KD) u + K y`` (scaled).
+
+    Stand-in with the arithmetic of :func:`learning.cva.kalman_states`, until
+    ``learning.estimator.BatchStateEstimator`` lands.
+    """
+
+    def __init__(self, model, batch: int) -> None:
+        self.m = model
+        self.ak = model.A - model.K @ model.C
+        self.bk = model.B - model.K @ model.D
+        self.x = np.zeros((batch, model.order))
+
+    def reset(self, mask=None) -> None:
+        if mask is None:
+            self.x[:] = 0.0
+        else:
+            self.x[mask] = 0.0
+
+    def predicted_output(self, u_prev) -> np.ndarray:
+        """``y(t|t-1)`` in raw units for the current states and inputs ``u_prev``."""
+        us = self.m.scaling.scale_u(u_prev)
+        return self.m.scaling.unscale_y(self.x @ self.m.C.T + us @ self.m.D.T)
+
+    def update(self, u_prev, y) -> np.ndarray:
+        us, ys = self.m.scaling.scale_u(u_prev), self.m.scaling.scale_y(y)
+        self.x = self.x @ self.ak.T + us @ self.bk.T + ys @ self.m.K.T
+        return self.x
+
+
+class StateCoder:
+    """features -> codes for ``batch`` trials (see the module docstring).
+
+    Args:
+        models: ``{"ball": CvaModel, "goal": CvaModel, "keeper": CvaModel}``.
+        quantiser: thresholds fitted on the models' states over the identification data.
+        keeper_dim: keeper components used, ``1..models["keeper"].order``.
+    """
+
+    def __init__(self, models: dict, quantiser: Quantiser, keeper_dim: int, batch: int) -> None:
+        check_dim(keeper_dim, models["keeper"].order)
+        self.models, self.quantiser = models, quantiser
+        self.keeper_dim = int(keeper_dim)
+        self.batch = int(batch)
+        self.est = {obj: _Estimator(models[obj], batch) for obj in OBJECTS}
+        self.lost = {obj: LostTracker(batch) for obj in OBJECTS}
+
+    def reset(self, mask=None) -> None:
+        for obj in OBJECTS:
+            self.est[obj].reset(mask)
+            self.lost[obj].reset(mask)
+
+    def states(self, u_prev_codes, features) -> tuple[dict, dict]:
+        """Continuous states ``{obj: (B, n_obj)}`` and lost flags ``{obj: (B,)}``."""
+        f = np.asarray(features, float)
+        xs, lost = {}, {}
+        for obj in OBJECTS:
+            y = f[:, FEATURE_SLICES[obj]]
+            vis = y[:, 0] > 0
+            est = self.est[obj]
+            if not vis.all():
+                y = np.where(vis[:, None], y, est.predicted_output(u_prev_codes))
+            xs[obj] = est.update(u_prev_codes, y)
+            lost[obj] = self.lost[obj].update(vis, y[:, 1])
+        return xs, lost
+
+    def codes(self, u_prev_codes, features) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(ball_code, goal_code, keeper_code)``, each ``(B,)`` int64."""
+        xs, lost = self.states(u_prev_codes, features)
+        q = self.quantiser
+        return (q.code("ball", xs["ball"], lost["ball"]),
+                q.code("goal", xs["goal"], lost["goal"]),
+                q.code("keeper", xs["keeper"][:, :self.keeper_dim], lost["keeper"]))
+
+
+def check_dim(k: int, n: int) -> int:
+    """``k`` as an int if ``1 <= k <= n``, else a clear :class:`ValueError`."""
+    if int(k) != k or not 1 <= int(k) <= n:
+        raise ValueError(f"keeper state dimension must be an integer in 1..{n} (the model's "
+                         f"keeper order), got {k}")
+    return int(k)
+
+
+@dataclass
+class LearnedPolicy:
+    """Model + quantiser + modular Q tables + how they were learned.
+
+    Attributes:
+        models: per-object CVA models.
+        quantiser: thresholds per object.
+        q: the modular Q tables (its ``keeper_dim`` is the policy's keeper dimension).
+        hold_cap: longest an action is held while the discrete state does not change (steps).
+        meta: free-form JSON-able settings (mode, seed, speed reached, ...).
+    """
+
+    models: dict
+    quantiser: Quantiser
+    q: ModularQ
+    hold_cap: int = 20
+    meta: dict = field(default_factory=dict)
+
+    @property
+    def keeper_dim(self) -> int:
+        return self.q.keeper_dim
+
+    def fingerprint(self) -> str:
+        return model_fingerprint(self.models)
+
+    def coder(self, batch: int) -> StateCoder:
+        return StateCoder(self.models, self.quantiser, self.keeper_dim, batch)
+
+    def save(self, path) -> Path:
+        path = Path(path)
+        arrays = {**self.quantiser.to_arrays(), **self.q.to_arrays()}
+        with tempfile.TemporaryDirectory() as tmp:
+            for obj, m in self.models.items():
+                mp = Path(tmp) / f"{obj}.npz"
+                m.save(mp)
+                arrays[f"model/{obj}"] = np.frombuffer(mp.read_bytes(), dtype=np.uint8)
+        meta = {"format": FORMAT, "version": VERSION, "fingerprint": self.fingerprint(),
+                "hold_cap": self.hold_cap, "meta": self.meta}
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with open(path, "wb") as fh:
+            np.savez_compressed(fh, meta=np.array(json.dumps(meta)), **arrays)
+        return path
+
+    @classmethod
+    def load(cls, path, models: dict | None = None) -> LearnedPolicy:
+        """Read a policy; with ``models`` given, check they are the policy's own.
+
+        Raises:
+            PolicyError: missing file, not a policy, or ``models`` do not match.
+        """
+        from learning.cva import CvaModel
+
+        path = Path(path)
+        if not path.is_file():
+            raise PolicyError(f"policy file {path} does not exist; train one with "
+                              f"`soccerbot train --out RUN` (it writes RUN/policy.npz)")
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                meta = json.loads(str(z["meta"]))
+                arrays = {k: z[k] for k in z.files if k != "meta"}
+        except (OSError, ValueError, KeyError) as err:
+            raise PolicyError(f"{path} is not a soccerbot policy file ({err})") from err
+        if meta.get("format") != FORMAT or meta.get("version") != VERSION:
+            raise PolicyError(f"{path}: not a {FORMAT} v{VERSION} file (found "
+                              f"{meta.get('format')!r} v{meta.get('version')!r})")
+        own = {}
+        with tempfile.TemporaryDirectory() as tmp:
+            for obj in OBJECTS:
+                mp = Path(tmp) / f"{obj}.npz"
+                mp.write_bytes(arrays.pop(f"model/{obj}").tobytes())
+                own[obj] = CvaModel.load(mp)
+        if models is not None:
+            given = model_fingerprint(models)
+            if given != meta["fingerprint"]:
+                raise PolicyError(
+                    f"the model given (fingerprint {given}) is not the one policy {path} was "
+                    f"learned with ({meta['fingerprint']}); use that model or retrain")
+        q = ModularQ.from_arrays(arrays)
+        if q.keeper_dim > own["keeper"].order:
+            raise PolicyError(f"{path}: keeper dimension {q.keeper_dim} exceeds the model's "
+                              f"keeper order {own['keeper'].order}")
+        return cls(own, Quantiser.from_arrays(arrays), q, int(meta["hold_cap"]),
+                   meta.get("meta", {}))
+
+
+def load_models(path) -> dict:
+    """Per-object models from a model file (a ``learning.local_model`` file or a folder of
+    ``ball.npz``, ``goal.npz``, ``keeper.npz`` CVA models)."""
+    from learning.cva import CvaModel
+
+    path = Path(path)
+    if path.is_dir():
+        missing = [o for o in OBJECTS if not (path / f"{o}.npz").is_file()]
+        if missing:
+            raise PolicyError(f"model folder {path} lacks {missing}; run `soccerbot identify`")
+        return {o: CvaModel.load(path / f"{o}.npz") for o in OBJECTS}
+    if not path.exists():
+        raise PolicyError(f"model file {path} does not exist; run `soccerbot identify` first")
+    raise PolicyError(f"{path}: expected a folder with ball.npz, goal.npz, keeper.npz")
+

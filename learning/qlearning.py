@@ -1,0 +1,78 @@
+"""Tabular Q-learning: pure functions on a ``(n_states, n_actions)`` array.
+
+The paper's settings are the defaults: discount ``GAMMA = 0.9``, ``EPSILON = 0.1`` random
+actions (semi-uniform undirected exploration), reward ``+1`` for a goal and ``-0.3`` for a
+collision (:data:`REWARD_GOAL`, :data:`REWARD_COLLISION`). The learning rate is not given in
+the paper; ``ALPHA = 0.05`` (LEARNING-NOTES found it the best of 0.02..0.2).
+
+Batched updates (many trials update one table in the same step): the targets are computed
+from the table as it was before the batch, then every entry ``(s, a)`` hit by ``m`` updates
+with targets ``t_1..t_m`` becomes::
+
+    Q <- (1 - alpha)**m * Q + (1 - (1 - alpha)**m) * mean(t_1..t_m)
+
+which is exactly what ``m`` sequential updates ``Q <- (1 - alpha) Q + alpha t_i`` give when
+the targets are equal, and otherwise the same with the targets' order averaged out (each
+target weighted equally instead of the last one most). So a batch never overshoots (the
+weight on the targets is below 1 however many trials hit the entry), and a batch of size 1 is
+the textbook update.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+GAMMA = 0.9
+EPSILON = 0.1
+ALPHA = 0.05
+REWARD_GOAL = 1.0
+REWARD_COLLISION = -0.3
+
+
+def batched_update(q: np.ndarray, s, a, target, alpha: float = ALPHA) -> None:
+    """Move ``q[s, a]`` towards ``target`` in place, batch semantics as in the module doc.
+
+    Args:
+        q: ``(S, A)`` float table, updated in place.
+        s, a: ``(B,)`` int state and action indices.
+        target: ``(B,)`` float targets (computed before the call).
+        alpha: learning rate in (0, 1].
+    """
+    if not 0.0 < alpha <= 1.0:
+        raise ValueError(f"learning rate alpha must be in (0, 1], got {alpha}")
+    s, a = np.asarray(s, np.int64), np.asarray(a, np.int64)
+    if s.size == 0:
+        return
+    flat = s * q.shape[1] + a
+    uniq, inv, cnt = np.unique(flat, return_inverse=True, return_counts=True)
+    mean = np.bincount(inv, weights=np.asarray(target, float), minlength=len(uniq)) / cnt
+    decay = (1.0 - alpha) ** cnt
+    qf = q.reshape(-1)
+    qf[uniq] = decay * qf[uniq] + (1.0 - decay) * mean
+
+
+def q_target(reward, next_value, terminal, gamma: float = GAMMA) -> np.ndarray:
+    """One-step target ``r + gamma * V(s')``, ``r`` alone where the trial ended."""
+    reward = np.asarray(reward, float)
+    return reward + np.where(np.asarray(terminal, bool), 0.0, gamma * np.asarray(next_value))
+
+
+def greedy(q_rows: np.ndarray, rng: np.random.Generator | None = None) -> np.ndarray:
+    """Greedy action per row of ``(B, A)`` values; ties broken at random when ``rng`` is given
+    (an all-zero new table would otherwise always pick action 0)."""
+    q_rows = np.asarray(q_rows, float)
+    if rng is None:
+        return np.argmax(q_rows, axis=-1)
+    best = q_rows.max(axis=-1, keepdims=True)
+    ties = (q_rows >= best - 1e-12) * rng.random(q_rows.shape)
+    return np.argmax(ties, axis=-1)
+
+
+def epsilon_greedy(q_rows: np.ndarray, rng: np.random.Generator,
+                   epsilon: float = EPSILON) -> np.ndarray:
+    """Semi-uniform exploration: a uniformly random action with probability ``epsilon``."""
+    if not 0.0 <= epsilon <= 1.0:
+        raise ValueError(f"epsilon must be in [0, 1], got {epsilon}")
+    act = greedy(q_rows, rng)
+    rand = rng.random(act.shape) < epsilon
+    return np.where(rand, rng.integers(0, q_rows.shape[-1], act.shape), act)

@@ -1,0 +1,153 @@
+"""The quantiser: continuous state components -> 3 partitions each -> one discrete code.
+
+Pure functions and a small frozen container, no I/O beyond ``to_arrays``/``from_arrays``
+(the policy file stores the thresholds next to the model they were fitted with).
+
+Decisions:
+    * 3 partitions per component (the paper's setting), split at the 1/3 and 2/3 quantiles of
+      the component over the identification data, so each bin held a third of that data.
+      Component ``j`` falls in bin 0 if ``x_j < lo_j``, 1 if ``lo_j <= x_j < hi_j``, else 2.
+    * One object's code, for its first ``k`` components: visible -> ``sum_j bin_j * 3**(k-1-j)``
+      (``0 .. 3**k - 1``; the first component is the most significant digit, so adding a
+      component ``k+1`` splits every old code ``c`` into the children ``3c, 3c+1, 3c+2``);
+      out of view -> ``3**k`` (lost left) or ``3**k + 1`` (lost right), whatever the estimate.
+      Objects out of view get their own states instead of sharing the "far left" bin
+      (LEARNING-NOTES).
+    * Lost side: where the object was last seen (its image centroid x, feature 1 of its
+      block: negative = left). An object never seen in a trial counts as lost left.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+N_PARTITIONS = 3
+VISIBLE, LOST_LEFT, LOST_RIGHT = 0, 1, 2
+
+
+def fit_thresholds(samples: np.ndarray) -> np.ndarray:
+    """Tercile thresholds of each component.
+
+    Args:
+        samples: identification-data states, shape ``(T, n)`` (T >= 3, finite).
+
+    Returns:
+        ``(n, 2)`` array of ``(lo, hi)`` per component, ``lo <= hi``.
+    """
+    x = np.asarray(samples, dtype=float)
+    if x.ndim != 2 or x.shape[0] < N_PARTITIONS:
+        raise ValueError(f"need samples of shape (T >= 3, n), got {x.shape}")
+    x = x[np.all(np.isfinite(x), axis=1)]
+    if x.shape[0] < N_PARTITIONS:
+        raise ValueError("fewer than 3 finite samples to fit the quantiser on")
+    return np.quantile(x, [1 / 3, 2 / 3], axis=0).T.copy()
+
+
+def bins(x: np.ndarray, thresholds: np.ndarray) -> np.ndarray:
+    """Partition index 0..2 of every component: ``x`` ``(..., k)``, thresholds ``(>=k, 2)``."""
+    x = np.asarray(x, dtype=float)
+    k = x.shape[-1]
+    th = np.asarray(thresholds, dtype=float)[:k]
+    return (x >= th[:, 0]).astype(np.int64) + (x >= th[:, 1]).astype(np.int64)
+
+
+def n_codes(k: int) -> int:
+    """Number of discrete codes of one object with ``k`` components (plus the 2 lost codes)."""
+    return N_PARTITIONS ** int(k) + 2
+
+
+def object_code(x: np.ndarray, thresholds: np.ndarray, lost: np.ndarray | None = None):
+    """Discrete code of one object (see the module docstring).
+
+    Args:
+        x: estimated states, ``(B, k)``, ``k >= 0``.
+        thresholds: ``(>=k, 2)``.
+        lost: ``(B,)`` of VISIBLE / LOST_LEFT / LOST_RIGHT, or None (all visible).
+
+    Returns:
+        ``(B,)`` int64 codes in ``0 .. 3**k + 1``.
+    """
+    x = np.asarray(x, dtype=float)
+    k = x.shape[-1]
+    weights = N_PARTITIONS ** np.arange(k - 1, -1, -1, dtype=np.int64)
+    code = bins(x, thresholds) @ weights if k else np.zeros(x.shape[0], np.int64)
+    if lost is not None:
+        lost = np.asarray(lost)
+        base = N_PARTITIONS**k
+        code = np.where(lost == LOST_LEFT, base, np.where(lost == LOST_RIGHT, base + 1, code))
+    return code.astype(np.int64)
+
+
+def grow_code_map(k: int) -> np.ndarray:
+    """For each code with ``k + 1`` components, the code with ``k`` it refines.
+
+    Returns:
+        ``(3**(k+1) + 2,)`` int64 index array: ``old = map[new]``.
+    """
+    new_visible = np.arange(N_PARTITIONS ** (k + 1))
+    return np.concatenate([new_visible // N_PARTITIONS,
+                           [N_PARTITIONS**k, N_PARTITIONS**k + 1]]).astype(np.int64)
+
+
+@dataclass(frozen=True)
+class Quantiser:
+    """Thresholds per object (``"ball"``, ``"goal"``, ``"keeper"``), each ``(n_obj, 2)``."""
+
+    thresholds: dict[str, np.ndarray]
+
+    @classmethod
+    def fit(cls, states: dict[str, np.ndarray]) -> Quantiser:
+        """Fit on identification-data states ``{obj: (T, n_obj)}``."""
+        return cls({obj: fit_thresholds(x) for obj, x in states.items()})
+
+    def dims(self) -> dict[str, int]:
+        return {obj: int(th.shape[0]) for obj, th in self.thresholds.items()}
+
+    def code(self, obj: str, x: np.ndarray, lost=None) -> np.ndarray:
+        """Code of ``obj`` from its first ``x.shape[-1]`` components (see :func:`object_code`)."""
+        th = self._th(obj)
+        if x.shape[-1] > th.shape[0]:
+            raise ValueError(f"{obj}: {x.shape[-1]} components given, the quantiser has "
+                             f"{th.shape[0]}")
+        return object_code(x, th, lost)
+
+    def _th(self, obj: str) -> np.ndarray:
+        try:
+            return self.thresholds[obj]
+        except KeyError:
+            raise ValueError(f"the quantiser has no object {obj!r}; it has "
+                             f"{sorted(self.thresholds)}") from None
+
+    def to_arrays(self, prefix: str = "quantiser/") -> dict[str, np.ndarray]:
+        return {prefix + obj: np.asarray(th) for obj, th in self.thresholds.items()}
+
+    @classmethod
+    def from_arrays(cls, arrays, prefix: str = "quantiser/") -> Quantiser:
+        th = {k[len(prefix):]: np.asarray(arrays[k], float) for k in arrays
+              if k.startswith(prefix)}
+        if not th:
+            raise ValueError("no quantiser thresholds in the file")
+        return cls(th)
+
+
+class LostTracker:
+    """Per-trial "where was it last seen" for one object, batched.
+
+    ``update(visible, centroid_x)`` returns VISIBLE / LOST_LEFT / LOST_RIGHT per trial.
+    """
+
+    def __init__(self, batch: int) -> None:
+        self.last_right = np.zeros(int(batch), dtype=bool)
+
+    def reset(self, mask=None) -> None:
+        if mask is None:
+            self.last_right[:] = False
+        else:
+            self.last_right[np.asarray(mask, bool)] = False
+
+    def update(self, visible: np.ndarray, centroid_x: np.ndarray) -> np.ndarray:
+        visible = np.asarray(visible, bool)
+        self.last_right = np.where(visible, np.asarray(centroid_x) > 0, self.last_right)
+        return np.where(visible, VISIBLE, np.where(self.last_right, LOST_RIGHT, LOST_LEFT))

@@ -1,0 +1,353 @@
+"""The training runner: identification data, the model, and batched modular Q-learning runs.
+
+One run = ``trials`` trials of the fast simulator, ``batch`` of them in flight at once, all
+updating one set of tables (batched updates, :mod:`learning.qlearning`). The learner sees only
+the camera features (:mod:`learning.policy` state pipeline); nothing here reads the
+simulator's ground truth.
+
+Learning protocol (decisions; LEARNING-NOTES explains why each matters):
+    * **State-action deviation**: an action is held until the discrete state changes or for
+      at most ``hold_cap`` control periods; one Q step spans one such decision, the rewards
+      inside it are summed, and gamma discounts per decision.
+    * Rewards: +1 goal, -0.3 on entering a contact with the keeper (once per contact).
+    * A trial ends at a goal, when the ball leaves the field, or at the timeout; all three are
+      terminal transitions (a timeout is treated as terminal with reward 0).
+    * **Learning from Easy Missions** (``lem=True``): starts drawn at the
+      :class:`learning.curriculum.EasyMissions` difficulty; the paper's speed schedule starts
+      once the starts are at full difficulty.
+    * The keeper's speed for a trial is the scheduler's speed when the trial starts.
+
+Result file (JSON, one per run): the config, per-100-trial bins (success rate, collision rate
+= fraction of trials with a collision, mean keeper speed, keeper dimension, start difficulty),
+every change of speed/dimension/difficulty, and the final evaluation.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from learning.curriculum import ComplexityScheduler, EasyMissions
+from learning.modular import ModularQ
+from learning.policy import OBJECTS, LearnedPolicy, StateCoder, action_codes, check_dim
+from learning.qlearning import (
+    ALPHA,
+    EPSILON,
+    GAMMA,
+    REWARD_COLLISION,
+    REWARD_GOAL,
+    epsilon_greedy,
+)
+from learning.quantiser import Quantiser
+from sim.fastsim import FastSim
+from sim.kinematics import NUM_ACTIONS
+
+BIN_TRIALS = 100
+#: model orders are capped at the paper's dimensions (keeper 4, ball 4, goal 2)
+MAX_ORDERS = {"ball": 4, "goal": 2, "keeper": 4}
+
+
+# --- identification ----------------------------------------------------------------------------
+def collect_exploration(n_trials: int, steps: int, seed: int, keeper_speed: float = 1.0,
+                        mean_hold: float = 4.0, batch: int = 512):
+    """Roll out exploring actions (uniform random, each held a geometric number of steps of
+    mean ``mean_hold``) in the fast simulator.
+
+    Returns:
+        ``(actions (N, T) int, features (N, T, 20))``; ``features[:, t]`` is what the camera
+        saw after ``actions[:, t-1]`` (``actions[:, t]`` is chosen after ``features[:, t]``).
+        A trial that ended early is cut there; rows after its end repeat its last frame and
+        are flagged in the third return value ``valid (N, T) bool``.
+    """
+    rng = np.random.default_rng(seed)
+    acts, feats, valid = [], [], []
+    for start in range(0, n_trials, batch):
+        n = min(batch, n_trials - start)
+        sim = FastSim(n, keeper_speed=keeper_speed, seed=int(rng.integers(2**31)))
+        f = sim.reset()
+        a = rng.integers(0, NUM_ACTIONS, n)
+        A, F, V = np.zeros((n, steps), np.int64), np.zeros((n, steps, 20)), np.zeros(
+            (n, steps), bool)
+        alive = np.ones(n, bool)
+        for t in range(steps):
+            switch = rng.random(n) < 1.0 / mean_hold
+            a = np.where(switch, rng.integers(0, NUM_ACTIONS, n), a)
+            A[:, t], F[:, t], V[:, t] = a, f, alive
+            res = sim.step(a)
+            alive &= ~res.done
+            f = res.features
+        acts.append(A)
+        feats.append(F)
+        valid.append(V)
+    return np.concatenate(acts), np.concatenate(feats), np.concatenate(valid)
+
+
+def _visible_segments(vis: np.ndarray, min_len: int):
+    """(start, stop) of runs of True of at least ``min_len``."""
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], vis.astype(int), [0]])))
+    return [(s, e) for s, e in zip(edges[::2], edges[1::2]) if e - s >= min_len]
+
+
+def identify_models(actions, features, valid, max_orders=None, min_segment: int = 30) -> dict:
+    """Per-object CVA models from exploration data (visible stretches only, never stitched).
+
+    Each object's model has inputs = the previous action's codes ``(v, phi)`` (the CVA
+    convention, :func:`learning.cva.align_actions`) and outputs = its feature block.
+    """
+    from learning.cva import align_actions, identify
+    from learning.policy import FEATURE_SLICES
+
+    max_orders = MAX_ORDERS if max_orders is None else max_orders
+    models = {}
+    for obj in OBJECTS:
+        us, ys = [], []
+        for i in range(actions.shape[0]):
+            u = align_actions(action_codes(actions[i]))
+            y = features[i, :, FEATURE_SLICES[obj]]
+            vis = (y[:, 0] > 0) & valid[i]
+            for s, e in _visible_segments(vis, min_segment):
+                us.append(u[s:e])
+                ys.append(y[s:e])
+        if not us:
+            raise RuntimeError(f"no visible stretch of the {obj} of >= {min_segment} steps in "
+                               "the exploration data; collect more")
+        models[obj] = identify(us, ys, max_order=max_orders[obj], lag=3)
+    return models
+
+
+def fit_quantiser(models: dict, actions, features, valid) -> Quantiser:
+    """Tercile thresholds of each object's estimated states over the exploration data (visible
+    steps only), computed with the same state pipeline as training."""
+    n, steps = actions.shape
+    dummy = Quantiser({o: np.zeros((models[o].order, 2)) for o in OBJECTS})
+    coder = StateCoder(models, dummy, 1, n)
+    u_prev = np.zeros((n, 2))
+    samples = {o: [] for o in OBJECTS}
+    for t in range(steps):
+        xs, lost = coder.states(u_prev, features[:, t])
+        for o in OBJECTS:
+            keep = (lost[o] == 0) & valid[:, t]
+            samples[o].append(xs[o][keep])
+        u_prev = action_codes(actions[:, t])
+    return Quantiser.fit({o: np.concatenate(samples[o]) for o in OBJECTS})
+
+
+def build_model(seed: int = 0, n_trials: int = 600, steps: int = 200):
+    """Exploration at keeper speed 1.0 -> models + quantiser (the paper's step 1-2)."""
+    a, f, v = collect_exploration(n_trials, steps, seed)
+    models = identify_models(a, f, v)
+    return models, fit_quantiser(models, a, f, v)
+
+
+# --- training ------------------------------------------------------------------------------------
+@dataclass
+class TrainConfig:
+    """Settings of one run (paper-faithful defaults; departures are named flags)."""
+
+    mode: str = "fixed"
+    dim: int = 1
+    trials: int = 80_000
+    seed: int = 0
+    batch: int = 1024
+    alpha: float = ALPHA
+    gamma: float = GAMMA
+    epsilon: float = EPSILON
+    hold_cap: int = 20
+    speed: float = 0.0
+    max_speed: float = 1.0
+    lem: bool = True
+    carry_values: bool = True  #: False = Q reset to 0 when an axis is added (claim C8)
+    scheduler: dict = field(default_factory=dict)  #: extra ComplexityScheduler arguments
+
+
+@dataclass
+class RunResult:
+    config: dict
+    bins: list
+    changes: list
+    lem_changes: list
+    evaluation: dict
+    wall_s: float
+    steps: int
+    policy: LearnedPolicy | None = None
+
+    def save(self, out) -> Path:
+        out = Path(out)
+        out.mkdir(parents=True, exist_ok=True)
+        d = {"config": self.config, "bins": self.bins, "changes": self.changes,
+            "lem_changes": self.lem_changes, "evaluation": self.evaluation,
+            "wall_s": self.wall_s, "steps": self.steps}
+        (out / "result.json").write_text(json.dumps(d, indent=1))
+        if self.policy is not None:
+            self.policy.save(out / "policy.npz")
+        return out / "result.json"
+
+
+class _Bins:
+    def __init__(self) -> None:
+        self.rows: list[dict] = []
+        self._buf: list[tuple] = []
+
+    def add(self, success, collided, speed, dim, difficulty) -> dict | None:
+        self._buf.append((success, collided, speed))
+        if len(self._buf) < BIN_TRIALS:
+            return None
+        arr = np.array(self._buf, float)
+        self._buf = []
+        row = {"trial": (len(self.rows) + 1) * BIN_TRIALS, "success": float(arr[:, 0].mean()),
+               "collision": float(arr[:, 1].mean()), "speed": float(arr[:, 2].mean()),
+               "dim": int(dim), "difficulty": float(difficulty)}
+        self.rows.append(row)
+        return row
+
+
+def run_trials(policy: LearnedPolicy, sim: FastSim, coder: StateCoder, n_trials: int,
+               rng: np.random.Generator, cfg: TrainConfig, learn: bool,
+               on_trial=None, difficulty=lambda: 1.0, speed=lambda: 0.0) -> int:
+    """The batched trial loop shared by training (``learn=True``) and evaluation.
+
+    ``on_trial(success, collided, speed)`` is called for every finished trial and may return
+    ``"grow"`` to add a keeper axis. Returns the control steps simulated.
+    """
+    q = policy.q
+    n = sim.n
+    sim.set_keeper_speed(speed())
+    feats = sim.reset(difficulty=difficulty())
+    coder.reset()
+    u_prev = np.zeros((n, 2))
+    act = np.zeros(n, np.int64)
+    has_prev = np.zeros(n, bool)
+    prev_s = np.zeros(n, np.int64)
+    prev_k = np.zeros(n, np.int64)
+    held = np.full(n, -1, np.int64)
+    hold = np.zeros(n, np.int64)
+    r_goal, r_coll = np.zeros(n), np.zeros(n)
+    collided = np.zeros(n, bool)
+    trial_speed = np.full(n, speed())
+    started, finished, steps = n, 0, 0
+    active = np.ones(n, bool)  # trials that count (no new ones past n_trials)
+    while finished < n_trials:
+        b, g, k = coder.codes(u_prev, feats)
+        shoot = q.shoot_state(b, g)
+        comb = q.comb_state(shoot, k)
+        decide = active & (~has_prev | (comb != held) | (hold >= cfg.hold_cap))
+        if learn:
+            upd = decide & has_prev
+            if upd.any():
+                q.update(prev_s[upd], prev_k[upd], act[upd], r_goal[upd], r_coll[upd],
+                         shoot[upd], k[upd], np.zeros(int(upd.sum()), bool), cfg.alpha,
+                         cfg.gamma)
+        if decide.any():
+            d = np.flatnonzero(decide)
+            if learn:
+                q.mark_conflicts(shoot[d], k[d])
+            act[d] = epsilon_greedy(q.action_values(shoot[d], k[d]), rng, cfg.epsilon)
+            prev_s[d], prev_k[d], held[d] = shoot[d], k[d], comb[d]
+            hold[d] = 0
+            r_goal[d] = r_coll[d] = 0.0
+            has_prev[d] = True
+        res = sim.step(act)
+        steps += int(active.sum())
+        hold += 1
+        r_goal += REWARD_GOAL * res.goal
+        r_coll += REWARD_COLLISION * res.collision
+        collided |= res.collision
+        u_prev = action_codes(act)
+        feats = res.features
+        ended = active & (res.goal | res.ball_out | res.timeout)
+        if not ended.any():
+            continue
+        e = np.flatnonzero(ended)
+        if learn:
+            q.update(prev_s[e], prev_k[e], act[e], r_goal[e], r_coll[e], prev_s[e], prev_k[e],
+                     np.ones(len(e), bool), cfg.alpha, cfg.gamma)
+        grow = False
+        for i in e:
+            finished += 1
+            if on_trial is not None and on_trial(bool(res.goal[i]), bool(collided[i]),
+                                                 float(trial_speed[i])) == "grow":
+                grow = True
+        more = max(0, min(len(e), n_trials - started))
+        restart, stop = e[:more], e[more:]
+        started += more
+        active[stop] = False
+        if grow:
+            q.grow_keeper()
+            coder.keeper_dim = q.keeper_dim
+            has_prev[:] = False
+        if len(restart):
+            mask = np.zeros(n, bool)
+            mask[restart] = True
+            sim.set_keeper_speed(speed(), mask=mask)
+            trial_speed[restart] = speed()
+            feats = sim.reset(mask=mask, difficulty=difficulty())
+            coder.reset(mask)
+            u_prev[restart] = 0.0
+            act[restart] = 0
+            has_prev[restart] = False
+            collided[restart] = False
+            hold[restart] = 0
+    return steps
+
+
+def train(models: dict, quantiser: Quantiser, cfg: TrainConfig, progress=None,
+          eval_trials: int = 2000) -> RunResult:
+    """One training run (see the module docstring). ``progress(row)`` is called per bin."""
+    check_dim(cfg.dim, models["keeper"].order)
+    t0 = time.perf_counter()
+    rng = np.random.default_rng(cfg.seed)
+    q = ModularQ(models["ball"].order, models["goal"].order, cfg.dim)
+    policy = LearnedPolicy(models, quantiser, q, cfg.hold_cap,
+                           {"mode": cfg.mode, "seed": cfg.seed})
+    sched = ComplexityScheduler(cfg.mode, cfg.dim, models["keeper"].order, cfg.speed,
+                                max_speed=cfg.max_speed, **cfg.scheduler)
+    lem = EasyMissions() if cfg.lem else None
+    bins = _Bins()
+
+    def on_trial(success, collided, speed):
+        row = bins.add(success, collided, speed, q.keeper_dim,
+                       lem.difficulty if lem else 1.0)
+        if row is not None and progress is not None:
+            progress(row)
+        if lem is not None and not lem.done:
+            lem.record(success)
+            return None
+        ch = sched.record(success)
+        if ch is not None and ch.reason == "stuck->axis":
+            if not cfg.carry_values:
+                q.reset_values()
+            return "grow"
+        return None
+
+    sim = FastSim(cfg.batch, seed=int(rng.integers(2**31)))
+    coder = StateCoder(models, quantiser, cfg.dim, cfg.batch)
+    steps = run_trials(policy, sim, coder, cfg.trials, rng, cfg, True, on_trial,
+                       difficulty=lambda: lem.difficulty if lem else 1.0,
+                       speed=lambda: sched.speed)
+    wall = time.perf_counter() - t0
+    policy.meta.update({"speed": sched.speed, "trials": cfg.trials})
+    evaluation = evaluate(policy, eval_trials, speed=sched.speed, seed=cfg.seed + 1,
+                          epsilon=cfg.epsilon) if eval_trials else {}
+    return RunResult(asdict(cfg), bins.rows, [asdict(c) for c in sched.changes],
+                     lem.changes if lem else [], evaluation, wall, steps, policy)
+
+
+def evaluate(policy: LearnedPolicy, n_trials: int, speed: float = 0.0, seed: int = 0,
+             epsilon: float = EPSILON, batch: int = 1024, difficulty: float = 1.0) -> dict:
+    """Frozen-policy success and collision rates from the given start distribution."""
+    cfg = TrainConfig(epsilon=epsilon, hold_cap=policy.hold_cap)
+    rng = np.random.default_rng(seed)
+    outcomes = []
+    batch = min(batch, n_trials)
+    sim = FastSim(batch, seed=int(rng.integers(2**31)))
+    coder = policy.coder(batch)
+    run_trials(policy, sim, coder, n_trials, rng, cfg, False,
+               lambda s, c, sp: outcomes.append((s, c)), difficulty=lambda: difficulty,
+               speed=lambda: speed)
+    arr = np.array(outcomes, float)
+    return {"trials": n_trials, "speed": speed, "epsilon": epsilon, "difficulty": difficulty,
+            "success": float(arr[:, 0].mean()), "collision": float(arr[:, 1].mean())}
