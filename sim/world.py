@@ -36,6 +36,7 @@ Decisions (the fast simulator is checked against this world, so motion is simple
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -108,6 +109,8 @@ class WorldConfig:
         difficulty: start distribution of :func:`sim.rules.sample_starts` (0..1).
         physics_step_s: pybullet's internal step.
         trial_timeout_s: a trial ends with ``timeout`` after this long.
+        keeper_update_steps: the keeper's behaviour recomputes its command every this many
+            physics steps (4 = 60 Hz at the default step).
     """
 
     keeper_speed: float = 0.0
@@ -115,6 +118,7 @@ class WorldConfig:
     difficulty: float = 1.0
     physics_step_s: float = PHYSICS_STEP_S
     trial_timeout_s: float = TRIAL_TIMEOUT_S
+    keeper_update_steps: int = 4
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.keeper_speed <= 1.0:
@@ -124,6 +128,8 @@ class WorldConfig:
             raise ValueError(f"difficulty must be in [0, 1], got {self.difficulty}")
         if not 0.0 < self.physics_step_s <= 0.02:
             raise ValueError(f"physics_step_s must be in (0, 0.02] s, got {self.physics_step_s}")
+        if self.keeper_update_steps < 1:
+            raise ValueError(f"keeper_update_steps must be >= 1, got {self.keeper_update_steps}")
         if not self.trial_timeout_s > 0:
             raise ValueError(f"trial_timeout_s must be positive, got {self.trial_timeout_s}")
 
@@ -135,6 +141,25 @@ def _yaw_quat(yaw: float) -> tuple[float, float, float, float]:
 def _quat_yaw(q) -> float:
     x, y, z, w = q
     return math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+
+
+class _Client:
+    """pybullet bound to one physics client: ``self._p.stepSimulation()`` etc.
+
+    Like ``pybullet_utils.bullet_client.BulletClient``, but each bound function is cached on
+    first use, which takes the per-call lookup cost out of the physics loop.
+    """
+
+    def __init__(self, pb, cid: int) -> None:
+        self._pb = pb
+        self._cid = cid
+
+    def __getattr__(self, name: str):
+        attr = getattr(self._pb, name)
+        if callable(attr):
+            attr = functools.partial(attr, physicsClientId=self._cid)
+        self.__dict__[name] = attr
+        return attr
 
 
 class PybulletWorld:
@@ -150,15 +175,18 @@ class PybulletWorld:
 
     def __init__(self, config: WorldConfig | None = None, gui: bool = False) -> None:
         import pybullet
-        from pybullet_utils import bullet_client
 
         self.config = config or WorldConfig()
-        self._pb = pybullet
+        mode = "GUI" if gui else "DIRECT"
         try:
-            self._p = bullet_client.BulletClient(pybullet.GUI if gui else pybullet.DIRECT)
+            cid = pybullet.connect(pybullet.GUI if gui else pybullet.DIRECT)
         except Exception as err:  # pybullet raises a bare error when GUI has no display
-            raise SimError(f"cannot open the pybullet {'GUI' if gui else 'DIRECT'} client: "
-                           f"{err}; run without --gui on a machine without a display") from err
+            raise SimError(f"cannot open the pybullet {mode} client: {err}; "
+                           "run without --gui on a machine without a display") from err
+        if cid < 0:
+            raise SimError(f"cannot open the pybullet {mode} client; "
+                           "run without --gui on a machine without a display")
+        self._p = _Client(pybullet, cid)
         self.gui = gui
         self._closed = False
         self._rng = np.random.default_rng(self.config.seed)
@@ -451,15 +479,18 @@ class PybulletWorld:
     def step(self, seconds: float) -> list[str]:
         """Advance physics by ``seconds`` (rounded to whole physics steps, at least one).
 
-        The keeper's behaviour and the bases' odometry drive are applied before every physics
-        step. Returns the events seen, in order (see the module docstring).
+        The bases' odometry drive is applied before every physics step, the keeper's
+        behaviour every ``keeper_update_steps`` steps. Returns the events seen, in order
+        (see the module docstring).
         """
         if not (seconds >= 0 and math.isfinite(seconds)):
             raise ValueError(f"step() needs a finite, non-negative duration, got {seconds}")
         n = max(1, round(seconds / self.config.physics_step_s))
         events: list[str] = []
+        every = self.config.keeper_update_steps
         for _ in range(n):
-            self._keeper_behaviour()
+            if self._steps % every == 0:
+                self._keeper_behaviour()
             self._drive_base("learner")
             self._drive_base("keeper")
             self._p.stepSimulation()
