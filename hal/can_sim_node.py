@@ -7,9 +7,10 @@ heartbeats (10 Hz) and encoder estimates (100 Hz), and a watchdog: no set-point 
 ``watchdog_timeout_s`` -> axis IDLE and ``WATCHDOG_TIMER_EXPIRED`` set.
 
 Encoder estimates are phase-locked to the set-points: a node sends one right after it applied a
-set-point (unless it sent one less than half a period ago) and otherwise every
-``encoder_period_s``. With set-points at 100 Hz this is 100 Hz of feedback that follows each
-set-point by the bus latency only (how the benchmark measures set-point-to-feedback latency).
+set-point (unless it answered one less than half a period ago) and otherwise every
+``encoder_period_s`` once set-points have stopped for 1.5 periods. With set-points at 100 Hz
+this is 100 Hz of feedback that follows each set-point by the bus latency only (how the
+benchmark measures set-point-to-feedback latency).
 
 :class:`SimMotorControllers` holds several nodes on one bus object of its own and runs either
 on its own thread (:meth:`start`, wall clock) or driven by :meth:`tick` in lock-step simulated
@@ -149,9 +150,11 @@ class SimAxisNode:
         self._last_feed = now
         half = self.config.encoder_period_s / 2
         if self.config.reply_to_setpoints and now - self._last_reply >= half:
-            # re-anchor the periodic schedule on the set-points: one estimate per set-point
+            # Re-anchor the periodic schedule on the set-points: one estimate per set-point,
+            # and the periodic one only when set-points stop for 1.5 periods (so set-point
+            # jitter does not add extra estimates).
             self._last_reply = now
-            self._next_encoder = now + self.config.encoder_period_s
+            self._next_encoder = now + 1.5 * self.config.encoder_period_s
             return [self.encoder_estimates()]
         return []
 
