@@ -1,0 +1,322 @@
+"""``soccerbot run``: the control loop on the configured drive, camera and controller.
+
+    soccerbot run --config configs/sim.toml [--record FILE] [--trials N]
+                  [--controller scripted|PATH] [--duration S]
+
+With ``[run] clock = "sim"`` it runs trials in lock-step with the pybullet world and prints
+the success and collision rates; with ``clock = "wall"`` it runs on the wall clock until
+SIGINT/SIGTERM (or ``--duration``). Either way it prints the loop's timing figures.
+
+Signals: SIGINT/SIGTERM end the loop within one cycle; then the motors are stopped, the
+drive deactivated and closed, the recording finished, and the program exits with 0.
+SIGUSR1 is the local reset of the e-stop latch (on the robot: ``systemctl kill -s USR1
+soccerbot``); the ground station cannot clear it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import importlib
+import signal
+import sys
+import threading
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from hal.errors import ConfigError
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("run", help="run the control loop from a config file")
+    p.add_argument("--config", required=True, help="robot config (TOML), e.g. configs/sim.toml")
+    p.add_argument("--record", default=None, help="record an MCAP log to this file")
+    p.add_argument("--trials", type=int, default=None, help="trials to run (simulator)")
+    p.add_argument("--controller", default=None,
+                   help="'scripted', or the path of a trained policy file")
+    p.add_argument("--duration", type=float, default=None,
+                   help="stop after this many seconds of loop time (0 = no limit)")
+    p.set_defaults(func=run)
+
+
+@dataclass
+class RunResult:
+    """What a run did.
+
+    Attributes:
+        trials: trials run (sim), 0 on the wall clock without a simulator.
+        goals, collisions: trials that ended in a goal / had at least one collision.
+        outcomes: per trial, the event that ended it.
+        summary: ``ControlLoop.summary()`` (timing, overruns, queue drops).
+        record: the MCAP file written ("" = none).
+        notes: what was done about real-time priority and CPU pinning, and other remarks.
+    """
+
+    trials: int = 0
+    goals: int = 0
+    collisions: int = 0
+    outcomes: list[str] = field(default_factory=list)
+    summary: dict = field(default_factory=dict)
+    record: str = ""
+    notes: list[str] = field(default_factory=list)
+    stopped_by: str = ""
+
+
+def apply_overrides(cfg, record=None, trials=None, controller=None, duration=None):
+    """The config with the command-line overrides applied (validated again)."""
+    from robot.config import ControllerConfig, RunConfig
+
+    run = cfg.run
+    try:
+        run = RunConfig(run.clock, trials if trials is not None else run.trials,
+                        duration if duration is not None else run.duration_s,
+                        record if record is not None else run.record)
+    except ValueError as err:
+        raise ConfigError(f"command line: {err}") from err
+    ctl = cfg.controller
+    if controller is not None:
+        ctl = (ControllerConfig("scripted", "", ctl.scripted) if controller == "scripted"
+               else ControllerConfig("learned", controller, ctl.scripted))
+    return dataclasses.replace(cfg, run=run, controller=ctl)
+
+
+def build_controller(cfg):
+    """The configured controller; a missing policy file is a :class:`ConfigError`."""
+    from robot.controllers import ScriptedController
+
+    c = cfg.controller
+    if c.kind == "scripted":
+        return ScriptedController(c.scripted)
+    path = Path(c.policy)
+    if not path.is_file():
+        raise ConfigError(f"controller policy file {path} does not exist; train one "
+                          "(soccerbot demo / soccerbot train) or pass --controller scripted")
+    try:
+        from learning.controller import LearnedController
+    except ImportError as err:
+        raise ConfigError(f"the learned controller is not available ({err})") from err
+    try:
+        return LearnedController.load(path)
+    except (OSError, ValueError, KeyError) as err:
+        raise ConfigError(f"controller policy file {path} cannot be loaded: {err}") from err
+
+
+def _create(device, kind: str, world, extra: dict | None = None):
+    module_name, _, class_name = device.target.partition(":")
+    cls = getattr(importlib.import_module(module_name), class_name)
+    kwargs = dict(extra or {})
+    if world is not None and device.backend in ("pybullet", "can_pybullet"):
+        kwargs["world"] = world
+    return cls(device.config, **kwargs) if device.config is not None else cls(**kwargs)
+
+
+def _open(dev, what: str):
+    """configure() with a one-line error that says which device failed."""
+    from hal.errors import HalError
+
+    try:
+        dev.configure()
+    except HalError as err:
+        raise type(err)(f"{what}: {err}") from err
+    except OSError as err:
+        raise ConfigError(f"{what} cannot be opened: {err}") from err
+    return dev
+
+
+def run_config(cfg, log=print, on_loop=None) -> RunResult:
+    """Run the loop described by ``cfg`` (a :class:`robot.config.RobotConfig`).
+
+    Args:
+        cfg: the validated config.
+        log: where progress lines go.
+        on_loop: called with the :class:`robot.loop.ControlLoop` before it runs (tests).
+    """
+    from robot.loop import ControlLoop, apply_realtime
+    from robot.safety import SafetyMonitor
+    from robot.timing import RealTimeSimClock, RestampedCamera, WallClock
+
+    result = RunResult(record=cfg.run.record)
+    controller = build_controller(cfg)
+    world = clock = drive = camera = recorder = link = None
+    loop = None
+    previous = {}
+    try:
+        if cfg.needs_world:
+            from sim.world import PybulletWorld
+
+            world = PybulletWorld(cfg.sim)
+        if cfg.run.clock == "sim":
+            from hal.pybullet_backends import SimClock
+
+            clock = SimClock(world)
+        elif world is not None:
+            clock = RealTimeSimClock(world)
+        else:
+            clock = WallClock()
+        drive = _open(_create(cfg.drive, "drive", world), f"drive ({cfg.drive.backend})")
+        camera = _open(_create(cfg.camera, "camera", world), f"camera ({cfg.camera.backend})")
+        if world is not None and cfg.run.clock == "wall":
+            camera = RestampedCamera(camera, clock.now_ns)
+        if cfg.run.record:
+            from logs import Recorder
+
+            recorder = Recorder(cfg.run.record, run_config=cfg.raw,
+                                seed=getattr(cfg.sim, "seed", None))
+        safety = SafetyMonitor(cfg.safety)
+        loop = ControlLoop(drive, camera, controller, clock, cfg.loop, safety,
+                           recorder=recorder, events=_events_of(clock))
+        if cfg.telemetry.enabled:
+            from robot.telemetry import MavlinkLink
+
+            link = MavlinkLink(cfg.telemetry, safety, clock.now_ns, figures=loop_figures(loop),
+                               params=telemetry_params(cfg)).start()
+            loop.link = link
+            log(f"MAVLink on {cfg.telemetry.url} (system {cfg.telemetry.system_id}, "
+                f"signing {'on' if cfg.telemetry.key_file else 'OFF'})")
+        previous = _install_signals(loop, safety, log)
+        result.notes = apply_realtime(cfg.loop.rt_priority, cfg.loop.cpu)
+        for note in result.notes:
+            log(note)
+        if on_loop is not None:
+            on_loop(loop)
+        if cfg.run.clock == "sim" or (world is not None and cfg.run.duration_s == 0):
+            _run_trials(cfg, loop, world, clock, recorder, result, log)
+        else:
+            out = loop.run(duration_s=cfg.run.duration_s or None)
+            result.stopped_by = out["why"]
+    finally:
+        if loop is not None:
+            loop.shutdown()
+        for dev in (drive, camera):
+            if dev is not None:
+                dev.close()
+        if link is not None:
+            link.close()
+        if recorder is not None:
+            stats = recorder.finish()
+            log(f"recording finished: {cfg.run.record} ({stats.written} messages, "
+                f"{stats.dropped} dropped)")
+        if world is not None:
+            world.close()
+        _restore_signals(previous)
+    if loop is not None:
+        result.summary = loop.summary()
+    return result
+
+
+def _events_of(clock):
+    drain = getattr(clock, "drain_events", None)
+    if drain is None:
+        return None
+
+    def events() -> list[str]:
+        return [e[1] if isinstance(e, tuple) else e for e in drain()]
+
+    return events
+
+
+def _run_trials(cfg, loop, world, clock, recorder, result: RunResult, log) -> None:
+    offset = 0
+    for i in range(cfg.run.trials):
+        if loop.stop_requested:
+            break
+        world.reset()
+        clock.drain_events()
+        loop.stamp_offset_ns = offset
+        if recorder is not None:
+            recorder.write("/trial/event", {"event": "start", "trial": i,
+                                            "keeper_speed": cfg.sim.keeper_speed},
+                           offset + world.time_ns)
+        out = loop.run(duration_s=cfg.run.duration_s or None)
+        names = out["events"]
+        outcome = out["why"] if out["why"] in ("goal", "timeout", "ball_out") else "abort"
+        result.trials += 1
+        result.outcomes.append(outcome)
+        result.goals += outcome == "goal"
+        result.collisions += "collision" in names
+        if recorder is not None:
+            recorder.write("/trial/event", {"event": "end", "trial": i, "detail": outcome},
+                           offset + world.time_ns)
+        offset += world.time_ns + 1_000_000
+        log(f"trial {i + 1}/{cfg.run.trials}: {outcome}"
+            f"{' (collision)' if 'collision' in names else ''}")
+    result.stopped_by = loop._stop_why or "trials done"
+
+
+def loop_figures(loop):
+    """A ``figures()`` callable for the MAVLink link: the loop's recent timing, ms."""
+
+    def figures() -> dict[str, float]:
+        st = loop.stats
+        c = st.compute.values()[-300:]
+        j = st.jitter.values()[-300:]
+        import numpy as np
+
+        period = loop.config.period_ns
+        return {
+            "loop_p99ms": float(np.percentile(c, 99)) / 1e6 if len(c) else 0.0,
+            "jit_p99ms": float(np.percentile(j, 99)) / 1e6 if len(j) else 0.0,
+            "overruns": float(st.overruns),
+            "load": float(np.mean(c)) / period if len(c) else 0.0,
+            "action": float(loop._action),
+            "drops": float(sum(loop.drops().values())),
+        }
+
+    return figures
+
+
+def telemetry_params(cfg) -> dict[str, float]:
+    """The read-only MAVLink parameter list: the safety-relevant settings."""
+    s = cfg.safety
+    return {
+        "LOOP_RATE_HZ": cfg.loop.rate_hz,
+        "DECISION_S": cfg.loop.decision_period_s,
+        "MAX_SPEED_MPS": s.max_speed_mps,
+        "MAX_STEER_RAD": s.max_steer_rad,
+        "FRAME_TO_S": s.frame_timeout_s,
+        "GCS_REQUIRED": float(s.require_gcs),
+        "GCS_TO_S": s.gcs_timeout_s,
+        "MAX_OVERRUNS": float(s.max_consecutive_overruns),
+    }
+
+
+def _install_signals(loop, safety, log) -> dict:
+    if threading.current_thread() is not threading.main_thread():
+        return {}
+    previous = {}
+
+    def on_stop(signum, _frame):
+        loop.request_stop(signal.Signals(signum).name)
+
+    def on_reset(_signum, _frame):
+        safety.local_reset()
+        log("e-stop latch cleared by local reset (SIGUSR1)")
+
+    for sig, handler in ((signal.SIGINT, on_stop), (signal.SIGTERM, on_stop),
+                         (signal.SIGUSR1, on_reset)):
+        previous[sig] = signal.signal(sig, handler)
+    return previous
+
+
+def _restore_signals(previous: dict) -> None:
+    for sig, handler in previous.items():
+        signal.signal(sig, handler)
+
+
+def run(args: argparse.Namespace) -> int:
+    from robot.config import load_config
+    from robot.timing import format_summary
+
+    cfg = apply_overrides(load_config(args.config), args.record, args.trials, args.controller,
+                          args.duration)
+    result = run_config(cfg)
+    if result.trials:
+        n = result.trials
+        print(f"trials {n}: goals {result.goals} ({100 * result.goals / n:.0f} %), "
+              f"collisions {result.collisions} ({100 * result.collisions / n:.0f} %)")
+    print(format_summary(result.summary))
+    print(f"stopped by: {result.stopped_by}; motors stopped, drive deactivated")
+    if result.record:
+        print(f"MCAP log: {result.record}")
+    sys.stdout.flush()
+    return 0

@@ -1,0 +1,207 @@
+"""The robot's configuration: one TOML file -> frozen dataclasses, every key checked.
+
+Layout (see ``configs/*.toml``)::
+
+    [run]        clock = "sim" | "wall", trials, duration_s, record
+    [loop]       robot.loop.LoopConfig
+    [safety]     robot.safety.SafetyConfig
+    [drive]      backend = "pybullet" | "can" | "fake" | "can_pybullet", then the backend's
+                 own <Class>Config keys (e.g. hal.can_drive.CanDriveConfig)
+    [camera]     backend = "pybullet" | "opencv" | "fake" | "replay", then its config keys
+    [controller] kind = "scripted" | "learned", policy = PATH (learned), scripted gains
+    [telemetry]  robot.telemetry.TelemetryConfig
+    [sim]        sim.world.WorldConfig (only with clock = "sim" or a pybullet backend)
+
+Unknown tables and keys are rejected, values type-checked and validated by each dataclass;
+every error is a :class:`hal.errors.ConfigError` whose message names the key. Relative paths
+in the file (``controller.policy``, ``telemetry.key_file``, ``run.record``) are relative to the
+file's folder.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from hal.config import config_from_mapping, load_toml
+from hal.errors import ConfigError
+from hal.registry import BACKENDS, load_backend
+from robot.controllers import ScriptedControllerConfig
+from robot.loop import LoopConfig
+from robot.safety import SafetyConfig
+from robot.telemetry import TelemetryConfig
+
+#: Drive backends that move the pybullet robot, and so need a [sim] world.
+SIM_DRIVES = ("pybullet", "can_pybullet")
+SIM_CAMERAS = ("pybullet",)
+#: Backends this module knows beyond the registry: the CAN drive whose simulated nodes move
+#: the pybullet robot (hal.can_pybullet, helper C).
+EXTRA_DRIVES = {"can_pybullet": "hal.can_pybullet:CanPybulletDrive"}
+
+
+@dataclass(frozen=True, slots=True)
+class RunConfig:
+    """Attributes:
+        clock: ``"sim"`` (lock-step with the pybullet world) or ``"wall"``.
+        trials: trials to run in the simulator (each until goal, ball out or time-out).
+        duration_s: stop after this long (0 = until a signal or the trials are done).
+        record: MCAP file to record to ("" = no recording).
+    """
+
+    clock: str = "sim"
+    trials: int = 1
+    duration_s: float = 0.0
+    record: str = ""
+
+    def __post_init__(self) -> None:
+        if self.clock not in ("sim", "wall"):
+            raise ValueError(f"clock must be 'sim' or 'wall', got {self.clock!r}")
+        if self.trials < 1:
+            raise ValueError(f"trials must be >= 1, got {self.trials}")
+        if not (math.isfinite(self.duration_s) and self.duration_s >= 0):
+            raise ValueError(f"duration_s must be >= 0, got {self.duration_s}")
+
+
+@dataclass(frozen=True, slots=True)
+class ControllerConfig:
+    """Attributes:
+        kind: ``"scripted"`` (robot.controllers.ScriptedController) or ``"learned"``.
+        policy: policy file for ``"learned"`` (learning.controller.LearnedController.load).
+        scripted: gains of the scripted controller.
+    """
+
+    kind: str = "scripted"
+    policy: str = ""
+    scripted: ScriptedControllerConfig = field(default_factory=ScriptedControllerConfig)
+
+    def __post_init__(self) -> None:
+        if self.kind not in ("scripted", "learned"):
+            raise ValueError(f"kind must be 'scripted' or 'learned', got {self.kind!r}")
+        if self.kind == "learned" and not self.policy:
+            raise ValueError("kind = 'learned' needs policy = PATH of a trained policy")
+
+
+@dataclass(frozen=True, slots=True)
+class DeviceConfig:
+    """A chosen backend and its own config object.
+
+    Attributes:
+        backend: registry name.
+        target: ``"module:Class"`` it resolves to.
+        config: the backend's ``<Class>Config`` instance.
+    """
+
+    backend: str
+    target: str
+    config: Any
+
+
+@dataclass(frozen=True, slots=True)
+class RobotConfig:
+    run: RunConfig
+    loop: LoopConfig
+    safety: SafetyConfig
+    drive: DeviceConfig
+    camera: DeviceConfig
+    controller: ControllerConfig
+    telemetry: TelemetryConfig
+    sim: Any  # sim.world.WorldConfig or None
+    source: str = ""
+    raw: dict = field(default_factory=dict, repr=False)
+
+    @property
+    def needs_world(self) -> bool:
+        return (self.run.clock == "sim" or self.drive.backend in SIM_DRIVES
+                or self.camera.backend in SIM_CAMERAS)
+
+
+TABLES = ("run", "loop", "safety", "drive", "camera", "controller", "telemetry", "sim")
+
+
+def _backend_target(kind: str, name: str) -> str:
+    if kind == "drive" and name in EXTRA_DRIVES:
+        return EXTRA_DRIVES[name]
+    valid = sorted(BACKENDS[kind]) + (sorted(EXTRA_DRIVES) if kind == "drive" else [])
+    if name not in BACKENDS[kind]:
+        raise ConfigError(f"[{kind}] backend = {name!r} is unknown; valid: {', '.join(valid)}")
+    return BACKENDS[kind][name]
+
+
+def _device(kind: str, table: dict) -> DeviceConfig:
+    if not isinstance(table, dict) or "backend" not in table:
+        raise ConfigError(f"[{kind}] needs backend = NAME (e.g. {sorted(BACKENDS[kind])})")
+    table = dict(table)
+    name = table.pop("backend")
+    if not isinstance(name, str):
+        raise ConfigError(f"{kind}.backend must be a string, got {name!r}")
+    target = _backend_target(kind, name)
+    module_name, _, class_name = target.partition(":")
+    if kind == "drive" and name in EXTRA_DRIVES:
+        try:
+            cls = getattr(importlib.import_module(module_name), class_name)
+        except (ModuleNotFoundError, AttributeError) as err:
+            raise ConfigError(f"[drive] backend = {name!r} needs {target}, which is not "
+                              f"available ({err})") from err
+    else:
+        cls = load_backend(kind, name)
+    cfg_cls = getattr(importlib.import_module(cls.__module__), class_name + "Config", None)
+    if cfg_cls is None:
+        if table:
+            raise ConfigError(f"[{kind}] backend {name!r} takes no options; remove "
+                              f"{', '.join(sorted(table))}")
+        return DeviceConfig(name, target, None)
+    return DeviceConfig(name, target, config_from_mapping(cfg_cls, table, where=kind))
+
+
+def _resolve(path: str, base: Path) -> str:
+    if not path:
+        return path
+    p = Path(path).expanduser()
+    return str(p if p.is_absolute() else (base / p))
+
+
+def config_from_dict(data: dict, base_dir: str | Path = ".", source: str = "") -> RobotConfig:
+    """Build a :class:`RobotConfig` from a parsed TOML mapping (see the module docstring)."""
+    unknown = sorted(set(data) - set(TABLES))
+    if unknown:
+        raise ConfigError(f"unknown table(s) {', '.join('[' + u + ']' for u in unknown)}; "
+                          f"valid tables: {', '.join('[' + t + ']' for t in TABLES)}")
+    base = Path(base_dir)
+    run = config_from_mapping(RunConfig, data.get("run", {}), where="run")
+    run = dataclasses.replace(run, record=_resolve(run.record, base))
+    loop = config_from_mapping(LoopConfig, data.get("loop", {}), where="loop")
+    safety = config_from_mapping(SafetyConfig, data.get("safety", {}), where="safety")
+    controller = config_from_mapping(ControllerConfig, data.get("controller", {}),
+                                     where="controller")
+    controller = dataclasses.replace(controller, policy=_resolve(controller.policy, base))
+    telemetry = config_from_mapping(TelemetryConfig, data.get("telemetry", {}),
+                                    where="telemetry")
+    telemetry = dataclasses.replace(telemetry, key_file=_resolve(telemetry.key_file, base))
+    drive = _device("drive", data.get("drive", {}))
+    camera = _device("camera", data.get("camera", {}))
+    sim = None
+    cfg = RobotConfig(run, loop, safety, drive, camera, controller, telemetry, None, source, data)
+    if cfg.needs_world or "sim" in data:
+        try:
+            from sim.world import WorldConfig
+        except ModuleNotFoundError as err:
+            raise ConfigError(f"this config needs the simulator ({err.name} is missing); "
+                              "install the 'sim' extra: pip install 'soccerbot[sim]'") from err
+        sim = config_from_mapping(WorldConfig, data.get("sim", {}), where="sim")
+    elif run.clock == "wall" and "sim" in data:
+        raise ConfigError("[sim] is set but nothing uses the simulator; remove it")
+    return dataclasses.replace(cfg, sim=sim)
+
+
+def load_config(path: str | Path) -> RobotConfig:
+    """Read and validate a robot config file.
+
+    Raises:
+        ConfigError: missing or malformed file, unknown table or key, bad value (names it).
+    """
+    path = Path(path)
+    return config_from_dict(load_toml(path), path.parent, str(path))
