@@ -10,8 +10,11 @@ Decisions (the fast simulator is checked against this world, so motion is simple
   joints run ``POSITION_CONTROL`` (force limit :data:`STEER_FORCE_NM`, rate limit
   :data:`STEER_RATE_RPS`), wheel joints ``VELOCITY_CONTROL`` (target = rim speed /
   ``WHEEL_RADIUS_M``, force limit :data:`WHEEL_FORCE_NM`). Wheel-ground traction of four
-  independently steered wheels does not track the commanded kinematics reliably in bullet
-  (it slips and scrubs when the modules disagree while steering), so the wheels touch the
+  independently steered wheels tracks the kinematics on flat ground with the action held
+  (``drive_model="traction"``, within mm over 2 s), but not when the action changes often,
+  as a learner's does: the modules disagree while they steer and the wheels scrub (measured:
+  random actions held 0.25 s for 5 s, the chassis ended 0.26 m and 0.5 rad from its
+  joint odometry). So by default (``drive_model="odometry"``) the wheels touch the
   ground without friction (they carry the weight only) and before every physics step the
   chassis gets the planar twist that the *measured* joint states imply
   (:func:`sim.kinematics.modules_to_twist`, applied with ``resetBaseVelocity``). The base stays
@@ -38,6 +41,8 @@ from __future__ import annotations
 
 import functools
 import math
+import os
+import sys
 from dataclasses import dataclass
 
 import numpy as np
@@ -77,6 +82,7 @@ STEER_RATE_RPS = 6.0  #: steering motor rate limit
 WHEEL_FORCE_NM = 2.0  #: wheel motor torque limit
 # --- contact materials (bullet multiplies the two bodies' friction coefficients) ---------------
 GROUND_FRICTION = 0.8
+WHEEL_FRICTION = 1.0  #: wheel tyres (drive_model "traction"); x GROUND_FRICTION at the contact
 BALL_LATERAL_FRICTION = 0.5
 BALL_ROLLING_FRICTION = 0.0015  #: rolling resistance (bullet units: m); a kicked ball slows down
 BALL_SPINNING_FRICTION = 0.001
@@ -92,6 +98,7 @@ LIGHT_SPECULAR = 0.0
 GOAL_PLATE_M = 0.004  #: thickness of the goal's plates
 
 ROBOTS = ("learner", "keeper")
+DRIVE_MODELS = ("traction", "odometry")
 _MODULE_COUNT = len(URDF_MODULE_NAMES)
 
 
@@ -111,6 +118,9 @@ class WorldConfig:
         trial_timeout_s: a trial ends with ``timeout`` after this long.
         keeper_update_steps: the keeper's behaviour recomputes its command every this many
             physics steps (4 = 60 Hz at the default step).
+        drive_model: ``"traction"`` (wheels move the chassis through ground friction) or
+            ``"odometry"`` (frictionless wheels, the chassis gets the twist of the measured
+            joint states); see the module docstring.
     """
 
     keeper_speed: float = 0.0
@@ -119,6 +129,7 @@ class WorldConfig:
     physics_step_s: float = PHYSICS_STEP_S
     trial_timeout_s: float = TRIAL_TIMEOUT_S
     keeper_update_steps: int = 4
+    drive_model: str = "odometry"
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.keeper_speed <= 1.0:
@@ -128,6 +139,9 @@ class WorldConfig:
             raise ValueError(f"difficulty must be in [0, 1], got {self.difficulty}")
         if not 0.0 < self.physics_step_s <= 0.02:
             raise ValueError(f"physics_step_s must be in (0, 0.02] s, got {self.physics_step_s}")
+        if self.drive_model not in DRIVE_MODELS:
+            raise ValueError(f"drive_model must be one of {', '.join(DRIVE_MODELS)}, "
+                             f"got {self.drive_model!r}")
         if self.keeper_update_steps < 1:
             raise ValueError(f"keeper_update_steps must be >= 1, got {self.keeper_update_steps}")
         if not self.trial_timeout_s > 0:
@@ -178,6 +192,10 @@ class PybulletWorld:
 
         self.config = config or WorldConfig()
         mode = "GUI" if gui else "DIRECT"
+        if gui and sys.platform.startswith("linux") and not os.environ.get("DISPLAY"):
+            # pybullet's GUI calls exit() when it cannot reach an X server; refuse first.
+            raise SimError("the pybullet GUI needs a display (DISPLAY is not set); "
+                           "run without --gui")
         try:
             cid = pybullet.connect(pybullet.GUI if gui else pybullet.DIRECT)
         except Exception as err:  # pybullet raises a bare error when GUI has no display
@@ -187,6 +205,7 @@ class PybulletWorld:
             raise SimError(f"cannot open the pybullet {mode} client; "
                            "run without --gui on a machine without a display")
         self._p = _Client(pybullet, cid)
+        self._odometry_drive = self.config.drive_model == "odometry"
         self.gui = gui
         self._closed = False
         self._rng = np.random.default_rng(self.config.seed)
@@ -275,8 +294,9 @@ class PybulletWorld:
         p.changeDynamics(body, -1, lateralFriction=CHASSIS_FRICTION, restitution=0.0)
         for j in range(p.getNumJoints(body)):
             p.changeVisualShape(body, j, rgbaColor=(*COLOR_WHEEL, 1.0))
-            # Wheels carry the weight only; the base is driven from joint odometry.
-            p.changeDynamics(body, j, lateralFriction=0.0, rollingFriction=0.0,
+            # "odometry": wheels carry the weight only, the base is driven from the joints.
+            grip = WHEEL_FRICTION if self.config.drive_model == "traction" else 0.0
+            p.changeDynamics(body, j, lateralFriction=grip, rollingFriction=0.0,
                              spinningFriction=0.0)
         return body
 
@@ -491,8 +511,9 @@ class PybulletWorld:
         for _ in range(n):
             if self._steps % every == 0:
                 self._keeper_behaviour()
-            self._drive_base("learner")
-            self._drive_base("keeper")
+            if self._odometry_drive:
+                self._drive_base("learner")
+                self._drive_base("keeper")
             self._p.stepSimulation()
             self._steps += 1
             new = self._check_events()

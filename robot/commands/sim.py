@@ -96,5 +96,5 @@ def run_trials(trials: int, policy: str, keeper_speed: float, seed: int, gui: bo
     print(f"summary: {goals}/{trials} goals ({100 * goals / trials:.0f} %), "
           f"{with_collision}/{trials} trials with a collision, "
           f"mean length {summary['mean_length_s']:.1f} s")
-    print(f"results written to {path}")
+    print(f"results written to {path.resolve()}")
     return 0

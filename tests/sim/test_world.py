@@ -155,3 +155,27 @@ def test_pushed_ball_rolls_on_and_slows_down(make_world):
     assert w.poses()["ball"][0] > x_stop + 0.2  # it rolls on after the robot stops
     assert 0.0 < v2 < v1  # and rolling resistance slows it
     assert abs(w.poses()["ball"][1]) < 0.05  # a square push sends it straight
+
+
+def test_chassis_follows_its_joint_odometry_through_action_changes(make_world):
+    from sim.kinematics import integrate_pose, modules_to_twist
+
+    w = make_world()
+    w.place(learner=(-1.0, 0.0, 0.0), ball=(-2.5, 1.5), keeper=(GUARD_X_MAX_M, 1.5, math.pi))
+    rng = np.random.default_rng(1)
+    pose = w.poses()["learner"]
+    for _ in range(12):
+        a = ACTIONS[int(rng.integers(1, 7))]
+        w.apply_module_command("learner", *action_to_modules(a.v, a.phi))
+        for _ in range(60):
+            twist = modules_to_twist(*w.module_states("learner"))
+            w.step(1 / 240)
+            pose = integrate_pose(*pose, *twist, 1 / 240)
+    x, y, yaw = w.poses()["learner"]
+    assert math.hypot(x - pose[0], y - pose[1]) < 0.01
+    assert abs(math.remainder(yaw - float(pose[2]), 2 * math.pi)) < 0.01
+
+
+def test_unknown_drive_model_is_refused():
+    with pytest.raises(ValueError, match="traction, odometry"):
+        WorldConfig(drive_model="magic")
