@@ -71,6 +71,8 @@ class CanDriveConfig:
         wheel_radius_m: wheel radius used for rim speed <-> turns/s.
         drive_gear_ratio: encoder turns per wheel turn.
         steer_gear_ratio: encoder turns per steering-axis turn.
+        log_path: when set, every frame sent and received is recorded there (candump
+            ``.log`` or ``.blf``, see :mod:`hal.can_logging`), from configure to close.
     """
 
     interface: str = "virtual"
@@ -89,6 +91,7 @@ class CanDriveConfig:
     wheel_radius_m: float = WHEEL_RADIUS_M
     drive_gear_ratio: float = 1.0
     steer_gear_ratio: float = 1.0
+    log_path: str = ""
 
     def __post_init__(self) -> None:
         if not self.interface or not self.channel:
@@ -158,14 +161,18 @@ class CanDrive(DriveBase):
         clock: integer-nanosecond clock for stamps and timeouts.
         sleep: how waiting passes time (seconds); in lock-step simulation it must advance the
             simulation.
+        recorder: a :class:`hal.can_logging.CanRecorder` that gets every frame (the caller
+            closes it); ``config.log_path`` makes the drive open and close one itself.
     """
 
     def __init__(self, config: CanDriveConfig | None = None,
                  clock: Callable[[], int] = time.monotonic_ns,
-                 sleep: Callable[[float], None] = time.sleep) -> None:
+                 sleep: Callable[[float], None] = time.sleep, recorder=None) -> None:
         self.config = config or CanDriveConfig()
         super().__init__(DriveLimits(self.config.max_speed_mps, self.config.max_steer_rad))
         self._clock, self._sleep = clock, sleep
+        self._recorder = recorder
+        self._own_recorder = None
         names = self.config.node_names()
         self._drive = [_Axis(n, names[n]) for n in self.config.drive_node_ids]
         self._steer = [_Axis(n, names[n]) for n in self.config.steer_node_ids]
@@ -211,6 +218,11 @@ class CanDrive(DriveBase):
 
     # --- lifecycle hooks ----------------------------------------------------------------
     def _configure(self) -> None:
+        if self.config.log_path and self._own_recorder is None:
+            from hal.can_logging import CanRecorder
+
+            self._own_recorder = CanRecorder(self.config.log_path, channel=self.config.channel)
+            self._recorder = self._own_recorder
         self._bus = self.config.open_bus()
         if self.config.receive_thread:
             self._stop_rx.clear()
@@ -340,6 +352,9 @@ class CanDrive(DriveBase):
                     self._stats["send_errors"] += 1
                 raise
         self._stats["tx_frames"] += 1
+        if self._recorder is not None:
+            frame.timestamp = time.time()
+            self._recorder.record(frame, rx=False)
 
     def _stop_axes(self) -> None:
         """Best effort: zero speed on every drive axis, steering held (feeds the watchdogs)."""
@@ -397,6 +412,8 @@ class CanDrive(DriveBase):
     def _on_frame(self, frame: can.Message, now: int) -> None:
         stats = self._stats
         stats["rx_frames"] += 1
+        if self._recorder is not None:
+            self._recorder.record(frame, rx=True)
         try:
             msg = cp.decode(frame.arbitration_id, frame.data, is_extended_id=frame.is_extended_id,
                             is_remote_frame=frame.is_remote_frame,
@@ -484,6 +501,9 @@ class CanDrive(DriveBase):
         if self._bus is not None:
             self._bus.shutdown()
             self._bus = None
+        if self._own_recorder is not None:
+            self._own_recorder.close()
+            self._own_recorder = self._recorder = None
 
 
 def _describe(a: _Axis) -> str:
