@@ -61,36 +61,6 @@ def model_fingerprint(models: dict) -> str:
     return h.hexdigest()[:16]
 
 
-class _Estimator:
-    """Batched innovation-form state estimator ``x <- (A-KC) x + (B-KD) u + K y`` (scaled).
-
-    Stand-in with the arithmetic of :func:`learning.cva.kalman_states`, until
-    ``learning.estimator.BatchStateEstimator`` lands.
-    """
-
-    def __init__(self, model, batch: int) -> None:
-        self.m = model
-        self.ak = model.A - model.K @ model.C
-        self.bk = model.B - model.K @ model.D
-        self.x = np.zeros((batch, model.order))
-
-    def reset(self, mask=None) -> None:
-        if mask is None:
-            self.x[:] = 0.0
-        else:
-            self.x[mask] = 0.0
-
-    def predicted_output(self, u_prev) -> np.ndarray:
-        """``y(t|t-1)`` in raw units for the current states and inputs ``u_prev``."""
-        us = self.m.scaling.scale_u(u_prev)
-        return self.m.scaling.unscale_y(self.x @ self.m.C.T + us @ self.m.D.T)
-
-    def update(self, u_prev, y) -> np.ndarray:
-        us, ys = self.m.scaling.scale_u(u_prev), self.m.scaling.scale_y(y)
-        self.x = self.x @ self.ak.T + us @ self.bk.T + ys @ self.m.K.T
-        return self.x
-
-
 class StateCoder:
     """features -> codes for ``batch`` trials (see the module docstring).
 
@@ -105,12 +75,14 @@ class StateCoder:
         self.models, self.quantiser = models, quantiser
         self.keeper_dim = int(keeper_dim)
         self.batch = int(batch)
-        self.est = {obj: _Estimator(models[obj], batch) for obj in OBJECTS}
+        from learning.estimator import BatchStateEstimator
+
+        self.est = {obj: BatchStateEstimator(models[obj], batch) for obj in OBJECTS}
         self.lost = {obj: LostTracker(batch) for obj in OBJECTS}
 
     def reset(self, mask=None) -> None:
         for obj in OBJECTS:
-            self.est[obj].reset(mask)
+            self.est[obj].reset(mask=mask)
             self.lost[obj].reset(mask)
 
     def states(self, u_prev_codes, features) -> tuple[dict, dict]:
@@ -122,8 +94,8 @@ class StateCoder:
             vis = y[:, 0] > 0
             est = self.est[obj]
             if not vis.all():
-                y = np.where(vis[:, None], y, est.predicted_output(u_prev_codes))
-            xs[obj] = est.update(u_prev_codes, y)
+                y = np.where(vis[:, None], y, est.predict(u_prev_codes))
+            xs[obj] = est.update(u_prev_codes, y).copy()
             lost[obj] = self.lost[obj].update(vis, y[:, 1])
         return xs, lost
 

@@ -160,6 +160,7 @@ class TrainConfig:
     speed: float = 0.0
     max_speed: float = 1.0
     lem: bool = True
+    lem_levels: tuple = (0.0, 0.25, 0.5, 0.75, 1.0)  #: start difficulties of easy missions
     carry_values: bool = True  #: False = Q reset to 0 when an axis is added (claim C8)
     scheduler: dict = field(default_factory=dict)  #: extra ComplexityScheduler arguments
 
@@ -188,21 +189,26 @@ class RunResult:
 
 
 class _Bins:
+    """Per-100-trial bins in trial *start* order (with many trials in flight, finishing
+    order would put the quick successes first); a bin is emitted once all its trials ended."""
+
     def __init__(self) -> None:
         self.rows: list[dict] = []
-        self._buf: list[tuple] = []
+        self._pending: dict[int, list] = {}
 
-    def add(self, success, collided, speed, dim, difficulty) -> dict | None:
-        self._buf.append((success, collided, speed))
-        if len(self._buf) < BIN_TRIALS:
-            return None
-        arr = np.array(self._buf, float)
-        self._buf = []
-        row = {"trial": (len(self.rows) + 1) * BIN_TRIALS, "success": float(arr[:, 0].mean()),
-               "collision": float(arr[:, 1].mean()), "speed": float(arr[:, 2].mean()),
-               "dim": int(dim), "difficulty": float(difficulty)}
-        self.rows.append(row)
-        return row
+    def add(self, serial, success, collided, speed, dim, difficulty) -> list[dict]:
+        b = serial // BIN_TRIALS
+        self._pending.setdefault(b, []).append((success, collided, speed, dim, difficulty))
+        out = []
+        while len(self._pending.get(len(self.rows), ())) == BIN_TRIALS:
+            arr = np.array(self._pending.pop(len(self.rows)), float)
+            row = {"trial": (len(self.rows) + 1) * BIN_TRIALS,
+                   "success": float(arr[:, 0].mean()), "collision": float(arr[:, 1].mean()),
+                   "speed": float(arr[:, 2].mean()), "dim": int(arr[:, 3].max()),
+                   "difficulty": float(arr[:, 4].mean())}
+            self.rows.append(row)
+            out.append(row)
+        return out
 
 
 def run_trials(policy: LearnedPolicy, sim: FastSim, coder: StateCoder, n_trials: int,
@@ -210,8 +216,9 @@ def run_trials(policy: LearnedPolicy, sim: FastSim, coder: StateCoder, n_trials:
                on_trial=None, difficulty=lambda: 1.0, speed=lambda: 0.0) -> int:
     """The batched trial loop shared by training (``learn=True``) and evaluation.
 
-    ``on_trial(success, collided, speed)`` is called for every finished trial and may return
-    ``"grow"`` to add a keeper axis. Returns the control steps simulated.
+    ``on_trial(serial, success, collided, speed)`` is called for every finished trial
+    (``serial`` = its start order) and may return ``"grow"`` to add a keeper axis.
+    Returns the control steps simulated.
     """
     q = policy.q
     n = sim.n
@@ -228,8 +235,9 @@ def run_trials(policy: LearnedPolicy, sim: FastSim, coder: StateCoder, n_trials:
     r_goal, r_coll = np.zeros(n), np.zeros(n)
     collided = np.zeros(n, bool)
     trial_speed = np.full(n, speed())
-    started, finished, steps = n, 0, 0
-    active = np.ones(n, bool)  # trials that count (no new ones past n_trials)
+    serial = np.arange(n)
+    started, finished, steps = min(n, n_trials), 0, 0
+    active = serial < n_trials  # trials that count (no new ones past n_trials)
     while finished < n_trials:
         b, g, k = coder.codes(u_prev, feats)
         shoot = q.shoot_state(b, g)
@@ -268,11 +276,13 @@ def run_trials(policy: LearnedPolicy, sim: FastSim, coder: StateCoder, n_trials:
         grow = False
         for i in e:
             finished += 1
-            if on_trial is not None and on_trial(bool(res.goal[i]), bool(collided[i]),
+            if on_trial is not None and on_trial(int(serial[i]), bool(res.goal[i]),
+                                                 bool(collided[i]),
                                                  float(trial_speed[i])) == "grow":
                 grow = True
         more = max(0, min(len(e), n_trials - started))
         restart, stop = e[:more], e[more:]
+        serial[restart] = started + np.arange(more)
         started += more
         active[stop] = False
         if grow:
@@ -305,14 +315,15 @@ def train(models: dict, quantiser: Quantiser, cfg: TrainConfig, progress=None,
                            {"mode": cfg.mode, "seed": cfg.seed})
     sched = ComplexityScheduler(cfg.mode, cfg.dim, models["keeper"].order, cfg.speed,
                                 max_speed=cfg.max_speed, **cfg.scheduler)
-    lem = EasyMissions() if cfg.lem else None
+    lem = EasyMissions(tuple(cfg.lem_levels)) if cfg.lem else None
     bins = _Bins()
 
-    def on_trial(success, collided, speed):
-        row = bins.add(success, collided, speed, q.keeper_dim,
-                       lem.difficulty if lem else 1.0)
-        if row is not None and progress is not None:
-            progress(row)
+    def on_trial(serial, success, collided, speed):
+        rows = bins.add(serial, success, collided, speed, q.keeper_dim,
+                        lem.difficulty if lem else 1.0)
+        if progress is not None:
+            for row in rows:
+                progress(row)
         if lem is not None and not lem.done:
             lem.record(success)
             return None
@@ -346,8 +357,38 @@ def evaluate(policy: LearnedPolicy, n_trials: int, speed: float = 0.0, seed: int
     sim = FastSim(batch, seed=int(rng.integers(2**31)))
     coder = policy.coder(batch)
     run_trials(policy, sim, coder, n_trials, rng, cfg, False,
-               lambda s, c, sp: outcomes.append((s, c)), difficulty=lambda: difficulty,
+               lambda i, s, c, sp: outcomes.append((s, c)), difficulty=lambda: difficulty,
                speed=lambda: speed)
     arr = np.array(outcomes, float)
     return {"trials": n_trials, "speed": speed, "epsilon": epsilon, "difficulty": difficulty,
             "success": float(arr[:, 0].mean()), "collision": float(arr[:, 1].mean())}
+
+
+# --- model folder ------------------------------------------------------------------------------
+def save_model(folder, models: dict, quantiser: Quantiser) -> Path:
+    """Write ``ball.npz``, ``goal.npz``, ``keeper.npz`` (CVA models) and ``quantiser.npz``."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    for obj, m in models.items():
+        m.save(folder / f"{obj}.npz")
+    np.savez(folder / "quantiser.npz", **quantiser.to_arrays())
+    return folder
+
+
+def load_model(folder) -> tuple[dict, Quantiser]:
+    """Read a model folder written by :func:`save_model` (clear error when incomplete)."""
+    from learning.policy import PolicyError, load_models
+
+    folder = Path(folder)
+    models = load_models(folder)
+    qpath = folder / "quantiser.npz"
+    if not qpath.is_file():
+        raise PolicyError(f"model folder {folder} has no quantiser.npz (the thresholds are "
+                          "stored with the model); rebuild it with `soccerbot train --identify`")
+    with np.load(qpath) as z:
+        quantiser = Quantiser.from_arrays({k: z[k] for k in z.files})
+    for obj in OBJECTS:
+        if quantiser.dims().get(obj) != models[obj].order:
+            raise PolicyError(f"{qpath}: the quantiser has {quantiser.dims().get(obj)} {obj} "
+                              f"components but the model {models[obj].order}; rebuild it")
+    return models, quantiser

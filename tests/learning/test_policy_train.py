@@ -1,0 +1,88 @@
+"""Policy save/load, bad input, the controller, and a short seeded learning run."""
+
+import numpy as np
+import pytest
+
+from learning.controller import LearnedController
+from learning.modular import ModularQ
+from learning.policy import LearnedPolicy, PolicyError, StateCoder
+from learning.train import TrainConfig, build_model, load_model, save_model, train
+
+
+@pytest.fixture(scope="module")
+def model():
+    return build_model(seed=0, n_trials=96, steps=150)
+
+
+def test_policy_round_trip_and_controller_acts(model, tmp_path):
+    models, quantiser = model
+    q = ModularQ(models["ball"].order, models["goal"].order, 1)
+    q.q_shoot[:, 1] = 1.0   # always forward
+    path = LearnedPolicy(models, quantiser, q, 20, {"mode": "fixed"}).save(tmp_path / "p.npz")
+    loaded = LearnedPolicy.load(path, models=models)
+    assert np.array_equal(loaded.q.q_shoot, q.q_shoot) and loaded.meta["mode"] == "fixed"
+    ctl = LearnedController.load(path)
+    assert ctl.act(np.zeros(20), 0) == 1
+
+
+def test_model_that_does_not_match_the_policy_is_refused(model, tmp_path):
+    models, quantiser = model
+    q = ModularQ(models["ball"].order, models["goal"].order, 1)
+    path = LearnedPolicy(models, quantiser, q).save(tmp_path / "p.npz")
+    other, _ = build_model(seed=1, n_trials=96, steps=150)
+    with pytest.raises(PolicyError, match="not the one"):
+        LearnedPolicy.load(path, models=other)
+
+
+def test_missing_files_give_clear_errors(tmp_path, model):
+    with pytest.raises(PolicyError, match="does not exist"):
+        LearnedPolicy.load(tmp_path / "nope.npz")
+    with pytest.raises(PolicyError, match="does not exist"):
+        load_model(tmp_path / "nomodel")
+    folder = save_model(tmp_path / "m", *model)
+    (folder / "quantiser.npz").unlink()
+    with pytest.raises(PolicyError, match="quantiser"):
+        load_model(folder)
+    (tmp_path / "junk.npz").write_bytes(b"not a zip")
+    with pytest.raises(PolicyError, match="not a soccerbot policy"):
+        LearnedPolicy.load(tmp_path / "junk.npz")
+
+
+@pytest.mark.parametrize("k", [0, 5, 2.5])
+def test_dimension_outside_range_is_rejected(model, k):
+    models, quantiser = model
+    with pytest.raises(ValueError, match="1..4"):
+        StateCoder(models, quantiser, k, 4)
+    with pytest.raises(ValueError, match="1..4"):
+        train(models, quantiser, TrainConfig(dim=k, trials=10))
+
+
+@pytest.fixture(scope="module")
+def short_run(model):
+    models, quantiser = model
+    cfg = TrainConfig(trials=800, batch=200, seed=3, max_speed=0.0, lem_levels=(0.0,))
+    return train(models, quantiser, cfg, eval_trials=0)
+
+
+def test_short_run_records_bins_and_learns_values(short_run):
+    res = short_run
+    assert [b["trial"] for b in res.bins] == list(range(100, 900, 100))
+    assert all(0 <= b["success"] <= 1 and 0 <= b["collision"] <= 1 for b in res.bins)
+    assert res.changes[0]["reason"] == "start" and res.steps > 800
+    assert res.policy.q.q_shoot.max() > 0        # goals were scored and credited
+    assert res.policy.q.q_avoid.min() < 0        # collisions were penalised
+
+
+@pytest.mark.xfail(strict=True, reason="known: the learner does not yet beat random actions "
+                   "from the easy starts (helper F's report, issue 7)")
+def test_short_seeded_run_learns_to_score_from_easy_starts(model, short_run):
+    """Loose bound: from the easiest starts the trained policy (10 % random actions) scores
+    more often than the untrained one."""
+    from learning.train import evaluate
+
+    models, quantiser = model
+    trained = evaluate(short_run.policy, 200, seed=9, difficulty=0.0)["success"]
+    fresh = LearnedPolicy(models, quantiser, ModularQ(models["ball"].order,
+                                                      models["goal"].order, 1))
+    untrained = evaluate(fresh, 200, seed=9, difficulty=0.0)["success"]
+    assert trained > untrained + 0.05

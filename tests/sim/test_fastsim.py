@@ -1,0 +1,81 @@
+import numpy as np
+import pytest
+
+from sim.fastsim import TIMEOUT_STEPS, FastSim
+from sim.projection import project_features
+from sim.rules import sample_starts
+
+
+def test_forward_push_carries_ball_straight_ahead_into_goal():
+    s = FastSim(1, seed=0)
+    s.place(0, learner=(0.0, 0.0, 0.0), ball=(0.4, 0.0), keeper=(2.7, 1.6, np.pi))
+    goal = False
+    for _ in range(80):
+        r = s.step(np.array([1]))
+        goal |= bool(r.goal[0])
+        if r.done[0]:
+            break
+    assert goal
+    assert abs(s.by[0]) < 0.05   # the flat bumper pushed it along the heading
+
+
+def test_collision_event_once_per_contact():
+    s = FastSim(1, seed=0)
+    s.place(0, learner=(1.5, 0.0, 0.0), ball=(-2.0, 1.5), keeper=(2.1, 0.0, np.pi))
+    events = [bool(s.step(np.array([1])).collision[0]) for _ in range(30)]
+    assert sum(events) == 1
+    assert s.lx[0] < 2.1 - 0.4 + 0.05   # blocked, not driven through
+
+
+def test_features_equal_the_analytic_projection():
+    s = FastSim(64, seed=3)
+    s.step(np.random.default_rng(0).integers(0, 7, 64))
+    f = s.features()
+    ball, goal, robot = project_features(s.camera, s.lx, s.ly, s.lyaw, s.bx, s.by, s.kx, s.ky,
+                                         s.kyaw)
+    assert np.array_equal(f, np.concatenate([ball, goal, robot], 1))
+
+
+def test_reset_uses_sample_starts_and_mask_keeps_others():
+    s = FastSim(8, seed=5)
+    starts = sample_starts(np.random.default_rng(5), 8)
+    s.reset(starts)
+    assert np.allclose(s.lx, starts.learner_x)
+    s.step(np.ones(8, dtype=np.int64))
+    before = s.lx.copy()
+    mask = np.zeros(8, bool)
+    mask[2] = True
+    s.reset(mask=mask)
+    assert np.array_equal(np.delete(s.lx, 2), np.delete(before, 2))
+
+
+def test_timeout_ends_trial_and_it_stays_frozen():
+    s = FastSim(2, seed=0)
+    for _ in range(TIMEOUT_STEPS):
+        r = s.step(np.zeros(2, dtype=np.int64))
+    assert r.timeout.all() and r.done.all()
+    x = s.lx.copy()
+    r = s.step(np.ones(2, dtype=np.int64))
+    assert np.array_equal(s.lx, x) and not r.timeout.any()
+
+
+def test_keeper_moves_only_when_speed_positive():
+    s = FastSim(2, seed=0)
+    s.set_keeper_speed(np.array([0.0, 1.0]))
+    k0 = s.poses()["keeper"].copy()
+    s.place(0, ball=(1.5, 1.0))
+    s.place(1, ball=(1.5, 1.0))
+    for _ in range(5):
+        s.step(np.zeros(2, dtype=np.int64))
+    moved = np.hypot(*(s.poses()["keeper"][:, :2] - k0[:, :2]).T)
+    assert moved[0] == 0 and moved[1] > 0.1
+
+
+def test_bad_actions_and_speed_are_rejected():
+    s = FastSim(2)
+    with pytest.raises(ValueError, match="shape"):
+        s.step(np.zeros(3, dtype=np.int64))
+    with pytest.raises(ValueError, match="0..6"):
+        s.step(np.array([0, 7]))
+    with pytest.raises(ValueError, match="speed"):
+        s.set_keeper_speed(1.5)
