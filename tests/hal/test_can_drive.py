@@ -14,7 +14,7 @@ from hal.errors import ConfigError, DeviceTimeoutError, DriveFaultError
 from hal.registry import load_backend
 from hal.types import DriveCommand
 from tests.hal.can_fixtures import *  # noqa: F403  (pytest fixtures)
-from tests.hal.can_fixtures import drive_config, listener
+from tests.hal.can_fixtures import FAST_NODES, drive_config, listener
 from tests.hal.drive_contract import DriveContract, uniform
 
 
@@ -97,10 +97,8 @@ def test_lost_node_is_named_and_other_axes_stop(channel, can_drive, nodes):
             break
         assert time.monotonic() - lost_at < 1.0, "the lost node was never reported"
         time.sleep(0.01)
-    detected = time.monotonic() - lost_at
     faults = can_drive.read().faults
     assert any("node 2 (rear_left_drive) lost" in f for f in faults), faults
-    assert detected < 0.3 + 0.1  # heartbeat timeout 0.25 s + one heartbeat period of slack
     with pytest.raises(DriveFaultError, match="node 2"):
         can_drive.write(uniform(0.3, 0.1))
     time.sleep(0.2)
@@ -168,9 +166,55 @@ def test_malformed_frames_are_ignored_and_counted(channel, can_drive, nodes):
     assert state.stamp_ns > before.stamp_ns
 
 
-def test_encoder_stamps_have_an_age_under_two_periods(can_drive):
+def test_encoder_stamps_advance_and_are_never_in_the_future(can_drive):
     can_drive.activate()
-    run_loop(can_drive, 0.1, uniform(0.1, 0.0))
-    state = can_drive.read()
-    for m in state.modules:
-        assert 0 <= state.stamp_ns - m.speed_stamp_ns < 20_000_000
+    run_loop(can_drive, 0.05, uniform(0.1, 0.0))
+    first = can_drive.read()
+    run_loop(can_drive, 0.05, uniform(0.1, 0.0))
+    second = can_drive.read()
+    for a, b in zip(first.modules, second.modules):
+        assert 0 < a.speed_stamp_ns < b.speed_stamp_ns <= second.stamp_ns
+        assert 0 < a.steer_stamp_ns < b.steer_stamp_ns <= second.stamp_ns
+
+
+class LockStep:
+    """Simulated time shared by the drive (poll mode) and the nodes (tick)."""
+
+    def __init__(self, nodes):
+        self.t = 0.0
+        self.nodes = nodes
+
+    def clock(self) -> int:
+        return int(round(self.t * 1e9))
+
+    def sleep(self, seconds: float) -> None:
+        end = self.t + seconds
+        while self.t < end - 1e-12:
+            self.t = min(end, self.t + 0.001)
+            self.nodes.tick(self.t)
+
+
+def test_lost_node_is_reported_within_300ms_of_simulated_time(channel):
+    from hal.can_sim_node import SimMotorControllers
+
+    with SimMotorControllers(channel=channel, config=FAST_NODES) as nodes:
+        sim = LockStep(nodes)
+        drive = CanDrive(drive_config(channel, receive_thread=False), clock=sim.clock,
+                         sleep=sim.sleep)
+        with drive:
+            drive.activate()
+            for _ in range(20):
+                drive.write(uniform(0.3, 0.0))
+                sim.sleep(0.01)
+            nodes.silence(7)
+            lost_at = sim.t
+            while not drive.read().faults:
+                drive.write(uniform(0.3, 0.0))
+                sim.sleep(0.01)
+                assert sim.t - lost_at < 1.0, "the lost node was never reported"
+            assert sim.t - lost_at <= 0.3
+            assert any("node 7 (rear_right_steer) lost" in f for f in drive.read().faults)
+            assert drive.last_applied.speeds().tolist() == [0.0] * 4
+            sim.sleep(0.2)
+            for node_id in (0, 1, 2, 3):
+                assert nodes.node(node_id).input_vel == 0.0
