@@ -86,8 +86,8 @@ def clip_polygons(poly: np.ndarray, dist: np.ndarray) -> tuple[np.ndarray, np.nd
     m = poly.shape[-2]
     # Most polygons lie wholly on one side: pad those, clip only the rest (speed).
     out = np.concatenate([poly, poly[..., :1, :]], axis=-2)
-    sel = np.nonzero((n_in > 0) & (n_in < m))
-    if sel[0].size:
+    sel = (n_in > 0) & (n_in < m)
+    if sel.any():
         p, dd, ins = poly[sel], dist[sel], inside[sel]
         nxt, dn = np.roll(p, -1, axis=-2), np.roll(dd, -1, axis=-1)
         cross = ins != (dn >= 0)

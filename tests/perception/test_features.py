@@ -1,0 +1,153 @@
+"""Perception against the analytic projection: synthetic drawings, pybullet renders, camera
+conditions, resolutions, bad input."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import perception.features as pf
+from perception import FEATURE_SIZES, Features, default_calibration, extract_features
+from sim import projection as proj
+from sim.camera import DEFAULT_CAMERA
+from tests.perception import scenes as S
+
+CAM = DEFAULT_CAMERA
+
+
+def test_layout_constants_match_the_projection():
+    assert FEATURE_SIZES == proj.FEATURE_SIZES
+    assert pf.BALL_FIELDS == proj.BALL_FIELDS
+    assert pf.GOAL_FIELDS == proj.GOAL_FIELDS
+    assert pf.ROBOT_FIELDS == proj.ROBOT_FIELDS
+    assert pf.MIN_AREA_FRAC == proj.MIN_AREA_FRAC
+    assert default_calibration().hfov_rad == pytest.approx(CAM.hfov_rad)
+
+
+def _extract_all(images, **kw):
+    return [extract_features(im, **kw) for im in images]
+
+
+def test_features_match_projection_on_synthetic_scenes():
+    sc = S.sample_scenes(np.random.default_rng(11), 60)
+    imgs = [S.synthetic_image(CAM, sc, i) for i in range(60)]
+    r = S.score(CAM, sc, _extract_all(imgs), S.occlusion(CAM, sc))
+    assert r["visibility_agree"] >= 0.95, r
+    assert r["centroid_px_median"] <= 1.0 and r["centroid_px_p95"] <= 3.0, r
+    for obj in ("ball", "goal", "robot"):
+        if r[f"{obj}_n_full"]:
+            assert r[f"{obj}_area_relerr_median"] <= 0.15, r
+    if r["goal_n_full"]:
+        assert r["goal_corner_px_p95"] <= 3.0, r
+
+
+@pytest.fixture(scope="module")
+def rendered():
+    """60 random scenes rendered by the pybullet world (the world is closed afterwards)."""
+    pytest.importorskip("pybullet", reason="rendered scenes need the 'sim' extra (pybullet)")
+    from sim.world import PybulletWorld
+
+    sc = S.sample_scenes(np.random.default_rng(7), 60)
+    with PybulletWorld() as world:
+        imgs = S.render_images(world, CAM, sc)
+    return sc, imgs, S.occlusion(CAM, sc)
+
+
+def test_features_match_projection_on_rendered_scenes(rendered):
+    sc, imgs, occ = rendered
+    r = S.score(CAM, sc, _extract_all(imgs), occ)
+    assert r["visibility_agree"] >= 0.95, r
+    assert r["centroid_px_median"] <= 1.5 and r["centroid_px_p95"] <= 4.0, r
+    for obj in ("ball", "goal", "robot"):
+        assert r[f"{obj}_n_full"] > 0, r
+        assert r[f"{obj}_area_relerr_median"] <= 0.15, r
+    assert r["goal_corner_px_median"] <= 3.0, r
+
+
+@pytest.mark.parametrize("condition", [c for c in S.CONDITIONS if c != "clean"])
+def test_features_robust_to_camera_condition(rendered, condition):
+    sc, imgs, occ = rendered
+    rng = np.random.default_rng(3)
+    r = S.score(CAM, sc, _extract_all([S.degrade(im, condition, rng) for im in imgs]), occ)
+    assert r["visibility_agree"] >= 0.93, r
+    assert r["centroid_px_median"] <= 2.0 and r["centroid_px_p95"] <= 5.0, r
+    for obj in ("ball", "goal", "robot"):
+        assert r[f"{obj}_area_relerr_median"] <= 0.2, r
+
+
+def test_features_are_resolution_independent_on_synthetic_scenes():
+    sc = S.sample_scenes(np.random.default_rng(2), 20)
+    small, large = CAM.with_resolution(160, 120), CAM.with_resolution(640, 480)
+    for i in range(20):
+        a = extract_features(S.synthetic_image(small, sc, i))
+        b = extract_features(S.synthetic_image(large, sc, i))
+        for name in ("ball", "goal", "robot"):
+            va, vb = getattr(a, name), getattr(b, name)
+            if getattr(a, f"{name}_visible") and getattr(b, f"{name}_visible") and \
+                    vb[0] > 0.004:  # >= 77 px at 160x120
+                # positions within 2 px of the small image; areas within 25 %
+                np.testing.assert_allclose(va[1:3], vb[1:3], atol=2 / 60)
+                assert va[0] == pytest.approx(vb[0], rel=0.25)
+
+
+def test_ball_cut_by_the_border_gives_its_true_centre_and_size():
+    sc = {k: np.array([v]) for k, v in zip(S.KEYS, (0.0, 0.0, -0.40, 1.0, 0.0, 2.75, 0.0,
+                                                      math.pi))}
+    truth, _, _ = proj.project_features(CAM, *S.scene_args(sc))
+    assert truth[0, 1] - 2 * truth[0, 3] < -1.0  # really cut by the left border
+    f = extract_features(S.synthetic_image(CAM, sc, 0))
+    assert f.ball_visible
+    np.testing.assert_allclose(f.ball[1:3] * [160, 120], truth[0, 1:3] * [160, 120], atol=1.0)
+    assert f.ball[0] == pytest.approx(truth[0, 0], rel=0.08)
+
+
+def test_goal_corner_hidden_by_the_keeper_is_recovered():
+    # The keeper stands in front of the goal's left post and hides its bottom-left corner.
+    sc = {k: np.array([v]) for k, v in zip(S.KEYS, (1.2, 0.0, 0.0, 1.0, -1.5, 2.7, 0.72,
+                                                      math.pi))}
+    _, goal, _ = proj.project_features(CAM, *S.scene_args(sc))
+    occ = S.occlusion(CAM, sc)
+    assert occ[0, 1] > 0.02  # the goal is partly hidden
+    f = extract_features(S.synthetic_image(CAM, sc, 0))
+    err = np.hypot(*((f.goal[3:] - goal[0, 3:]).reshape(4, 2) * [160, 120]).T)
+    assert err.max() <= 3.0, err
+
+
+def test_vector_has_the_documented_order():
+    f = Features(np.arange(4.0), np.arange(4.0, 15.0), np.arange(15.0, 20.0), True, True, True)
+    np.testing.assert_array_equal(f.vector(), np.arange(20.0))
+
+
+@pytest.mark.parametrize("bad, what", [
+    (np.zeros((240, 320, 3), np.float32), "dtype"),
+    (np.zeros((240, 320), np.uint8), "shape"),
+    (np.zeros((240, 320, 4), np.uint8), "shape"),
+    (np.zeros((0, 0, 3), np.uint8), "8x8"),
+    (np.zeros((240, 0, 3), np.uint8), "8x8"),
+    ([[0, 0, 0]], "numpy"),
+])
+def test_bad_input_raises_clear_value_error(bad, what):
+    with pytest.raises(ValueError, match=what):
+        extract_features(bad)
+
+
+@pytest.mark.parametrize("kind", ["black", "white", "noise", "grey-noise"])
+def test_blank_or_noise_frames_give_not_visible_features(kind):
+    rng = np.random.default_rng(0)
+    img = {"black": np.zeros((240, 320, 3), np.uint8),
+           "white": np.full((240, 320, 3), 255, np.uint8),
+           "noise": rng.integers(0, 256, (240, 320, 3), dtype=np.uint8),
+           "grey-noise": np.repeat(rng.integers(0, 256, (240, 320, 1), dtype=np.uint8), 3, 2),
+           }[kind]
+    f = extract_features(img)
+    assert not (f.ball_visible or f.goal_visible or f.robot_visible)
+    assert np.isfinite(f.vector()).all() and not f.vector().any()
+
+
+def test_non_contiguous_image_is_accepted():
+    sc = S.sample_scenes(np.random.default_rng(4), 1)
+    img = S.synthetic_image(CAM, sc, 0)
+    flipped = img[:, ::-1][:, ::-1]  # a strided view with the same content
+    np.testing.assert_allclose(extract_features(flipped).vector(), extract_features(img).vector())
