@@ -17,7 +17,8 @@ import numpy as np
 from hal.base import DriveBase, LifecycleBase
 from hal.errors import HalError
 from hal.types import NUM_MODULES, DriveCommand, DriveLimits, DriveState, Frame, WheelState
-from sim.field import MODULE_STEER_LIMIT_RAD, VMAX_MPS
+from sim.field import MODULE_STEER_LIMIT_RAD
+from sim.kinematics import MODULE_SPEED_LIMIT_MPS
 
 
 @dataclass(frozen=True, slots=True)
@@ -25,11 +26,12 @@ class FakeDriveConfig:
     """Config of :class:`FakeDrive`.
 
     Attributes:
-        max_speed_mps: speed limit the drive clips to.
+        max_speed_mps: rim-speed limit the drive clips to (default: the fastest wheel of
+            any of the 7 actions, :data:`sim.kinematics.MODULE_SPEED_LIMIT_MPS`).
         max_steer_rad: steering limit the drive clips to.
     """
 
-    max_speed_mps: float = VMAX_MPS
+    max_speed_mps: float = MODULE_SPEED_LIMIT_MPS
     max_steer_rad: float = MODULE_STEER_LIMIT_RAD
 
     def __post_init__(self) -> None:

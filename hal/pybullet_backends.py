@@ -34,13 +34,8 @@ from hal.errors import DeviceNotConnectedError
 from hal.types import DriveCommand, DriveLimits, DriveState, Frame, WheelState
 from sim.camera import DEFAULT_CAMERA
 from sim.field import MODULE_STEER_LIMIT_RAD
-from sim.kinematics import ACTION_PHI, ACTION_V, action_to_modules
+from sim.kinematics import MODULE_SPEED_LIMIT_MPS
 from sim.world import PybulletWorld, default_world
-
-#: Default rim-speed limit: the fastest wheel over the 7 actions. The outer wheels of a turn at
-#: full steering run faster than the body's VMAX_MPS (about 1.6x), so clipping module speeds at
-#: VMAX_MPS would distort the commanded turn.
-MODULE_SPEED_LIMIT_MPS = float(np.max(np.abs(action_to_modules(ACTION_V, ACTION_PHI)[0])))
 
 
 def _world_or_default(world: PybulletWorld | None) -> PybulletWorld:

@@ -165,6 +165,12 @@ def integrate_pose(x, y, yaw, vx, vy, omega, dt: float):
     return nx, ny, nyaw
 
 
+#: The fastest wheel over the 7 actions: the outer wheels of a full-lock turn run about 1.6x
+#: faster than the body's VMAX_MPS, so a drive that clipped module speeds at VMAX_MPS would
+#: distort the commanded turn. Drives default to this rim-speed limit.
+MODULE_SPEED_LIMIT_MPS = float(np.max(np.abs(action_to_modules(ACTION_V, ACTION_PHI)[0])))
+
+
 def wrap_angle(a):
     """Wrap angle(s) to ``(-pi, pi]``."""
     a = np.asarray(a, dtype=float)
