@@ -19,6 +19,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "sim",
     "train",
     "run",
+    "can_check",
 )
 
 
