@@ -39,6 +39,9 @@ import numpy as np
 
 from logs.errors import UnknownTopicError
 
+__all__ = ["CHANNELS", "ChannelSpec", "UnknownTopicError", "channel", "encode_json",
+           "run_metadata", "to_jsonable"]
+
 METADATA_NAME = "soccerbot.run"
 IMAGE_SCHEMA_NAME = "foxglove.CompressedImage"
 KIND_JSON, KIND_IMAGE = "json", "image"

@@ -114,7 +114,7 @@ def translate_errors(path: str | os.PathLike, what: str = "reading",
     With ``fh``, a file without the closing magic is reported as cut short
     (:class:`LogTruncatedError`).
     """
-    from mcap.exceptions import EndOfFile
+    from mcap.exceptions import EndOfFile, InvalidMagic
 
     try:
         yield
@@ -122,6 +122,9 @@ def translate_errors(path: str | os.PathLike, what: str = "reading",
         raise
     except FileNotFoundError:
         raise
+    except InvalidMagic as err:
+        raise LogFormatError(f"{path} is not an MCAP file, or is damaged (bad magic bytes "
+                             f"while {what})") from err
     except EndOfFile as err:
         raise LogTruncatedError(
             f"{path} ends in the middle of a record (cut short while {what}?); run "
@@ -264,14 +267,16 @@ def _iterate(path: Path, wanted: list[str] | None, start_ns: int | None,
     fh = SafeFile(path)
     try:
         with translate_errors(path, fh=fh):
+            if fh.size == 0:
+                raise LogFormatError(f"{path} is empty (0 bytes); it holds no recording")
             if seeking:
                 check_file(fh, path)
                 fh.seek(0)
                 reader = SeekingReader(fh, validate_crcs=True, record_size_limit=fh.size)
             else:
                 reader = NonSeekingReader(fh, validate_crcs=True, record_size_limit=fh.size)
-            records = reader.iter_messages(topics=wanted, start_time=start_ns,
-                                           end_time=end_ns, log_time_order=seeking)
+            records = reader.iter_messages(topics=wanted, starting_at=start_ns,
+                                           ending_before=end_ns, log_time_order=seeking)
             for schema, channel, message in records:
                 topic = channel.topic
                 if raw:

@@ -14,9 +14,10 @@ Decisions:
   memory) and one for everything else (``queue_size``). When one is full its oldest item is
   dropped and counted (``stats.dropped``): the loop never waits on the disk.
 * A chunk is closed, compressed (zstd) and flushed to the OS when it holds ``chunk_bytes``
-  or when it has been open ``chunk_duration_s`` (wall time). The defaults (512 KiB, 1.0 s)
-  make a SIGKILL lose about 1 s: 30 fps 320x240 JPEGs are ~10-20 KB each, so 512 KiB is
-  about 1 s of them; the time limit bounds it at lower rates. A killed file is made whole
+  or when it has been open ``chunk_duration_s`` (wall time). The defaults (512 KiB, 0.8 s)
+  make a SIGKILL lose about 1 s at most (the open chunk plus what is queued): 30 fps
+  320x240 JPEGs are ~10-20 KB each, so 512 KiB is about 1 s of them, and the time limit
+  bounds the loss at any rate. A killed file is made whole
   again with ``soccerbot logs recover``.
 * Rotation: a new file ``<stem>-001<suffix>``, ``-002`` ... starts when the current one
   reaches ``max_file_bytes`` or spans ``max_file_duration_s`` of message time (0 = off). Every
@@ -68,7 +69,8 @@ class RecorderConfig:
         image_queue_size: images the queue holds before dropping the oldest (bounds memory).
         chunk_bytes: close a chunk once it holds this many (uncompressed) bytes.
         chunk_duration_s: close a chunk once it has been open this long (wall time), s.
-        max_file_bytes: start a new file past this size, bytes (0 = never).
+        max_file_bytes: start a new file before its data section would pass this size,
+            bytes (0 = never); the summary written at its end adds about 8 KB.
         max_file_duration_s: start a new file once it spans this much message time, s
             (0 = never).
         image_format: ``"jpeg"`` (default) or ``"png"`` (lossless, larger, slower).
@@ -82,7 +84,7 @@ class RecorderConfig:
     queue_size: int = 4096
     image_queue_size: int = 32
     chunk_bytes: int = 512 * 1024
-    chunk_duration_s: float = 1.0
+    chunk_duration_s: float = 0.8
     max_file_bytes: int = 0
     max_file_duration_s: float = 0.0
     image_format: Literal["jpeg", "png"] = "jpeg"
@@ -382,6 +384,7 @@ class Recorder:
                 topic, spec.message_encoding, sid, meta)
         self._mcap.add_metadata(ch.METADATA_NAME,
                                 {**self._metadata, "file_index": str(self._file_index)})
+        self._fh.flush()  # header and metadata reach the OS now: a killed file is recoverable
         self._pending = 0
         self._chunk_t0 = 0.0
         self._file_t0_ns: int | None = None

@@ -37,7 +37,7 @@ class RecoverReport:
         input_bytes: size of the input file.
         good_bytes: bytes of the input before the damage (all of it when undamaged).
         damage: what stopped the reading ("" when the input ended cleanly).
-        had_footer: the input was already a complete file.
+        complete: the input's data section ended normally (only its summary may be lost).
     """
 
     messages: int
@@ -46,7 +46,7 @@ class RecoverReport:
     input_bytes: int
     good_bytes: int
     damage: str
-    had_footer: bool
+    complete: bool
 
 
 class _Output:
@@ -81,6 +81,11 @@ class _Output:
                                            dict(channel.metadata))
         self._channel_ids[old_id] = new
         return new
+
+    def register_all(self) -> None:
+        """Register the channels that had no message, so the summary lists every one."""
+        for old_id in sorted(self.channels):
+            self._channel_id(old_id)
 
     def add(self, record: object) -> None:
         from mcap.records import Channel, Message, Schema
@@ -148,7 +153,7 @@ def _copy(fh: SafeFile, src: Path, dst: Path) -> RecoverReport:
     chunks = 0
     good = 8
     damage = ""
-    had_footer = False
+    complete = False
     records = StreamReader(fh, emit_chunks=True, record_size_limit=fh.size).records
     try:
         while True:
@@ -177,7 +182,7 @@ def _copy(fh: SafeFile, src: Path, dst: Path) -> RecoverReport:
                                           record.media_type, record.data)
             elif isinstance(record, (DataEnd, Footer)):
                 good = fh.tell()
-                had_footer = True
+                complete = True
                 break  # the summary that follows is rebuilt, not copied
             else:
                 out = out or _open_output(dst, "")
@@ -192,7 +197,8 @@ def _copy(fh: SafeFile, src: Path, dst: Path) -> RecoverReport:
             damage = f"damaged record at byte {good}: {type(err).__name__}: {str(err)[:200]}"
     out = out or _open_output(dst, "")
     try:
+        out.register_all()
         out.writer.finish()
     except OSError as err:
         raise LogError(f"cannot write the recovered file {dst}: {err}") from err
-    return RecoverReport(out.messages, chunks, out.orphans, fh.size, good, damage, had_footer)
+    return RecoverReport(out.messages, chunks, out.orphans, fh.size, good, damage, complete)

@@ -19,6 +19,8 @@ COMMAND_MODULES: tuple[str, ...] = (
     "sim",
     "train",
     "run",
+    "logs",
+    "replay",
     "can_check",
 )
 

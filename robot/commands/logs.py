@@ -40,7 +40,7 @@ def run_recover(args: argparse.Namespace) -> int:
     except (LogError, ValueError) as err:
         print(f"soccerbot logs recover: error: {err}", file=sys.stderr)
         return 2
-    state = "complete file" if r.had_footer else "cut short"
+    state = "data complete" if r.complete else "cut short"
     print(f"{args.input}: {state}; kept {r.messages} messages in {r.chunks} chunks "
           f"({r.good_bytes} of {r.input_bytes} bytes readable)")
     if r.damage:
