@@ -13,6 +13,7 @@ at the moment ``read`` returns (V4L2 buffer timestamps are not exposed portably 
 from __future__ import annotations
 
 import math
+import os
 import time
 from dataclasses import dataclass
 
@@ -80,7 +81,12 @@ class OpencvCamera(LifecycleBase):
         import cv2
 
         cfg = self.config
-        cap = cv2.VideoCapture(self._source())
+        source = self._source()
+        if isinstance(source, str) and not os.path.exists(source):
+            raise DeviceNotConnectedError(
+                f"camera {cfg.device} cannot be opened: no such device or file; check that "
+                "it is plugged in and the path is right (ls /dev/video*)")
+        cap = cv2.VideoCapture(source)
         if not cap.isOpened():
             cap.release()
             raise DeviceNotConnectedError(

@@ -486,6 +486,9 @@ class ControlLoop:
             self.drive.deactivate()
         finally:
             self._applied = DriveCommand.stop(tuple(self._applied.steers()))
+            if self.recorder is not None:
+                self.recorder.write("/drive/command", self._applied,
+                                    max(0, self.clock.now_ns()) + self.stamp_offset_ns)
             if self._capture is not None:
                 self._capture.stop()
                 self._capture = None

@@ -123,7 +123,7 @@ def _open(dev, what: str):
     return dev
 
 
-def run_config(cfg, log=print, on_loop=None) -> RunResult:
+def run_config(cfg, log=None, on_loop=None) -> RunResult:
     """Run the loop described by ``cfg`` (a :class:`robot.config.RobotConfig`).
 
     Args:
@@ -135,6 +135,9 @@ def run_config(cfg, log=print, on_loop=None) -> RunResult:
     from robot.safety import SafetyMonitor
     from robot.timing import RealTimeSimClock, RestampedCamera, WallClock
 
+    if log is None:
+        def log(line: str) -> None:
+            print(line, flush=True)
     result = RunResult(record=cfg.run.record)
     controller = build_controller(cfg)
     world = clock = drive = camera = recorder = link = None
@@ -179,6 +182,10 @@ def run_config(cfg, log=print, on_loop=None) -> RunResult:
             log(note)
         if on_loop is not None:
             on_loop(loop)
+        log(f"loop running at {cfg.loop.rate_hz:g} Hz on the {cfg.run.clock} clock "
+            f"(drive {cfg.drive.backend}, camera {cfg.camera.backend}, controller "
+            f"{cfg.controller.kind}, capture {loop.capture_mode}, "
+            f"{'armed' if safety.armed else 'disarmed'})")
         if cfg.run.clock == "sim" or (world is not None and cfg.run.duration_s == 0):
             _run_trials(cfg, loop, world, clock, recorder, result, log)
         else:
