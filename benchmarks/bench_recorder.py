@@ -101,8 +101,8 @@ def bench_handoff(seconds: float, images) -> None:
     t = np.array(times) / 1e6
     print(f"hand-off, real time {seconds:.0f} s ({len(t)} calls): p50 {np.percentile(t, 50):.4f} "
           f"ms, p99 {np.percentile(t, 99):.4f} ms, max {t.max():.3f} ms (target p99 < 0.2 ms)")
-    print(f"  dropped {stats.dropped}, written {stats.written}; on disk {size / seconds / 1024:.0f} "
-          f"KiB/s ({size / 1024 / 1024:.2f} MiB in {seconds:.0f} s)")
+    print(f"  dropped {stats.dropped}, written {stats.written}; on disk "
+          f"{size / seconds / 1024:.0f} KiB/s ({size / 1024 / 1024:.2f} MiB in {seconds:.0f} s)")
 
 
 def bench_throughput(seconds: float, images) -> None:
