@@ -134,3 +134,18 @@ def test_logs_recover_cli_and_clear_errors(sample_file, tmp_path, capsys):
     assert _cli(logs_cmd, ["logs", "info", str(tmp_path / "ok.mcap")]) == 0
     assert _cli(logs_cmd, ["logs", "recover", str(cut), str(cut)]) == 2
     assert _cli(replay_cmd, ["replay", str(cut)]) == 2
+
+
+def test_replay_matches_features_by_frame_seq_when_stamps_differ(tmp_path):
+    path = tmp_path / "seq.mcap"
+    feats = {"ball": [0.5, 0, 0, 0], "goal": [0.0] * 11, "robot": [0.0] * 5}
+    with Recorder(path, RecorderConfig(image_format="png")) as rec:
+        rec.write_image("/camera/image", field_image(), 1000, seq=7)
+        rec.write("/perception/features", {**feats, "frame_seq": 7}, 5000)  # decision time
+
+    class _Zero:
+        ball, goal, robot = np.zeros(4), np.zeros(11), np.zeros(5)
+        ball_visible = goal_visible = robot_visible = False
+
+    report = replay_cmd.compare_features(str(path), lambda img: _Zero())
+    assert report.matched == 1 and report.max_abs["ball"] == 0.5
