@@ -38,9 +38,11 @@ from robot.telemetry import TelemetryConfig
 #: Drive backends that move the pybullet robot, and so need a [sim] world.
 SIM_DRIVES = ("pybullet", "can_pybullet")
 SIM_CAMERAS = ("pybullet",)
-#: Backends this module knows beyond the registry: the CAN drive whose simulated nodes move
-#: the pybullet robot (hal.can_pybullet, helper C).
-EXTRA_DRIVES = {"can_pybullet": "hal.can_pybullet:CanPybulletDrive"}
+#: Backends this module knows beyond the registry: the CAN drive (``hal.can_drive.CanDrive``,
+#: configured by ``CanDriveConfig``) whose simulated motor-controller nodes on a virtual bus
+#: move the pybullet robot (``hal.can_pybullet``); ``soccerbot run`` builds it with
+#: ``make_can_sim``.
+EXTRA_DRIVES = {"can_pybullet": "hal.can_drive:CanDrive"}
 
 
 @dataclass(frozen=True, slots=True)
@@ -143,9 +145,10 @@ def _device(kind: str, table: dict) -> DeviceConfig:
     if kind == "drive" and name in EXTRA_DRIVES:
         try:
             cls = getattr(importlib.import_module(module_name), class_name)
+            importlib.import_module("hal.can_pybullet")
         except (ModuleNotFoundError, AttributeError) as err:
-            raise ConfigError(f"[drive] backend = {name!r} needs {target}, which is not "
-                              f"available ({err})") from err
+            raise ConfigError(f"[drive] backend = {name!r} needs {target} and "
+                              f"hal.can_pybullet, which are not available ({err})") from err
     else:
         cls = load_backend(kind, name)
     cfg_cls = getattr(importlib.import_module(cls.__module__), class_name + "Config", None)
@@ -154,7 +157,11 @@ def _device(kind: str, table: dict) -> DeviceConfig:
             raise ConfigError(f"[{kind}] backend {name!r} takes no options; remove "
                               f"{', '.join(sorted(table))}")
         return DeviceConfig(name, target, None)
-    return DeviceConfig(name, target, config_from_mapping(cfg_cls, table, where=kind))
+    config = config_from_mapping(cfg_cls, table, where=kind)
+    if name == "can_pybullet" and config.interface != "virtual":
+        raise ConfigError(f"drive.interface must be 'virtual' for backend 'can_pybullet' (the "
+                          f"simulated nodes run in this process), got {config.interface!r}")
+    return DeviceConfig(name, target, config)
 
 
 def _resolve(path: str, base: Path) -> str:

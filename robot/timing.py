@@ -178,7 +178,8 @@ def format_summary(summary: dict) -> str:
 class RealTimeSimClock(WallClock):
     """The wall clock, with a simulated world kept in step with it.
 
-    ``sleep_until(t)`` first advances ``world`` (``world.step(seconds)``) by the wall time
+    ``sleep_until(t)`` first advances ``world`` (``step(seconds)``, default ``world.step``;
+    the simulated CAN nodes' clock passes its ``sleep``) by the wall time
     that passed since the previous call, in whole physics steps, then sleeps to ``t``: the
     simulator runs in real time on the loop's thread, between cycles, so a wall-clock loop can
     be benchmarked against the pybullet robot. Frames from the world carry simulated stamps:
@@ -187,9 +188,10 @@ class RealTimeSimClock(WallClock):
     Events the world reports collect in :attr:`events` until :meth:`drain_events`.
     """
 
-    def __init__(self, world, spin_s: float = 0.0002) -> None:
+    def __init__(self, world, spin_s: float = 0.0002, step=None) -> None:
         super().__init__(spin_s)
         self.world = world
+        self._step = step if step is not None else world.step
         self._last_ns: int | None = None
         self._owed_ns = 0
         self.events: list[str] = []
@@ -201,7 +203,7 @@ class RealTimeSimClock(WallClock):
             step_ns = int(self.world.config.physics_step_s * 1e9)
             n = int(self._owed_ns // step_ns)
             if n > 0:
-                self.events.extend(self.world.step(n * self.world.config.physics_step_s))
+                self.events.extend(self._step(n * self.world.config.physics_step_s))
                 self._owed_ns -= n * step_ns
         self._last_ns = now
         super().sleep_until(t_ns)

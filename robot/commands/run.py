@@ -110,6 +110,25 @@ def _create(device, kind: str, world, extra: dict | None = None):
     return cls(device.config, **kwargs) if device.config is not None else cls(**kwargs)
 
 
+def _can_sim(cfg, world):
+    """The CAN drive with simulated nodes moving the pybullet robot, and the loop's clock.
+
+    Lock-step (``clock = "sim"``): ``hal.can_pybullet.make_can_sim`` (the drive polls the
+    bus on the simulated clock). Wall clock: the nodes' clock is stepped in real time by a
+    :class:`robot.timing.RealTimeSimClock` and the drive receives on its own thread.
+    """
+    from hal.can_drive import CanDrive
+    from hal.can_pybullet import CanPybulletClock, make_can_sim
+    from robot.timing import RealTimeSimClock
+
+    if cfg.run.clock == "sim":
+        drive, can_clock = make_can_sim(world, cfg.drive.config)
+        return drive, can_clock, can_clock
+    conf = dataclasses.replace(cfg.drive.config, receive_thread=True)
+    can_clock = CanPybulletClock(world, conf)
+    return CanDrive(conf), RealTimeSimClock(world, step=can_clock.sleep), can_clock
+
+
 def _open(dev, what: str):
     """configure() with a one-line error that says which device failed."""
     from hal.errors import HalError
@@ -140,7 +159,7 @@ def run_config(cfg, log=None, on_loop=None) -> RunResult:
             print(line, flush=True)
     result = RunResult(record=cfg.run.record)
     controller = build_controller(cfg)
-    world = clock = drive = camera = recorder = link = None
+    world = clock = drive = camera = recorder = link = can_clock = None
     loop = None
     previous = {}
     try:
@@ -148,7 +167,9 @@ def run_config(cfg, log=None, on_loop=None) -> RunResult:
             from sim.world import PybulletWorld
 
             world = PybulletWorld(cfg.sim)
-        if cfg.run.clock == "sim":
+        if cfg.drive.backend == "can_pybullet":
+            drive, clock, can_clock = _can_sim(cfg, world)
+        elif cfg.run.clock == "sim":
             from hal.pybullet_backends import SimClock
 
             clock = SimClock(world)
@@ -156,7 +177,9 @@ def run_config(cfg, log=None, on_loop=None) -> RunResult:
             clock = RealTimeSimClock(world)
         else:
             clock = WallClock()
-        drive = _open(_create(cfg.drive, "drive", world), f"drive ({cfg.drive.backend})")
+        if drive is None:
+            drive = _create(cfg.drive, "drive", world)
+        drive = _open(drive, f"drive ({cfg.drive.backend})")
         camera = _open(_create(cfg.camera, "camera", world), f"camera ({cfg.camera.backend})")
         if world is not None and cfg.run.clock == "wall":
             camera = RestampedCamera(camera, clock.now_ns)
@@ -197,6 +220,8 @@ def run_config(cfg, log=None, on_loop=None) -> RunResult:
         for dev in (drive, camera):
             if dev is not None:
                 dev.close()
+        if can_clock is not None:
+            can_clock.close()
         if link is not None:
             link.close()
         if recorder is not None:
