@@ -4,7 +4,7 @@ thresholds from example images.
 A calibration is a JSON file (the default, for the simulator's colours in ``sim/field.py``,
 is ``perception/data/colors.json``)::
 
-    {"hfov_deg": 60.0,
+    {"hfov_deg": 80.0,
      "objects": {"ball":  [{"h": [3, 19], "s": [120, 255], "v": [60, 255]}],
                  "goal":  [...], "robot": [...]}}
 
@@ -95,7 +95,7 @@ class Calibration:
     ball: tuple[HsvRange, ...]
     goal: tuple[HsvRange, ...]
     robot: tuple[HsvRange, ...]
-    hfov_deg: float = 60.0
+    hfov_deg: float = 80.0
     _bounds: dict = field(default_factory=dict, compare=False, repr=False)
 
     def __post_init__(self) -> None:

@@ -9,6 +9,12 @@ Conventions:
       [0, height)``; pixel (i, j) covers ``[i, i+1) x [j, j+1)`` so its centre is at
       ``(i + 0.5, j + 0.5)``.
     * Square pixels: ``fx = fy = (width / 2) / tan(hfov / 2)``, principal point at the centre.
+
+Why these defaults (80 degrees wide, pitched 22 degrees down, 0.10 m ahead of the centre,
+0.25 m up): the ball resting on the front bumper must stay in view while the robot dribbles it
+(its centre projects to v ~ 171 of 240), and the goal's top edge must stay in view from 0.6 m to
+5 m away (v ~ 20 to 41). A 60 degree camera pitched 15 degrees lost the ball exactly while
+the robot pushed it, which made shooting unlearnable.
 """
 
 from __future__ import annotations
@@ -34,11 +40,11 @@ class CameraModel:
 
     width: int = 320
     height: int = 240
-    hfov_rad: float = math.radians(60.0)
-    mount_x_m: float = 0.15
+    hfov_rad: float = math.radians(80.0)
+    mount_x_m: float = 0.10
     mount_y_m: float = 0.0
     mount_z_m: float = 0.25
-    pitch_rad: float = math.radians(15.0)
+    pitch_rad: float = math.radians(22.0)
     near_m: float = 0.02
     far_m: float = 12.0
 

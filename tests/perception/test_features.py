@@ -93,7 +93,8 @@ def test_features_are_resolution_independent_on_synthetic_scenes():
 
 
 def test_ball_cut_by_the_border_gives_its_true_centre_and_size():
-    sc = {k: np.array([v]) for k, v in zip(S.KEYS, (0.0, 0.0, -0.40, 1.0, 0.0, 2.75, 0.0,
+    yaw = -(CAM.hfov_rad / 2 - 0.10)  # the ball's centre just inside the left border
+    sc = {k: np.array([v]) for k, v in zip(S.KEYS, (0.0, 0.0, yaw, 1.0, 0.0, 2.75, 0.0,
                                                       math.pi))}
     truth, _, _ = proj.project_features(CAM, *S.scene_args(sc))
     assert truth[0, 1] - 2 * truth[0, 3] < -1.0  # really cut by the left border

@@ -128,7 +128,7 @@ def test_objects_behind_the_camera_are_not_visible_zero_vectors():
 
 def test_cut_ball_keeps_its_whole_ellipse_when_centre_in_view():
     # Yaw so that the ball sits at the image's left edge region.
-    pose = (0.0, 0.0, -0.40)
+    pose = (0.0, 0.0, -(CAM.hfov_rad / 2 - 0.10))
     ball, _, _, vis = project_features(CAM, *pose, 1.0, 0.0, 2.75, 0.0, math.pi,
                                        return_visible=True)
     assert vis[0, 0]
