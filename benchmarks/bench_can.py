@@ -27,6 +27,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from hal import can_protocol as cp  # noqa: E402
 from hal.can_drive import CanDrive, CanDriveConfig  # noqa: E402
 from hal.can_sim_node import SimMotorControllers  # noqa: E402
+from hal.errors import DriveFaultError  # noqa: E402
 from hal.types import DriveCommand  # noqa: E402
 
 
@@ -127,11 +128,17 @@ def main(argv: list[str] | None = None) -> int:
             start = time.monotonic_ns()
             deadline = start
             cycles = overruns = 0
+            fault_events: list[str] = []
             end = start + int(args.duration * 1e9)
             while deadline < end:
                 k = cycles
                 s = 0.3 * np.sin(np.full(4, k * 0.01))
-                drive.write(DriveCommand.from_arrays(s, 0.5 * s))
+                try:
+                    drive.write(DriveCommand.from_arrays(s, 0.5 * s))
+                except DriveFaultError as err:  # e.g. this process starved > 250 ms
+                    fault_events.append(f"{(time.monotonic_ns() - start) / 1e9:.1f} s: {err}")
+                    drive.deactivate()
+                    drive.activate()
                 drive.read()
                 cycles += 1
                 deadline += period_ns
@@ -157,6 +164,9 @@ def main(argv: list[str] | None = None) -> int:
               f"[target p99 < 2 ms: {'met' if np.percentile(lat, 99) < 2 else 'NOT met'}]")
     print(f"process CPU: {100 * cpu / wall:.1f} % of one core (drive + 8 simulated nodes) "
           f"[target < 30 %: {'met' if cpu / wall < 0.3 else 'NOT met'}]")
+    print(f"drive faults during the run (re-activated each time): {len(fault_events)}")
+    for text in fault_events[:5]:
+        print(f"  {text[:300]}")
     malformed = {k: v for k, v in stats.items() if k.startswith("malformed")}
     print(f"faults: {list(faults) or 'none'}; malformed: {malformed or 'none'}; "
           f"node stats: {dict(nodes.stats)}")

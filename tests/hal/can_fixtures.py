@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import time
 import uuid
+from collections.abc import Callable
 
 import can
 import pytest
@@ -10,7 +12,7 @@ import pytest
 from hal.can_drive import CanDrive, CanDriveConfig
 from hal.can_sim_node import SimAxisConfig, SimMotorControllers
 
-__all__ = ["FAST_NODES", "can_drive", "channel", "drive_config", "listener",
+__all__ = ["FAST_NODES", "can_drive", "channel", "drive_config", "eventually", "listener",
            "no_bus_left_open", "nodes"]
 
 #: Short timeouts keep the fault tests fast (heartbeats stay at 10 Hz).
@@ -66,3 +68,20 @@ def can_drive(channel, nodes):
 
 def listener(channel: str, **kwargs) -> can.BusABC:
     return can.Bus(interface="virtual", channel=channel, receive_own_messages=False, **kwargs)
+
+
+def eventually(condition: Callable[[], bool], timeout_s: float = 3.0,
+               between: Callable[[], None] | None = None) -> bool:
+    """Poll ``condition`` (calling ``between`` in the gaps) until true or ``timeout_s`` passed.
+
+    The bound is generous on purpose: threads on a loaded machine may be starved; exact
+    timing is tested in lock-step simulated time instead.
+    """
+    end = time.monotonic() + timeout_s
+    while not condition():
+        if time.monotonic() > end:
+            return False
+        if between is not None:
+            between()
+        time.sleep(0.005)
+    return True

@@ -14,7 +14,7 @@ from hal.errors import ConfigError, DeviceTimeoutError, DriveFaultError
 from hal.registry import load_backend
 from hal.types import DriveCommand
 from tests.hal.can_fixtures import *  # noqa: F403  (pytest fixtures)
-from tests.hal.can_fixtures import FAST_NODES, drive_config, listener
+from tests.hal.can_fixtures import FAST_NODES, drive_config, eventually, listener
 from tests.hal.drive_contract import DriveContract, uniform
 
 
@@ -95,22 +95,22 @@ def test_lost_node_is_named_and_other_axes_stop(channel, can_drive, nodes):
             can_drive.write(uniform(0.3, 0.1))
         except DriveFaultError:
             break
-        assert time.monotonic() - lost_at < 1.0, "the lost node was never reported"
+        assert time.monotonic() - lost_at < 3.0, "the lost node was never reported"
         time.sleep(0.01)
     faults = can_drive.read().faults
     assert any("node 2 (rear_left_drive) lost" in f for f in faults), faults
     with pytest.raises(DriveFaultError, match="node 2"):
         can_drive.write(uniform(0.3, 0.1))
-    time.sleep(0.2)
     for node_id in (0, 1, 3):
         assert nodes.node(node_id).input_vel == 0.0
-        assert abs(nodes.node(node_id).vel_turns_s) < 0.05
+        assert eventually(lambda n=node_id: abs(nodes.node(n).vel_turns_s) < 0.05)
 
 
 def test_axis_error_while_active_is_a_fault_naming_the_node(channel, can_drive, nodes):
     can_drive.activate()
     nodes.inject_error(5, cp.AxisError.MOTOR_OVER_TEMP)
-    run_loop(can_drive, 0.25, uniform(0.2, 0.0))
+    assert eventually(lambda: can_drive.read().faults, between=lambda: run_loop(
+        can_drive, 0.01, uniform(0.2, 0.0)))
     faults = can_drive.read().all_faults()
     assert any("node 5 (front_right_steer) left closed loop" in f and "MOTOR_OVER_TEMP" in f
                for f in faults), faults
@@ -119,8 +119,8 @@ def test_axis_error_while_active_is_a_fault_naming_the_node(channel, can_drive, 
 
 def test_reactivate_clears_a_watchdog_fault(channel, can_drive, nodes):
     can_drive.activate()
-    time.sleep(0.3)  # the loop stalls: the node watchdogs (0.15 s) trip
-    assert can_drive.read().faults
+    # the loop stalls: the node watchdogs (0.15 s) trip and the heartbeats say so
+    assert eventually(lambda: can_drive.read().faults)
     can_drive.deactivate()
     can_drive.activate()
     run_loop(can_drive, 0.1, uniform(0.1, 0.0))

@@ -12,7 +12,7 @@ from hal import can_protocol as cp
 from hal.can_drive import CanDrive
 from hal.can_sim_node import SimAxisConfig, SimAxisNode, SimMotorControllers
 from tests.hal.can_fixtures import *  # noqa: F403  (pytest fixtures)
-from tests.hal.can_fixtures import FAST_NODES, drive_config, listener
+from tests.hal.can_fixtures import FAST_NODES, drive_config, eventually, listener
 from tests.hal.drive_contract import uniform
 
 
@@ -123,7 +123,10 @@ def test_every_axis_goes_idle_when_the_controller_stops_sending(channel, nodes):
         drive.configure()
         drive.activate()
         drive.write(uniform(0.2, 0.1))
-        time.sleep(FAST_NODES.watchdog_timeout_s + 0.1)
+        t0 = time.monotonic()
+        assert eventually(lambda: all(n.state == cp.AxisState.IDLE
+                                      for n in nodes.nodes.values()))
+        assert time.monotonic() - t0 >= FAST_NODES.watchdog_timeout_s * 0.9
         for node in nodes.nodes.values():
             assert node.state == cp.AxisState.IDLE, node.node_id
             assert node.axis_error & cp.AxisError.WATCHDOG_TIMER_EXPIRED
