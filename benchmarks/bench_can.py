@@ -159,7 +159,9 @@ def main(argv: list[str] | None = None) -> int:
     print(f"frames/s: {(rx + tx) / wall:.0f} (host tx {tx / wall:.0f}, rx {rx / wall:.0f}); "
           f"bus load at 1 Mbit/s ~{100 * bits / wall / 1e6:.0f} %")
     if len(lat):
-        print(f"set-point -> feedback latency: median {np.median(lat):.3f} ms, p99 "
+        p90, p95 = np.percentile(lat, [90, 95])
+        print(f"set-point -> feedback latency: median {np.median(lat):.3f} ms, p90 {p90:.3f} "
+              f"ms, p95 {p95:.3f} ms, p99 "
               f"{np.percentile(lat, 99):.3f} ms, max {lat.max():.3f} ms (n={len(lat)}) "
               f"[target p99 < 2 ms: {'met' if np.percentile(lat, 99) < 2 else 'NOT met'}]")
     print(f"process CPU: {100 * cpu / wall:.1f} % of one core (drive + 8 simulated nodes) "

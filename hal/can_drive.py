@@ -181,6 +181,7 @@ class CanDrive(DriveBase):
         self._bus: can.BusABC | None = None
         self._lock = threading.RLock()
         self._tx_lock = threading.Lock()
+        self._tx_count = 0
         self._stats: collections.Counter[str] = collections.Counter()
         self._latencies: collections.deque[int] = collections.deque(maxlen=1_000_000)
         self._faults: list[str] = []
@@ -195,7 +196,9 @@ class CanDrive(DriveBase):
     def stats(self) -> dict[str, int]:
         """Counters: ``rx_frames``, ``tx_frames``, ``malformed_<reason>``, ``send_errors``, ..."""
         with self._lock:
-            return dict(self._stats)
+            out = dict(self._stats)
+        out["tx_frames"] = self._tx_count
+        return out
 
     @property
     def bus(self) -> can.BusABC | None:
@@ -288,6 +291,7 @@ class CanDrive(DriveBase):
         if not self.config.receive_thread:
             self._poll()
         with self._lock:
+            self._check_health(self._clock())
             faults = list(self._faults)
         is_stop = not np.any(applied.speeds())
         if faults:
@@ -344,14 +348,19 @@ class CanDrive(DriveBase):
         if bus is None:
             raise can.CanOperationError("bus is not open")
         frame = can.Message(arbitration_id=arb_id, data=data, is_extended_id=False)
+        # Lock order: never take self._lock while holding self._tx_lock (the rx thread sends
+        # stop frames while holding self._lock).
+        error: can.CanError | None = None
         with self._tx_lock:
             try:
                 bus.send(frame, timeout=self.config.send_timeout_s)
-            except can.CanError:
-                with self._lock:
-                    self._stats["send_errors"] += 1
-                raise
-        self._stats["tx_frames"] += 1
+                self._tx_count += 1
+            except can.CanError as err:
+                error = err
+        if error is not None:
+            with self._lock:
+                self._stats["send_errors"] += 1
+            raise error
         if self._recorder is not None:
             frame.timestamp = time.time()
             self._recorder.record(frame, rx=False)

@@ -102,7 +102,7 @@ def test_lost_node_is_named_and_other_axes_stop(channel, can_drive, nodes):
     with pytest.raises(DriveFaultError, match="node 2"):
         can_drive.write(uniform(0.3, 0.1))
     for node_id in (0, 1, 3):
-        assert nodes.node(node_id).input_vel == 0.0
+        assert eventually(lambda n=node_id: nodes.node(n).input_vel == 0.0)
         assert eventually(lambda n=node_id: abs(nodes.node(n).vel_turns_s) < 0.05)
 
 
