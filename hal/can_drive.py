@@ -128,10 +128,15 @@ class CanDriveConfig:
                 for n in sorted(self.node_names())]
 
     def open_bus(self) -> can.BusABC:
-        """Open the configured bus with our filters (no environment or config files read)."""
+        """Open the configured bus with our filters.
+
+        ``ignore_config=True``: python-can's environment variables (``CAN_INTERFACE``, ...) and
+        config files (``~/.canrc``) are not read; this config is the whole truth.
+        """
         try:
             return can.Bus(interface=self.interface, channel=self.channel, bitrate=self.bitrate,
-                           receive_own_messages=False, can_filters=self.can_filters())
+                           receive_own_messages=False, can_filters=self.can_filters(),
+                           ignore_config=True)
         except (can.CanError, OSError, ValueError, ImportError) as err:
             raise HalError(f"cannot open CAN bus interface={self.interface!r} "
                            f"channel={self.channel!r}: {err}. Check the interface is up "

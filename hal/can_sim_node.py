@@ -263,7 +263,7 @@ class SimMotorControllers:
                    for n in sorted(self.nodes)]
         self.bus = bus if bus is not None else can.Bus(
             interface=interface, channel=channel, bitrate=bitrate,
-            receive_own_messages=False, can_filters=filters)
+            receive_own_messages=False, can_filters=filters, ignore_config=True)
         self.stats: Counter[str] = Counter()
         self._lock = threading.RLock()
         self._delayed: list[tuple[float, int, cp.Message]] = []
@@ -379,8 +379,13 @@ class SimMotorControllers:
                 continue
             now = time.monotonic()
             with self._lock:
-                if frame is not None:
+                while frame is not None:  # handle the whole burst, then the periodic work
                     self._on_frame(frame, now)
+                    try:
+                        frame = self.bus.recv(timeout=0)
+                    except can.CanError:
+                        self.stats["rx_errors"] += 1
+                        frame = None
                 self._periodic(now)
 
     def _on_frame(self, frame: can.Message, now: float) -> None:

@@ -53,7 +53,7 @@ def survey(config, listen_s: float) -> dict:
 
     try:
         bus = can.Bus(interface=config.interface, channel=config.channel,
-                      bitrate=config.bitrate, receive_own_messages=False)
+                      bitrate=config.bitrate, receive_own_messages=False, ignore_config=True)
     except (can.CanError, OSError, ValueError, ImportError) as err:
         raise HalError(f"cannot open CAN bus {config.interface}:{config.channel}: {err}") from err
     nodes: dict[int, Counter] = defaultdict(Counter)
