@@ -232,3 +232,58 @@ class RestampedCamera:
 
     def __getattr__(self, name):
         return getattr(self._camera, name)
+
+
+class ThreadedSimClock(WallClock):
+    """The wall clock, with a simulated world stepped in real time on a thread of its own.
+
+    For devices that wait in wall time inside a call (the CAN drive's ``configure`` and
+    ``activate`` wait for the simulated nodes' heartbeats): the nodes must keep running while
+    the loop's thread is blocked. ``step(seconds)`` (the simulated CAN nodes' clock ``sleep``)
+    is called every ``tick_s`` with the wall time owed, in whole physics steps.
+    Events collect until :meth:`drain_events`; :meth:`close` stops the thread.
+    """
+
+    def __init__(self, step, physics_step_s: float, tick_s: float = 0.002,
+                 spin_s: float = 0.0002) -> None:
+        import threading
+
+        super().__init__(spin_s)
+        self._step, self._dt = step, physics_step_s
+        self._tick = tick_s
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self.events: list = []
+        self.error: BaseException | None = None
+        self._thread = threading.Thread(target=self._run, name="sim-stepper", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        step_ns = int(self._dt * 1e9)
+        last = time.monotonic_ns()
+        owed = 0
+        while not self._stop.wait(self._tick):
+            now = time.monotonic_ns()
+            owed += now - last
+            last = now
+            n = owed // step_ns
+            if n <= 0:
+                continue
+            owed -= n * step_ns
+            try:
+                names = self._step(n * self._dt)
+            except Exception as err:  # kept for the caller; the devices' watchdogs react
+                self.error = err
+                return
+            if names:
+                with self._lock:
+                    self.events.extend(names)
+
+    def drain_events(self) -> list:
+        with self._lock:
+            out, self.events = self.events, []
+        return out
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=2.0)

@@ -26,6 +26,9 @@ from pathlib import Path
 
 from hal.errors import ConfigError
 
+#: CPython's GIL switch interval while the loop runs on the wall clock, s.
+GIL_SWITCH_INTERVAL_S = 0.0005
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("run", help="run the control loop from a config file")
@@ -114,19 +117,32 @@ def _can_sim(cfg, world):
     """The CAN drive with simulated nodes moving the pybullet robot, and the loop's clock.
 
     Lock-step (``clock = "sim"``): ``hal.can_pybullet.make_can_sim`` (the drive polls the
-    bus on the simulated clock). Wall clock: the nodes' clock is stepped in real time by a
-    :class:`robot.timing.RealTimeSimClock` and the drive receives on its own thread.
+    bus on the simulated clock). Wall clock: the nodes and the world are stepped in real time
+    on a thread (:class:`robot.timing.ThreadedSimClock`, because the drive waits for the nodes
+    inside ``configure``/``activate``) and the drive receives on its own thread.
     """
     from hal.can_drive import CanDrive
     from hal.can_pybullet import CanPybulletClock, make_can_sim
-    from robot.timing import RealTimeSimClock
+    from robot.timing import ThreadedSimClock
 
     if cfg.run.clock == "sim":
         drive, can_clock = make_can_sim(world, cfg.drive.config)
         return drive, can_clock, can_clock
     conf = dataclasses.replace(cfg.drive.config, receive_thread=True)
     can_clock = CanPybulletClock(world, conf)
-    return CanDrive(conf), RealTimeSimClock(world, step=can_clock.sleep), can_clock
+    clock = ThreadedSimClock(can_clock.sleep, world.config.physics_step_s)
+    return CanDrive(conf), clock, _Closing(can_clock, clock)
+
+
+class _Closing:
+    """Closes the stepper thread, then the simulated nodes' bus."""
+
+    def __init__(self, can_clock, stepper) -> None:
+        self._parts = (stepper, can_clock)
+
+    def close(self) -> None:
+        for part in self._parts:
+            part.close()
 
 
 def _open(dev, what: str):
@@ -162,6 +178,7 @@ def run_config(cfg, log=None, on_loop=None) -> RunResult:
     world = clock = drive = camera = recorder = link = can_clock = None
     loop = None
     previous = {}
+    previous_switch = None
     try:
         if cfg.needs_world:
             from sim.world import PybulletWorld
@@ -180,8 +197,15 @@ def run_config(cfg, log=None, on_loop=None) -> RunResult:
         if drive is None:
             drive = _create(cfg.drive, "drive", world)
         drive = _open(drive, f"drive ({cfg.drive.backend})")
-        camera = _open(_create(cfg.camera, "camera", world), f"camera ({cfg.camera.backend})")
-        if world is not None and cfg.run.clock == "wall":
+        if world is not None and cfg.run.clock == "wall" and cfg.camera.backend == "pybullet":
+            from robot.render_process import ProcessCamera
+
+            c = cfg.camera.config
+            camera = ProcessCamera(world, c.width, c.height, clock.now_ns)
+        else:
+            camera = _create(cfg.camera, "camera", world)
+        camera = _open(camera, f"camera ({cfg.camera.backend})")
+        if world is not None and cfg.run.clock == "wall" and cfg.camera.backend != "pybullet":
             camera = RestampedCamera(camera, clock.now_ns)
         if cfg.run.record:
             from logs import Recorder
@@ -200,7 +224,14 @@ def run_config(cfg, log=None, on_loop=None) -> RunResult:
             log(f"MAVLink on {cfg.telemetry.url} (system {cfg.telemetry.system_id}, "
                 f"signing {'on' if cfg.telemetry.key_file else 'OFF'})")
         previous = _install_signals(loop, safety, log)
+        loop.start()  # the capture thread first: threads inherit the policy set below
         result.notes = apply_realtime(cfg.loop.rt_priority, cfg.loop.cpu)
+        if cfg.run.clock == "wall":
+            # A thread holding the GIL (recorder, CAN receive, simulator) hands it to the
+            # waking loop thread after at most this long (CPython's default: 5 ms).
+            previous_switch = sys.getswitchinterval()
+            sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
+            result.notes.append(f"GIL switch interval {GIL_SWITCH_INTERVAL_S * 1e3:g} ms")
         for note in result.notes:
             log(note)
         if on_loop is not None:
@@ -212,7 +243,7 @@ def run_config(cfg, log=None, on_loop=None) -> RunResult:
         if cfg.run.clock == "sim" or (world is not None and cfg.run.duration_s == 0):
             _run_trials(cfg, loop, world, clock, recorder, result, log)
         else:
-            out = loop.run(duration_s=cfg.run.duration_s or None)
+            out = loop.run(duration_s=cfg.run.duration_s or None, end_events=())
             result.stopped_by = out["why"]
     finally:
         if loop is not None:
@@ -231,6 +262,8 @@ def run_config(cfg, log=None, on_loop=None) -> RunResult:
         if world is not None:
             world.close()
         _restore_signals(previous)
+        if previous_switch is not None:
+            sys.setswitchinterval(previous_switch)
     if loop is not None:
         result.summary = loop.summary()
     return result
