@@ -73,15 +73,31 @@ def test_shipped_dbc_matches_the_protocol_table():
         "hal.can_protocol.render_dbc(hal.can_protocol.axis_names())")
 
 
-rare = st.sampled_from([False] * 7 + [True])
-any_float = st.floats(width=32)  # NaN and inf included
-payloads = st.one_of(st.binary(max_size=8),
-                     st.tuples(any_float, any_float).map(lambda p: struct.pack("<ff", *p)))
-frames = st.tuples(st.one_of(st.integers(0, 0x7FF), st.integers(0, 0x1FFFFFFF)), payloads,
-                   rare, rare, rare)
+FRAME_BYTES = 14
 
 
-def _check_decode(frame) -> None:
+def frame_from_bytes(raw: bytes) -> tuple[int, bytes, bool, bool, bool]:
+    """One random frame from 14 random bytes (cheap to draw, so 10,000 frames stay fast).
+
+    Mostly 11-bit ids of nodes 0..9 (ours are 0..7) with any of the 32 commands, any length
+    0..8; sometimes extended/remote/error flags; sometimes a float exponent forced to all ones
+    (NaN or inf).
+    """
+    flags, length, data = raw[4], raw[5] % 9, bytearray(raw[6:14])
+    if flags & 0x40:
+        arb = int.from_bytes(raw[0:4], "little") & 0x1FFFFFFF
+    else:
+        arb = ((raw[0] % 10) << cp.COMMAND_BITS) | (raw[1] & cp.COMMAND_MASK)
+    if flags & 0x80:
+        data[3] |= 0x7F
+        data[2] |= 0x80
+    ext = flags & 0x03 == 0x03
+    rtr = (flags >> 2) & 0x03 == 0x03
+    err = (flags >> 4) & 0x03 == 0x03
+    return arb, bytes(data[:length]), ext, rtr, err
+
+
+def _check_decode(frame) -> str:
     arb, data, ext, rtr, err = frame
     try:
         msg = cp.decode(arb, data, is_extended_id=ext, is_remote_frame=rtr, is_error_frame=err,
@@ -89,26 +105,37 @@ def _check_decode(frame) -> None:
     except cp.FrameError as exc:
         assert exc.reason in {"extended_id", "remote_frame", "error_frame", "unknown_command",
                               "unknown_node", "wrong_dlc", "non_finite", "bad_value"}
-        return
+        return exc.reason
     assert not (ext or rtr or err) and msg.node_id in NAMES
     for value in (getattr(msg, f) for f in msg.__slots__):
         if isinstance(value, float):
             assert math.isfinite(value)
+    return "ok"
 
 
 def test_decoder_never_raises_anything_but_frame_error_on_random_frames():
     seen = 0
 
     @settings(max_examples=250, deadline=None, suppress_health_check=list(HealthCheck))
-    @given(st.lists(frames, min_size=40, max_size=40))
-    def check(batch):
+    @given(st.binary(min_size=40 * FRAME_BYTES, max_size=40 * FRAME_BYTES))
+    def check(raw):
         nonlocal seen
-        for frame in batch:
-            _check_decode(frame)
-        seen += len(batch)
+        for i in range(0, len(raw), FRAME_BYTES):
+            _check_decode(frame_from_bytes(raw[i:i + FRAME_BYTES]))
+            seen += 1
 
     check()
     assert seen >= 10_000
+
+
+def test_random_frame_generator_reaches_every_decoder_outcome():
+    import random
+
+    rng = random.Random(0)
+    outcomes = {_check_decode(frame_from_bytes(rng.randbytes(FRAME_BYTES)))
+                for _ in range(20_000)}
+    assert outcomes >= {"ok", "extended_id", "remote_frame", "error_frame", "unknown_command",
+                        "unknown_node", "wrong_dlc", "non_finite"}
 
 
 @pytest.mark.parametrize("data,reason", [
