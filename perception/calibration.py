@@ -4,7 +4,8 @@ thresholds from example images.
 A calibration is a JSON file (the default, for the simulator's colours in ``sim/field.py``,
 is ``perception/data/colors.json``)::
 
-    {"hfov_deg": 80.0,
+    {"hfov_deg": 80.0, "camera_height_m": 0.25, "camera_pitch_deg": 22.0,
+     "ball_radius_m": 0.10,
      "objects": {"ball":  [{"h": [3, 19], "s": [120, 255], "v": [60, 255]}],
                  "goal":  [...], "robot": [...]}}
 
@@ -32,6 +33,7 @@ from pathlib import Path
 import numpy as np
 
 OBJECTS = ("ball", "goal", "robot")
+_SCALARS = ("hfov_deg", "camera_height_m", "camera_pitch_deg", "ball_radius_m")
 DEFAULT_PATH = Path(__file__).resolve().parent / "data" / "colors.json"
 
 
@@ -90,17 +92,29 @@ class Calibration:
         ball, goal, robot: the object's HSV ranges (union).
         hfov_deg: horizontal field of view of the camera (the ball's sphere fit needs it; the
             principal point is assumed at the image centre, square pixels).
+        camera_height_m, camera_pitch_deg: the camera's height above the ground and downward
+            tilt; with ``ball_radius_m`` they fix the size of a ball resting on the ground, so
+            a ball cut by the border or an occluder is fitted from its direction alone.
     """
 
     ball: tuple[HsvRange, ...]
     goal: tuple[HsvRange, ...]
     robot: tuple[HsvRange, ...]
     hfov_deg: float = 80.0
+    camera_height_m: float = 0.25
+    camera_pitch_deg: float = 22.0
+    ball_radius_m: float = 0.10
     _bounds: dict = field(default_factory=dict, compare=False, repr=False)
 
     def __post_init__(self) -> None:
         if not 1.0 <= float(self.hfov_deg) <= 170.0:
             raise ValueError(f"hfov_deg must be in [1, 170], got {self.hfov_deg}")
+        if not 0 < self.ball_radius_m < self.camera_height_m:
+            raise ValueError("need 0 < ball_radius_m < camera_height_m, got "
+                             f"{self.ball_radius_m} and {self.camera_height_m}")
+        if not -90.0 < self.camera_pitch_deg < 90.0:
+            raise ValueError(f"camera_pitch_deg must be in (-90, 90), got "
+                             f"{self.camera_pitch_deg}")
         for name in OBJECTS:
             ranges = getattr(self, name)
             if not ranges or not all(isinstance(r, HsvRange) for r in ranges):
@@ -119,18 +133,18 @@ class Calibration:
         """A copy with some objects' ranges replaced."""
         kw = {k: getattr(self, k) for k in OBJECTS}
         kw.update(ranges)
-        return Calibration(**kw, hfov_deg=self.hfov_deg)
+        return Calibration(**kw, **{k: getattr(self, k) for k in _SCALARS})
 
     def to_mapping(self) -> dict:
-        return {"hfov_deg": self.hfov_deg,
+        return {**{k: getattr(self, k) for k in _SCALARS},
                 "objects": {k: [r.to_mapping() for r in getattr(self, k)] for k in OBJECTS}}
 
     @classmethod
     def from_mapping(cls, m: dict) -> Calibration:
-        unknown = set(m) - {"hfov_deg", "objects"}
+        unknown = set(m) - {*_SCALARS, "objects"}
         if unknown:
             raise ValueError(f"unknown calibration keys {sorted(unknown)}; "
-                             "valid: hfov_deg, objects")
+                             f"valid: {', '.join((*_SCALARS, 'objects'))}")
         objs = m.get("objects")
         if not isinstance(objs, dict):
             raise ValueError("calibration needs 'objects': {ball: [...], goal: [...], "
@@ -141,7 +155,11 @@ class Calibration:
             raise ValueError(f"calibration objects must be exactly {list(OBJECTS)}; "
                              f"unknown {sorted(bad)}, missing {sorted(missing)}")
         ranges = {k: tuple(HsvRange.from_mapping(r) for r in objs[k]) for k in OBJECTS}
-        return cls(**ranges, hfov_deg=float(m.get("hfov_deg", 60.0)))
+        try:
+            scalars = {k: float(m[k]) for k in _SCALARS if k in m}
+        except (TypeError, ValueError) as err:
+            raise ValueError(f"calibration numbers must be numbers: {err}") from err
+        return cls(**ranges, **scalars)
 
 
 def load_calibration(path: str | Path) -> Calibration:

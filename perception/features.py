@@ -20,11 +20,15 @@ the constants are repeated here and a test asserts they agree:
       ``>= MIN_AREA_FRAC``.
 
 Method (one HSV conversion, one ``inRange`` per object):
-    * Ball: the largest thick orange blob (area / perimeter >= 1 rejects blur fringes). Its
-      outline points, except those on the image border, are turned into viewing rays and the
-      sphere's silhouette cone is fitted linearly (``ray . m = 1``, ``cos(alpha) = 1/|m|``);
-      points well inside the fitted cone (cut by an occluder) are dropped and the cone refitted.
-      This gives the true centre and size of a ball cut by the border or the keeper.
+    * Ball: the largest orange blob after a 3x3 opening (removes noise specks and blur
+      fringes). Its outline points, except those on the image border, are turned into
+      viewing rays and the sphere's silhouette cone is fitted linearly (``ray . m = 1``,
+      ``cos(alpha) = 1/|m|``); points well inside the fitted cone (cut by an occluder) are
+      dropped and the cone refitted.
+      When the outline is cut (border, keeper, the robot's own bumper at the image bottom),
+      only the direction is fitted, for a ball resting on the ground (the calibration's camera
+      height and pitch give its distance, hence its size): a short arc then still gives the
+      true centre and size.
     * Goal and robot: mask eroded by 3x3 (removes one- and two-pixel fringes from blur and
       noise), the convex hull of all remaining blobs (so the keeper in front of the goal, or
       the ball in front of the keeper, does not dent it), offset back out by the erosion. For
@@ -116,7 +120,12 @@ def _ellipse_from_cone(c: np.ndarray, sin_a: float, f: float, w: int, h: int):
 
 
 def _fit_cone(pts: np.ndarray, f: float, w: int, h: int):
-    """Fit a sphere's silhouette cone to outline points (K, 2) px; (c, alpha) or None."""
+    """Fit a sphere's silhouette cone to outline points (K, 2) px (linear, 3 unknowns).
+
+    Returns:
+        ``(c, alpha, all_used)``: unit axis (camera frame), half-angle (rad), whether no
+        point was dropped as cut by an occluder; None if the fit fails.
+    """
     rays = np.column_stack([(pts[:, 0] - w / 2) / f, (pts[:, 1] - h / 2) / f,
                             np.ones(len(pts))])
     rays /= np.linalg.norm(rays, axis=1, keepdims=True)
@@ -135,42 +144,99 @@ def _fit_cone(pts: np.ndarray, f: float, w: int, h: int):
         if np.array_equal(new, keep):
             break
         keep = new
-    return c, alpha
+    return c, alpha, bool(keep.all())
 
 
-def _ball(mask: np.ndarray, robot_mask: np.ndarray, f: float) -> np.ndarray | None:
-    h, w = mask.shape
-    # The blob around the largest core that survives a 3x3 erosion: blur fringes and noise
-    # specks do not survive it.
-    cores, _ = cv2.findContours(cv2.erode(mask, _KERNEL), cv2.RETR_EXTERNAL,
-                                cv2.CHAIN_APPROX_SIMPLE)
-    if not cores:
+def _ground_cone(x: float, y: float, ground: tuple[float, float, float]):
+    """Axis and half-angle of the cone of a ball resting on the ground, seen along image
+    direction (x, y) (normalised: (u - cx) / f); None if that ray does not go down."""
+    cam_h, pitch, radius = ground
+    c = np.array([x, y, 1.0])
+    c /= np.linalg.norm(c)
+    down = c[1] * math.cos(pitch) + c[2] * math.sin(pitch)  # -(c . up)
+    if down <= 1e-6 or cam_h <= radius:
         return None
-    core = max(cores, key=cv2.contourArea)
-    seed = (float(core[0, 0, 0]), float(core[0, 0, 1]))
-    contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
-    best = None
-    for cnt in sorted(contours, key=len, reverse=True):
-        if cv2.pointPolygonTest(cnt, seed, False) >= 0:
-            best = cnt
+    dist = (cam_h - radius) / down
+    if dist <= radius:
+        return None
+    return c, math.asin(radius / dist)
+
+
+def _fit_ground(rays: np.ndarray, c0: np.ndarray, f: float, ground):
+    """Fit only the direction of a ball known to rest on the ground (2 unknowns, Gauss-Newton
+    from ``c0``): robust where the border or the robot's own bumper leaves a short arc."""
+    p = np.array([c0[0] / c0[2], c0[1] / c0[2]]) if c0[2] > 1e-6 else None
+    if p is None:
+        return None
+    edge = _BALL_EDGE_PX / f
+
+    def resid(q, keep):
+        cone = _ground_cone(q[0], q[1], ground)
+        if cone is None:
+            return None
+        ang = np.arccos(np.clip(rays @ cone[0], -1.0, 1.0))
+        return ang + edge - cone[1]
+
+    keep = np.ones(len(rays), bool)
+    for _ in range(8):
+        r0 = resid(p, keep)
+        if r0 is None:
+            return None
+        keep = r0 >= -1.5 / f  # drop points cut by an occluder
+        if keep.sum() < 4:
+            return None
+        jac = np.empty((int(keep.sum()), 2))
+        for j in range(2):
+            dq = np.zeros(2)
+            dq[j] = 1e-5
+            rj = resid(p + dq, keep)
+            if rj is None:
+                return None
+            jac[:, j] = (rj[keep] - r0[keep]) / 1e-5
+        step, *_ = np.linalg.lstsq(jac, -r0[keep], rcond=None)
+        p = p + step
+        if np.hypot(*step) * f < 0.01:
             break
-    if best is None or len(best) < _MIN_BALL_PIXELS:
+    cone = _ground_cone(p[0], p[1], ground)
+    return None if cone is None else (cone[0], cone[1])
+
+
+def _ball(mask: np.ndarray, robot_mask: np.ndarray, f: float, ground) -> np.ndarray | None:
+    h, w = mask.shape
+    # Opening (3x3) removes noise specks and the one- or two-pixel colour fringes that blur
+    # puts along other objects' edges (magenta next to yellow blends into orange).
+    opened = cv2.morphologyEx(mask, cv2.MORPH_OPEN, _KERNEL)
+    contours, _ = cv2.findContours(opened, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    if not contours:
+        return None
+    best = max(contours, key=cv2.contourArea)
+    if len(best) < _MIN_BALL_PIXELS:
         return None
     every = best[:, 0, :].astype(float) + 0.5
     on_border = ((every[:, 0] <= 0.5) | (every[:, 0] >= w - 0.5) | (every[:, 1] <= 0.5) |
                  (every[:, 1] >= h - 0.5))
     if np.count_nonzero(~on_border) < 5:
         return None
-    fit = _fit_cone(every[~on_border], f, w, h)
-    if fit is None:
-        return None
-    c, alpha = fit
-    # The fitted silhouette must contain the whole blob (else the fit is degenerate).
     rays = np.column_stack([(every - [w / 2, h / 2]) / f, np.ones(len(every))])
-    ang = np.arccos(np.clip(rays @ c / np.linalg.norm(rays, axis=1), -1.0, 1.0))
+    rays /= np.linalg.norm(rays, axis=1, keepdims=True)
+    fit = _fit_cone(every[~on_border], f, w, h)
+    if fit is not None and fit[2] and not on_border.any():
+        c, alpha = fit[0], fit[1] + _BALL_EDGE_PX / f  # whole outline seen: free fit
+    else:
+        # Cut by the border or an occluder: fit the direction of a ball on the ground.
+        if fit is not None:
+            c0 = fit[0]
+        else:
+            m = every.mean(axis=0)
+            c0 = np.array([(m[0] - w / 2) / f, (m[1] - h / 2) / f, 1.0])
+        fit = _fit_ground(rays[~on_border], c0, f, ground)
+        if fit is None:
+            return None
+        c, alpha = fit
+    # The fitted silhouette must contain the whole blob (else the fit is degenerate).
+    ang = np.arccos(np.clip(rays @ c, -1.0, 1.0))
     if np.percentile(ang, 95) > alpha + 2.0 / f:
         return None
-    alpha += _BALL_EDGE_PX / f
     ell = _ellipse_from_cone(c, math.sin(alpha), f, w, h)
     if ell is None:
         return None
@@ -365,7 +431,8 @@ def extract_features(image: np.ndarray, calibration: Calibration | None = None) 
     hsv = cv2.cvtColor(img, cv2.COLOR_RGB2HSV)
     robot_mask = _mask(hsv, cal, "robot")
     ball_mask = _mask(hsv, cal, "ball")
-    ball = _ball(ball_mask, robot_mask, f)
+    ground = (cal.camera_height_m, math.radians(cal.camera_pitch_deg), cal.ball_radius_m)
+    ball = _ball(ball_mask, robot_mask, f, ground)
     goal = _polygon(_mask(hsv, cal, "goal"), occluder=robot_mask | ball_mask)
     robot = _polygon(robot_mask)
     return Features(

@@ -21,6 +21,7 @@ from sim.field import (
     COLOR_FIELD,
     COLOR_GOAL,
     COLOR_KEEPER,
+    COLOR_LEARNER,
     COLOR_WALL,
     HALF_LENGTH_M,
     HALF_WIDTH_M,
@@ -125,25 +126,33 @@ def synthetic_image(camera: CameraModel, scenes: dict, i: int) -> np.ndarray:
         else:
             for f, pts in faces:  # faces shaded differently, as a renderer would
                 cv2.fillPoly(img, [pts], _rgb(COLOR_KEEPER, 0.75 + 0.05 * f), cv2.LINE_8, 4)
+    a = scene_args(scenes, slice(i, i + 1))
+    own = project_outlines(camera, *a[:5], *a[:3])  # the learner's own chassis, nearest
+    for _, pts in _draw_masks(camera, own, 0)[1]:
+        cv2.fillPoly(img, [pts], _rgb(COLOR_LEARNER), cv2.LINE_8, 4)
     return img
 
 
 def occlusion(camera: CameraModel, scenes: dict) -> np.ndarray:
-    """Fraction of each object's silhouette covered by nearer objects, (N, 3) (ball, goal,
-    robot)."""
+    """Fraction of each object's silhouette covered by nearer objects or the learner's own
+    chassis, (N, 3) (ball, goal, robot)."""
     n = len(scenes[KEYS[0]])
-    o = project_outlines(camera, *scene_args(scenes))
+    a = scene_args(scenes)
+    o = project_outlines(camera, *a)
+    # The learner's own chassis (the bumper at the image bottom) hides whatever is behind it.
+    own = project_outlines(camera, *a[:5], *a[:3])
     out = np.zeros((n, 3))
     names = ("ball", "goal", "robot")
     for i in range(n):
         masks, _ = _draw_masks(camera, o, i)
+        own_mask = _draw_masks(camera, own, i)[0]["robot"]
         order = _order(o, i)
         for k, name in enumerate(names):
             area = np.count_nonzero(masks[name])
             if not area:
                 continue
             nearer = order[order.index(name) + 1:]
-            cover = np.zeros_like(masks[name])
+            cover = own_mask.copy()
             for other in nearer:
                 cover |= masks[other]
             out[i, k] = np.count_nonzero(masks[name] & cover) / area

@@ -12,6 +12,7 @@ import perception.features as pf
 from perception import FEATURE_SIZES, Features, default_calibration, extract_features
 from sim import projection as proj
 from sim.camera import DEFAULT_CAMERA
+from sim.field import BALL_RADIUS_M
 from tests.perception import scenes as S
 
 CAM = DEFAULT_CAMERA
@@ -23,7 +24,11 @@ def test_layout_constants_match_the_projection():
     assert pf.GOAL_FIELDS == proj.GOAL_FIELDS
     assert pf.ROBOT_FIELDS == proj.ROBOT_FIELDS
     assert pf.MIN_AREA_FRAC == proj.MIN_AREA_FRAC
-    assert default_calibration().hfov_rad == pytest.approx(CAM.hfov_rad)
+    cal = default_calibration()
+    assert cal.hfov_rad == pytest.approx(CAM.hfov_rad)
+    assert cal.camera_height_m == pytest.approx(CAM.mount_z_m)
+    assert math.radians(cal.camera_pitch_deg) == pytest.approx(CAM.pitch_rad)
+    assert cal.ball_radius_m == pytest.approx(BALL_RADIUS_M)
 
 
 def _extract_all(images, **kw):
