@@ -46,7 +46,8 @@ from hal import can_protocol as cp
 from hal.base import DriveBase
 from hal.errors import DeviceTimeoutError, DriveFaultError, HalError
 from hal.types import MODULE_NAMES, DriveCommand, DriveLimits, DriveState, WheelState
-from sim.field import MODULE_STEER_LIMIT_RAD, VMAX_MPS, WHEEL_RADIUS_M
+from sim.field import MODULE_STEER_LIMIT_RAD, WHEEL_RADIUS_M
+from sim.kinematics import MODULE_SPEED_LIMIT_MPS
 
 TWO_PI = 2.0 * math.pi
 
@@ -86,7 +87,7 @@ class CanDriveConfig:
     activate_timeout_s: float = 1.0
     send_timeout_s: float = 0.005
     receive_thread: bool = True
-    max_speed_mps: float = VMAX_MPS
+    max_speed_mps: float = MODULE_SPEED_LIMIT_MPS
     max_steer_rad: float = MODULE_STEER_LIMIT_RAD
     wheel_radius_m: float = WHEEL_RADIUS_M
     drive_gear_ratio: float = 1.0
