@@ -22,6 +22,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "logs",
     "replay",
     "can_check",
+    "calibrate",
 )
 
 
