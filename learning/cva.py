@@ -344,6 +344,7 @@ class CvaMoments:
     n_samples: int
     gram: np.ndarray  # (2l(m+q), 2l(m+q)) mean of w wᵀ, window = samples t-l .. t+l-1
     lag_aic: np.ndarray | None = None
+    trials: list[np.ndarray] | None = None  # scaled (T_i, m+q) [u, y], for the AIC filter
 
 
 def compute_moments(inputs, outputs, lag: int | None = None, max_lag: int = 15) -> CvaMoments:
@@ -370,7 +371,7 @@ def compute_moments(inputs, outputs, lag: int | None = None, max_lag: int = 15) 
         raise ValueError(f"only {n} usable windows of 2*lag = {2 * lag} samples inside the "
                          f"trials, need at least {need} for lag {lag} with {m} inputs and {q} "
                          "outputs; record more/longer trials or use a smaller lag")
-    return CvaMoments(scaling, lag, m, q, n, g / n, lag_aic)
+    return CvaMoments(scaling, lag, m, q, n, g / n, lag_aic, data)
 
 
 def _past_index(lag, m, q, t):
@@ -424,7 +425,7 @@ def fit(mom: CvaMoments, order: int | None = None, criterion: str = "aicc_knee",
     tmat[kfit + m + q:, dp + m + q:] = jfull
     sz = tmat @ g[np.ix_(idx, idx)] @ tmat.T
 
-    curves = _order_curves(sz, s, kfit, kmax, m, q, n_s, l, knee_ratio)
+    curves = _order_curves(sz, s, kfit, kmax, m, q, n_s, l, knee_ratio, mom.trials, kalman)
     chosen = {name: int(c) for name, c in curves.pop("orders").items()}
     n = int(order) if order is not None else chosen[criterion]
     model = _state_space(sz, kfit, n, m, q, kalman)
@@ -445,22 +446,48 @@ def _blocks(sz, kfit, n, m, q):
     return x, u, y, xn
 
 
-def _order_curves(sz, s, kfit, kmax, m, q, n_s, l, knee_ratio) -> dict:
-    aic = np.full(kmax + 1, np.inf)
-    aicc = np.full(kmax + 1, np.inf)
+def _aic_pair(logdet: float, n_e: int, k: int, m: int, q: int) -> tuple[float, float]:
+    """(AIC, AICc) of order k, Larimore's parameter count and small-sample factor."""
+    mk = k * (2 * q + m) + m * q + q * (q + 1) / 2
+    denom = n_e - (mk / q + (q + 1) / 2)
+    f = n_e / denom if denom > 0 else np.inf
+    return n_e * logdet + 2 * mk, n_e * logdet + 2 * f * mk
+
+
+def _logdet(se: np.ndarray) -> float:
+    sign, val = np.linalg.slogdet(0.5 * (se + se.T))
+    return val if sign > 0 and np.isfinite(val) else np.inf
+
+
+def _order_curves(sz, s, kfit, kmax, m, q, n_s, l, knee_ratio, trials=None,
+                  kalman="regression", margin: int = 3) -> dict:
+    """Every criterion's curve over orders 0..kmax and each criterion's choice.
+
+    AIC/AICc use the innovation covariance of each order's *Kalman filter* run over the
+    training trials (:func:`innovation_cov`). The covariance of the direct regression of y(t)
+    on x_k(t) (curve ``aicc_regression``) is biased low above the true order (each extra
+    canonical direction is the one most correlated with the in-sample future), which made AIC
+    over-select by 1-4 states on synthetic data. Since that bias only lowers the regression
+    curve, the filter curve is evaluated for orders up to the regression AICc order plus
+    ``margin`` (the rest stays inf), which bounds the cost.
+    """
+    reg = np.full(kmax + 1, np.inf)
     for k in range(kmax + 1):
         x, u, y, _ = _blocks(sz, kfit, k, m, q)
         xi = np.concatenate([x, u])
         theta = _lstsq_cov(sz[np.ix_(xi, xi)], sz[np.ix_(xi, y)])
-        se = sz[np.ix_(y, y)] - theta @ sz[np.ix_(xi, y)]
-        sign, logdet = np.linalg.slogdet(0.5 * (se + se.T))
-        if sign <= 0:
-            continue
-        mk = k * (2 * q + m) + m * q + q * (q + 1) / 2
-        denom = n_s - (mk / q + (q + 1) / 2)
-        f = n_s / denom if denom > 0 else np.inf
-        aic[k] = n_s * logdet + 2 * mk
-        aicc[k] = n_s * logdet + 2 * f * mk
+        reg[k] = _aic_pair(_logdet(sz[np.ix_(y, y)] - theta @ sz[np.ix_(xi, y)]), n_s, k, m,
+                           q)[1]
+    if trials is None:
+        aic = np.full(kmax + 1, np.inf)
+        aicc = reg.copy()
+    else:
+        k_eval = min(kmax, int(np.argmin(reg[1:])) + 1 + margin)
+        aic = np.full(kmax + 1, np.inf)
+        aicc = np.full(kmax + 1, np.inf)
+        for k in range(1, k_eval + 1):
+            se, n_e = innovation_cov(_state_space(sz, kfit, k, m, q, kalman), trials, m, l)
+            aic[k], aicc[k] = _aic_pair(_logdet(se), n_e, k, m, q)
     ks = np.arange(kmax + 1)
     s_next = np.append(s, 0.0)[ks]  # s_{k+1} (0-based s[k])
     svc = s_next**2 + 2 * ks * q * np.log(n_s) / n_s
@@ -469,9 +496,10 @@ def _order_curves(sz, s, kfit, kmax, m, q, n_s, l, knee_ratio) -> dict:
     knee = int(np.argmax(ratio)) + 1 if ratio.size and ratio.max() >= knee_ratio else kmax
     a_k = int(np.argmin(aic[1:])) + 1
     ac_k = int(np.argmin(aicc[1:])) + 1
-    orders = {"aic": a_k, "aicc": ac_k, "svc": int(np.argmin(svc[1:])) + 1, "knee": knee,
-              "aicc_knee": min(ac_k, knee)}
-    return {"aicc": aicc, "aic_plain": aic, "svc": svc, "knee_ratio": ratio, "orders": orders}
+    orders = {"aic": a_k, "aicc": ac_k, "aicc_regression": int(np.argmin(reg[1:])) + 1,
+              "svc": int(np.argmin(svc[1:])) + 1, "knee": knee, "aicc_knee": min(ac_k, knee)}
+    return {"aicc": aicc, "aic_plain": aic, "aicc_regression": reg, "svc": svc,
+            "knee_ratio": ratio, "orders": orders}
 
 
 def _state_space(sz, kfit, n, m, q, kalman) -> dict:
@@ -524,49 +552,14 @@ def identify(inputs, outputs, lag: int | None = None, order: int | None = None,
                criterion=criterion, max_order=max_order, kalman=kalman)
 
 
-# ------------------------------------------------------------------------------ prediction
+# Prediction helpers live in learning.cva_predict (kept here as names for convenience).
+from learning.cva_predict import (  # noqa: E402
+    innovation_cov,
+    kalman_states,
+    nrmse,
+    predict_k_step,
+)
 
-
-def kalman_states(model: CvaModel, u: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """One-step predicted states ``x(t|t-1)`` for t = 0..T (scaled model, x(0) = 0).
-
-    Args:
-        u, y: raw (T, m), (T, q) arrays of one trial.
-
-    Returns:
-        (T+1, n) states.
-    """
-    us, ys = model.scaling.scale_u(u), model.scaling.scale_y(y)
-    a_k = model.A - model.K @ model.C
-    b_k = model.B - model.K @ model.D
-    drive = us @ b_k.T + ys @ model.K.T
-    x = np.zeros((len(us) + 1, model.order))
-    for t in range(len(us)):
-        x[t + 1] = a_k @ x[t] + drive[t]
-    return x
-
-
-def predict_k_step(model: CvaModel, u: np.ndarray, y: np.ndarray, k: int) -> np.ndarray:
-    """k-step-ahead predictions ``ŷ(t | y(..t-k), u(..t))`` of one trial, raw units.
-
-    Returns:
-        (T, q) array; the first ``k-1`` rows are NaN (no prediction possible).
-    """
-    if k < 1:
-        raise ValueError(f"k must be >= 1, got {k}")
-    us = model.scaling.scale_u(u)
-    x = kalman_states(model, u, y)[:-1]  # x(t|t-1), t = 0..T-1
-    for j in range(k - 1):  # x(t+j+1 | t-1) from x(t+j | t-1)
-        x = x[:-1] @ model.A.T + us[j:len(us) - 1] @ model.B.T
-    out = np.full((len(us), model.n_outputs), np.nan)
-    out[k - 1:] = model.scaling.unscale_y(x @ model.C.T + us[k - 1:] @ model.D.T)
-    return out
-
-
-def nrmse(y_true: np.ndarray, y_pred: np.ndarray, burn_in: int = 0) -> float:
-    """Root of the mean over channels of ``MSE_j / var_j`` (NaN rows and burn-in skipped)."""
-    yt, yp = np.asarray(y_true)[burn_in:], np.asarray(y_pred)[burn_in:]
-    ok = np.all(np.isfinite(yp), axis=1)
-    yt, yp = yt[ok], yp[ok]
-    var = np.maximum(yt.var(0), 1e-300)
-    return float(np.sqrt(np.mean(((yt - yp) ** 2).mean(0) / var)))
+__all__ = ["CRITERIA", "CvaModel", "CvaMoments", "CvaWarning", "Scaling", "align_actions",
+           "compute_moments", "fit", "fit_scaling", "identify", "innovation_cov",
+           "kalman_states", "nrmse", "predict_k_step", "select_lag"]

@@ -17,6 +17,22 @@ def _data(n, q, seed, trials=5, length=1000, noise=0.1):
     return sys, us, ys, ut[0], yt[0]
 
 
+@pytest.mark.parametrize("n,q", [(4, 4), (8, 10)])
+def test_aicc_picks_true_order_on_synthetic_systems(n, q):
+    seeds = range(5)
+    hits = sum(cva.identify(*_data(n, q, seed)[1:3], lag=5, criterion="aicc").order == n
+               for seed in seeds)
+    assert hits >= 0.9 * len(seeds)
+
+
+def test_regression_aicc_is_reported_and_not_below_filter_aicc():
+    _, us, ys, _, _ = _data(4, 4, 3)
+    model = cva.identify(us, ys, lag=8)
+    orders = model.info["orders"]
+    assert orders["aicc_regression"] >= orders["aicc"]
+    assert np.isfinite(model.aic[1:orders["aicc"] + 1]).all()
+
+
 def test_default_criterion_picks_true_order_n16_q20():
     _, us, ys, _, _ = _data(16, 20, 1, trials=5, length=2000)
     model = cva.identify(us, ys, lag=5)
@@ -59,8 +75,9 @@ def test_trials_are_not_stitched_together():
 def test_knee_caps_aic_when_correlations_have_a_clear_knee():
     s = np.array([0.97, 0.91, 0.89, 0.80, 0.08, 0.07, 0.05])
     # build a fake moments/curve call through the public curve helper
-    curves = cva._order_curves(np.eye(30 + 2 + 4), s, 15, 6, 2, 4, 600_000, 10, 5.0)
+    curves = cva._order_curves(np.eye(2 * 6 + 2 + 4), s, 6, 6, 2, 4, 600_000, 10, 5.0)
     assert curves["orders"]["knee"] == 4
+    assert curves["orders"]["aicc_knee"] <= 4
 
 
 def test_save_load_round_trip(tmp_path):
