@@ -56,6 +56,7 @@ MIN_AREA_FRAC = 20.0 / (320 * 240)
 
 _MIN_BALL_PIXELS = 6
 _KERNEL = np.ones((3, 3), np.uint8)
+_KERNEL5 = np.ones((5, 5), np.uint8)
 #: Offset from the hull of pixel centres to the true outline (px), before erosion's own offset.
 _EDGE_OFFSET_PX = 0.5
 #: The edge offset of the ball's outline points (px): they are the outermost pixel centres.
@@ -119,28 +120,30 @@ def _ellipse_from_cone(c: np.ndarray, sin_a: float, f: float, w: int, h: int):
     return w / 2 + f * r0 * ex, h / 2 + f * r0 * ey, a, b
 
 
-def _fit_cone(pts: np.ndarray, f: float, w: int, h: int):
-    """Fit a sphere's silhouette cone to outline points (K, 2) px (linear, 3 unknowns).
+def _fit_cone(rays: np.ndarray, f: float):
+    """Fit a sphere's silhouette cone to outline rays (K, 3), unit vectors in the camera
+    frame (linear, 3 unknowns).
 
     Returns:
-        ``(c, alpha, all_used)``: unit axis (camera frame), half-angle (rad), whether no
-        point was dropped as cut by an occluder; None if the fit fails.
+        ``(c, alpha, all_used)``: unit axis, half-angle (rad), whether no point was dropped
+        as cut by an occluder; None if the fit fails.
     """
-    rays = np.column_stack([(pts[:, 0] - w / 2) / f, (pts[:, 1] - h / 2) / f,
-                            np.ones(len(pts))])
-    rays /= np.linalg.norm(rays, axis=1, keepdims=True)
     keep = np.ones(len(rays), bool)
     c, alpha = None, 0.0
     for _ in range(3):
         if keep.sum() < 5:
             return None
-        m, *_ = np.linalg.lstsq(rays[keep], np.ones(int(keep.sum())), rcond=None)
-        nm = float(np.linalg.norm(m))
+        rk = rays[keep]
+        try:  # normal equations of rays . m = 1 (3x3; well conditioned for a visible arc)
+            m = np.linalg.solve(rk.T @ rk, rk.sum(axis=0))
+        except np.linalg.LinAlgError:
+            return None
+        nm = math.sqrt(float(m @ m))
         if not np.isfinite(nm) or nm <= 1.0:
             return None
         c, alpha = m / nm, math.acos(1.0 / nm)
-        ang = np.arccos(np.clip(rays @ c, -1.0, 1.0))
-        new = ang >= alpha - 1.5 / f  # points well inside the cone: cut by an occluder
+        # Points well inside the cone (angle < alpha - 1.5 px) were cut by an occluder.
+        new = rays @ c <= math.cos(max(alpha - 1.5 / f, 0.0))
         if np.array_equal(new, keep):
             break
         keep = new
@@ -218,8 +221,8 @@ def _ball(mask: np.ndarray, robot_mask: np.ndarray, f: float, ground) -> np.ndar
     if np.count_nonzero(~on_border) < 5:
         return None
     rays = np.column_stack([(every - [w / 2, h / 2]) / f, np.ones(len(every))])
-    rays /= np.linalg.norm(rays, axis=1, keepdims=True)
-    fit = _fit_cone(every[~on_border], f, w, h)
+    rays /= np.sqrt(np.einsum("ij,ij->i", rays, rays))[:, None]
+    fit = _fit_cone(rays[~on_border], f)
     if fit is not None and fit[2] and not on_border.any():
         c, alpha = fit[0], fit[1] + _BALL_EDGE_PX / f  # whole outline seen: free fit
     else:
@@ -235,7 +238,7 @@ def _ball(mask: np.ndarray, robot_mask: np.ndarray, f: float, ground) -> np.ndar
         c, alpha = fit
     # The fitted silhouette must contain the whole blob (else the fit is degenerate).
     ang = np.arccos(np.clip(rays @ c, -1.0, 1.0))
-    if np.percentile(ang, 95) > alpha + 2.0 / f:
+    if np.sort(ang)[int(0.95 * (len(ang) - 1))] > alpha + 2.0 / f:
         return None
     ell = _ellipse_from_cone(c, math.sin(alpha), f, w, h)
     if ell is None:
@@ -261,7 +264,14 @@ def _hull(mask: np.ndarray) -> np.ndarray | None:
     contours, _ = cv2.findContours(er, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
     if not contours:
         return None
-    pts = np.concatenate(contours) if len(contours) > 1 else contours[0]
+    if len(contours) > 1:
+        # Pieces split by an occluder are kept; specks (JPEG and blur colour fringes that
+        # survive the erosion, mostly at the border) are not.
+        areas = [cv2.contourArea(c) + len(c) for c in contours]
+        keep = max(4.0, 0.03 * max(areas))
+        pts = np.concatenate([c for c, a in zip(contours, areas) if a >= keep])
+    else:
+        pts = contours[0]
     hull = cv2.convexHull(pts)
     if len(hull) >= 3:
         hull = cv2.approxPolyDP(hull, 0.7, True)
@@ -313,12 +323,20 @@ def _occluded_edge(a, b, sign: float, occluder: np.ndarray) -> bool:
     return hits >= 2
 
 
+def _hidden(x: np.ndarray, occluder: np.ndarray) -> bool:
+    """Whether point x (px) is covered by the occluder (a recovered corner must be)."""
+    h, w = occluder.shape
+    iu, iv = int(min(max(x[0], 0), w - 1)), int(min(max(x[1], 0), h - 1))
+    return bool(occluder[max(iv - 2, 0):iv + 3, max(iu - 2, 0):iu + 3].any())
+
+
 def _cut_corners(poly: np.ndarray, w: int, h: int, occluder: np.ndarray,
-                 max_frac: float = 0.25) -> np.ndarray:
+                 max_frac: float = 0.15) -> np.ndarray:
     """Simplify a hull towards four vertices by removing edges and extending their
     neighbours to meet: tiny edges (rasterisation steps, < 2 px^2 added) and edges along an
-    occluder (the keeper or ball hides a corner; up to ``max_frac`` more area). Edges on the
-    image border and edges with background outside them stay."""
+    occluder whose neighbours meet behind it (the keeper or ball hides a corner; up to
+    ``max_frac`` more area). Edges on the image border and edges with background outside
+    them stay."""
     total = abs(_area2(poly)) / 2
     sign = 1.0 if _area2(poly) > 0 else -1.0
     while len(poly) > 4:
@@ -338,7 +356,8 @@ def _cut_corners(poly: np.ndarray, w: int, h: int, occluder: np.ndarray,
             cost = abs((b[0] - a[0]) * (x[1] - a[1]) - (b[1] - a[1]) * (x[0] - a[0])) / 2
             if cost >= best_cost:
                 continue
-            if cost < 2.0 or (cost < max_frac * total and _occluded_edge(a, b, sign, occluder)):
+            if cost < 2.0 or (cost < max_frac * total and _occluded_edge(a, b, sign, occluder)
+                              and _hidden(x, occluder)):
                 best, best_cost = (i, x), cost
         if best is None:
             break
@@ -433,7 +452,10 @@ def extract_features(image: np.ndarray, calibration: Calibration | None = None) 
     ball_mask = _mask(hsv, cal, "ball")
     ground = (cal.camera_height_m, math.radians(cal.camera_pitch_deg), cal.ball_radius_m)
     ball = _ball(ball_mask, robot_mask, f, ground)
-    goal = _polygon(_mask(hsv, cal, "goal"), occluder=robot_mask | ball_mask)
+    # Orange blended with the green field has the goal's hue: the ring that blur and JPEG
+    # leave around the ball is not goal (the hull bridges the gap where the ball hides it).
+    goal_mask = cv2.subtract(_mask(hsv, cal, "goal"), cv2.dilate(ball_mask, _KERNEL5))
+    goal = _polygon(goal_mask, occluder=robot_mask | ball_mask)
     robot = _polygon(robot_mask)
     return Features(
         ball=ball if ball is not None else np.zeros(FEATURE_SIZES["ball"]),

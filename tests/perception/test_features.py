@@ -85,13 +85,14 @@ def test_features_robust_to_camera_condition(rendered, condition):
 def test_features_are_resolution_independent_on_synthetic_scenes():
     sc = S.sample_scenes(np.random.default_rng(2), 20)
     small, large = CAM.with_resolution(160, 120), CAM.with_resolution(640, 480)
+    hidden = S.occlusion(CAM, sc) > 0.02  # recovering hidden parts depends on resolution
     for i in range(20):
         a = extract_features(S.synthetic_image(small, sc, i))
         b = extract_features(S.synthetic_image(large, sc, i))
-        for name in ("ball", "goal", "robot"):
+        for k, name in enumerate(("ball", "goal", "robot")):
             va, vb = getattr(a, name), getattr(b, name)
             if getattr(a, f"{name}_visible") and getattr(b, f"{name}_visible") and \
-                    vb[0] > 0.004:  # >= 77 px at 160x120
+                    vb[0] > 0.004 and not hidden[i, k]:  # >= 77 px at 160x120
                 # positions within 2 px of the small image; areas within 25 %
                 np.testing.assert_allclose(va[1:3], vb[1:3], atol=2 / 60)
                 assert va[0] == pytest.approx(vb[0], rel=0.25)
