@@ -22,6 +22,8 @@ COMMAND_MODULES: tuple[str, ...] = (
     "logs",
     "replay",
     "can_check",
+    "reproduce",
+    "evaluate",
     "calibrate",
 )
 

@@ -1,0 +1,364 @@
+"""Verdicts on the paper's claims C1-C8 (``REPRODUCTION.md``), computed from run records.
+
+Every verdict is ``reproduced``, ``partly`` or ``not``, with the numbers behind it and the
+rule that turned them into the verdict (thresholds below; conventions in
+:mod:`learning.reproduce.results`). A claim whose data is missing (e.g. no run reached the
+speed it is about) is ``not`` with the reason "not testable: ...".
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from learning.reproduce.results import (
+    Run,
+    axis_changes,
+    best_success,
+    by_variant,
+    max_speed,
+    mean_ci,
+    settled_by_speed,
+    smoothed,
+    trials_to_level,
+)
+
+ALPHA = 0.05  #: significance level of every test
+C1_LEVEL = (0.65, 0.95)  #: "about 80 %": the mean best success of every k inside this range
+C1_SPREAD = 0.15  #: "whatever k": max - min of the four mean best successes at most this
+LEVEL_FRACTION = 0.8  #: C2/C7 level = this fraction of a best success
+C3_DROP = 0.10  #: C3: success above 0.2 vmax at least this much below success up to 0.2
+C6_MARGIN = 0.20  #: C6 "much lower": success - collision at least this
+C6_WINDOW = (10_000, 20_000)  #: C6 "around 15,000 trials" (scaled for shorter runs)
+C6_PAPER_TRIALS = 80_000  #: length of the paper's Figure 7 axis, for the scaling
+C7_PERF_GAP = 0.10  #: C7 "almost the same performance": best success within this
+C7_LEVEL_CAP = 0.5  #: the proposed schedule leaves a speed at 50 %, so the level is capped
+SPEED_TOL = 0.05  #: C5: an axis added "at 0.2 vmax" = within this of it
+
+VERDICTS = ("reproduced", "partly", "not")
+
+
+@dataclass
+class Claim:
+    """One claim's verdict."""
+
+    cid: str
+    text: str
+    verdict: str
+    rule: str
+    numbers: list[tuple[str, str]] = field(default_factory=list)
+    note: str = ""
+
+
+def _pct(x) -> str:
+    return "n/a" if x is None or not math.isfinite(x) else f"{100 * x:.1f} %"
+
+
+def _ci(values) -> str:
+    m, lo, hi = mean_ci(values)
+    return "n/a" if not math.isfinite(m) else f"{100 * m:.1f} % [{100 * lo:.1f}, {100 * hi:.1f}]"
+
+
+def _trials(values) -> str:
+    return ", ".join("never" if v is None else f"{int(v):,}" for v in values)
+
+
+def _mwu_less(a, b) -> float:
+    """One-sided Mann-Whitney U p-value for "a tends to be smaller than b"."""
+    from scipy.stats import mannwhitneyu
+
+    if len(a) < 1 or len(b) < 1:
+        return float("nan")
+    if len(set(a) | set(b)) == 1:
+        return 1.0
+    return float(mannwhitneyu(a, b, alternative="less").pvalue)
+
+
+def _mean(xs) -> float:
+    v = [x for x in xs if x is not None and math.isfinite(x)]
+    return float(np.mean(v)) if v else float("nan")
+
+
+def _censor(run: Run, t: float):
+    return None if t > run.trials else t
+
+
+# --- the claims ---------------------------------------------------------------------------------
+def c1(groups) -> Claim:
+    best = {k: [best_success(r) for r in groups.get(f"fixed-k{k}", [])] for k in range(1, 5)}
+    means = {k: _mean(v) for k, v in best.items() if v}
+    nums = [(f"best smoothed success, k = {k} (mean [95 % CI] over {len(best[k])} seeds)",
+             _ci(best[k])) for k in means]
+    rule = (f"reproduced if every k's mean best success is in {_pct(C1_LEVEL[0])}..."
+            f"{_pct(C1_LEVEL[1])} and they differ by at most {_pct(C1_SPREAD)}; partly if one "
+            "of the two holds")
+    text = "Fixed k = 1..4: the best shooting success is about 80 %, whatever k."
+    if len(means) < 4 or not all(math.isfinite(m) for m in means.values()):
+        return Claim("C1", text, "not", rule, nums, "not testable: a fixed-k variant is missing")
+    spread = max(means.values()) - min(means.values())
+    level = all(C1_LEVEL[0] <= m <= C1_LEVEL[1] for m in means.values())
+    nums.append(("spread of the four means (max - min)", _pct(spread)))
+    ok = [level, spread <= C1_SPREAD]
+    return Claim("C1", text, _verdict(sum(ok), 2), rule, nums)
+
+
+def c2(groups) -> Claim:
+    from scipy.stats import spearmanr
+
+    text = "The larger k, the more trials it takes to reach the best performance."
+    rule = (f"level = {LEVEL_FRACTION:.0%} of the lowest of the four mean best successes; "
+            "reproduced if the Spearman correlation of k with the per-seed trials to that level "
+            f"is positive with one-sided p < {ALPHA} and the mean for k = 4 exceeds k = 1's; "
+            "partly if the correlation is positive")
+    bests = [_mean([best_success(r) for r in groups.get(f"fixed-k{k}", [])]) for k in range(1, 5)]
+    if not all(math.isfinite(b) for b in bests):
+        return Claim("C2", text, "not", rule, [], "not testable: a fixed-k variant is missing")
+    level = LEVEL_FRACTION * min(bests)
+    ks, ts, nums = [], [], [("level", _pct(level))]
+    means = {}
+    for k in range(1, 5):
+        runs = groups[f"fixed-k{k}"]
+        t = [trials_to_level(r, level) for r in runs]
+        ks += [k] * len(t)
+        ts += t
+        means[k] = float(np.mean(t))
+        nums.append((f"trials to the level, k = {k}, per seed",
+                     _trials([_censor(r, x) for r, x in zip(runs, t)])))
+    if len(set(ts)) < 2:
+        return Claim("C2", text, "not", rule, nums, "every run reached the level in the same bin")
+    rho, p2 = spearmanr(ks, ts)
+    p = p2 / 2 if rho > 0 else 1 - p2 / 2
+    nums.append(("Spearman rho (k vs trials), one-sided p", f"{rho:.2f}, p = {p:.3g}"))
+    if rho > 0 and p < ALPHA and means[4] > means[1]:
+        return Claim("C2", text, "reproduced", rule, nums)
+    return Claim("C2", text, "partly" if rho > 0 else "not", rule, nums)
+
+
+def _fixed_runs(groups) -> list[Run]:
+    return [r for k in range(1, 5) for r in groups.get(f"fixed-k{k}", [])]
+
+
+def c3(groups) -> Claim:
+    from scipy.stats import wilcoxon
+
+    text = "Shooting success gets worse when the goalkeeper speed exceeds 0.2 vmax."
+    rule = ("per fixed-k run: best settled success at speeds <= 0.2 vmax minus best settled "
+            f"success at speeds > 0.2 vmax; reproduced if the mean drop is >= {_pct(C3_DROP)} "
+            f"and a one-sided Wilcoxon signed-rank test gives p < {ALPHA}; partly if the mean "
+            "drop is > 0")
+    lows, highs = [], []
+    for r in _fixed_runs(groups):
+        st = settled_by_speed(r)
+        lo = [v[0] for s, v in st.items() if s <= 0.2 + 1e-9]
+        hi = [v[0] for s, v in st.items() if s > 0.2 + 1e-9]
+        if lo and hi:
+            lows.append(max(lo))
+            highs.append(max(hi))
+    nums = [("fixed-k runs that reached a speed above 0.2 vmax",
+             f"{len(lows)} of {len(_fixed_runs(groups))}")]
+    if not lows:
+        return Claim("C3", text, "not", rule, nums,
+                     "not testable: no fixed-k run reached a speed above 0.2 vmax")
+    drop = np.array(lows) - np.array(highs)
+    nums += [("settled success at <= 0.2 vmax (mean [95 % CI])", _ci(lows)),
+             ("settled success at > 0.2 vmax", _ci(highs)), ("mean drop", _pct(drop.mean()))]
+    p = float(wilcoxon(drop, alternative="greater").pvalue) if np.any(drop != 0) and len(
+        drop) > 1 else float("nan")
+    nums.append(("Wilcoxon signed-rank, one-sided p", f"{p:.3g}"))
+    if drop.mean() >= C3_DROP and p < ALPHA:
+        return Claim("C3", text, "reproduced", rule, nums)
+    return Claim("C3", text, "partly" if drop.mean() > 0 else "not", rule, nums)
+
+
+def speed_table(runs: list[Run]) -> dict[float, tuple[float, float, int]]:
+    """``{speed: (mean settled success, mean settled collision, runs)}`` over ``runs``."""
+    acc: dict[float, list] = {}
+    for r in runs:
+        for s, v in settled_by_speed(r).items():
+            acc.setdefault(s, []).append(v)
+    return {s: (float(np.mean([v[0] for v in vs])), float(np.mean([v[1] for v in vs])), len(vs))
+            for s, vs in sorted(acc.items())}
+
+
+def c4(groups) -> Claim:
+    text = "The collision rate exceeds the shooting success rate when the speed exceeds 0.4 vmax."
+    rule = ("mean settled rates per speed over the fixed-k runs; reproduced if collision > "
+            "success at every speed reached above 0.4 vmax and collision < success at every "
+            "speed up to 0.3 vmax; partly if collision > success at some speed above 0.4 vmax")
+    table = speed_table(_fixed_runs(groups))
+    nums = [(f"{s:.1f} vmax: success / collision ({n} runs)", f"{_pct(a)} / {_pct(c)}")
+            for s, (a, c, n) in table.items()]
+    high = {s: v for s, v in table.items() if s > 0.4 + 1e-9}
+    low = {s: v for s, v in table.items() if s <= 0.3 + 1e-9}
+    if not high:
+        return Claim("C4", text, "not", rule, nums,
+                     "not testable: no fixed-k run reached a speed above 0.4 vmax")
+    above = [c > a for a, c, _ in high.values()]
+    below = all(c < a for a, c, _ in low.values())
+    if all(above) and below:
+        return Claim("C4", text, "reproduced", rule, nums)
+    return Claim("C4", text, "partly" if any(above) else "not", rule, nums)
+
+
+def c5(groups) -> Claim:
+    text = "k = 1 cannot cope with 0.2 vmax; k = 2 cannot cope with 0.3 vmax."
+    rule = ("from the proposed runs (Figure 8: an axis is added when the learner is stuck): "
+            "reproduced if the median speed at which k went 1 -> 2 is 0.2 vmax and 2 -> 3 is 0.3 "
+            f"vmax (+-{SPEED_TOL}); partly if one of them is, or both happened with 1 -> 2 at a "
+            "lower speed than 2 -> 3")
+    runs = groups.get("proposed", [])
+    at = {2: [], 3: []}
+    for r in runs:
+        for c in axis_changes(r):
+            if int(c["dim"]) in at:
+                at[int(c["dim"])].append(float(c["speed"]))
+    nums = [(f"speed at k {d - 1} -> {d}, per seed that added it ({len(v)} of {len(runs)})",
+             ", ".join(f"{s:.1f}" for s in v) or "none") for d, v in at.items()]
+    for k, s in ((1, 0.2), (2, 0.3)):
+        t = speed_table(groups.get(f"fixed-k{k}", []))
+        big = speed_table([r for j in range(k + 1, 5) for r in groups.get(f"fixed-k{j}", [])])
+        nums.append((f"fixed runs, settled success at {s} vmax: k = {k} vs k > {k}",
+                     f"{_pct(t.get(s, (math.nan,))[0])} vs {_pct(big.get(s, (math.nan,))[0])}"))
+    if not at[2]:
+        return Claim("C5", text, "not", rule, nums, "not testable: no proposed run added an axis")
+    m12 = float(np.median(at[2]))
+    m23 = float(np.median(at[3])) if at[3] else math.nan
+    ok12, ok23 = abs(m12 - 0.2) <= SPEED_TOL, abs(m23 - 0.3) <= SPEED_TOL
+    if ok12 and ok23:
+        return Claim("C5", text, "reproduced", rule, nums)
+    ordered = math.isfinite(m23) and m12 < m23
+    return Claim("C5", text, "partly" if (ok12 or ok23 or ordered) else "not", rule, nums)
+
+
+def c6(groups) -> Claim:
+    text = "With k = 4 the collision rate is much lower than the success rate around 15,000 trials."
+    runs = groups.get("fixed-k4", [])
+    rule = (f"success - collision over the bins in the window, per seed; reproduced if the mean "
+            f"is >= {_pct(C6_MARGIN)} and its 95 % CI is above 0; partly if the mean is > 0")
+    if not runs:
+        return Claim("C6", text, "not", rule, [], "not testable: no fixed-k4 runs")
+    length = min(r.trials for r in runs)
+    if length >= C6_WINDOW[1]:
+        lo, hi, how = *C6_WINDOW, "as in the paper"
+    else:
+        lo = C6_WINDOW[0] / C6_PAPER_TRIALS * length
+        hi = C6_WINDOW[1] / C6_PAPER_TRIALS * length
+        how = (f"scaled: the paper's {C6_WINDOW[0]:,}-{C6_WINDOW[1]:,} of {C6_PAPER_TRIALS:,} "
+               f"trials as the same fraction of these {length:,}-trial runs")
+    diffs, succ, coll = [], [], []
+    for r in runs:
+        m = (r.bin_end > lo) & (r.bin_end <= hi + 1e-9)
+        if m.any():
+            succ.append(float(r.success[m].mean()))
+            coll.append(float(r.collision[m].mean()))
+            diffs.append(succ[-1] - coll[-1])
+    nums = [("window (trials)", f"{int(lo):,}-{int(hi):,} ({how})"), ("success", _ci(succ)),
+            ("collision", _ci(coll)), ("success - collision", _ci(diffs))]
+    if not diffs:
+        return Claim("C6", text, "not", rule, nums, "not testable: no bins in the window")
+    m, lo_ci, _ = mean_ci(diffs)
+    if m >= C6_MARGIN and lo_ci > 0:
+        return Claim("C6", text, "reproduced", rule, nums)
+    return Claim("C6", text, "partly" if m > 0 else "not", rule, nums)
+
+
+def c7_level(groups) -> float:
+    b = _mean([best_success(r) for r in groups.get("fixed-k4", [])])
+    return min(C7_LEVEL_CAP, LEVEL_FRACTION * b) if math.isfinite(b) else float("nan")
+
+
+def c7(groups) -> Claim:
+    text = ("The proposed schedule reaches almost the same performance as k = 4 from the start, "
+            "in fewer trials.")
+    rule = (f"level = min({C7_LEVEL_CAP:.0%}, {LEVEL_FRACTION:.0%} of fixed-k4's mean best "
+            f"success); 'same performance' = proposed's mean best success within "
+            f"{_pct(C7_PERF_GAP)} of fixed-k4's, or a top speed at least as high; 'fewer "
+            f"trials' = one-sided Mann-Whitney U on per-seed trials to the level, p < {ALPHA}; "
+            "reproduced if both hold, partly if one does")
+    prop, k4 = groups.get("proposed", []), groups.get("fixed-k4", [])
+    if not prop or not k4:
+        return Claim("C7", text, "not", rule, [], "not testable: proposed or fixed-k4 missing")
+    level = c7_level(groups)
+    tp = [trials_to_level(r, level) for r in prop]
+    t4 = [trials_to_level(r, level) for r in k4]
+    bp, b4 = [best_success(r) for r in prop], [best_success(r) for r in k4]
+    sp, s4 = [max_speed(r) for r in prop], [max_speed(r) for r in k4]
+    p = _mwu_less(tp, t4)
+    nums = [("level", _pct(level)),
+            ("trials to the level, proposed, per seed",
+             _trials([_censor(r, t) for r, t in zip(prop, tp)])),
+            ("trials to the level, fixed-k4, per seed",
+             _trials([_censor(r, t) for r, t in zip(k4, t4)])),
+            ("Mann-Whitney U, one-sided p (proposed < fixed-k4)", f"{p:.3g}"),
+            ("best smoothed success, proposed / fixed-k4", f"{_ci(bp)} / {_ci(b4)}"),
+            ("top speed reached (mean), proposed / fixed-k4",
+             f"{np.mean(sp):.2f} / {np.mean(s4):.2f} vmax")]
+    perf = _mean(bp) >= _mean(b4) - C7_PERF_GAP or np.mean(sp) >= np.mean(s4)
+    fewer = p < ALPHA
+    return Claim("C7", text, _verdict(int(perf) + int(fewer), 2), rule, nums)
+
+
+def post_growth_success(run: Run) -> float:
+    """Mean success over the bins after the run's first added axis (NaN if none)."""
+    ax = axis_changes(run)
+    if not ax:
+        return float("nan")
+    m = (run.bin_end > float(ax[0]["trial"])) & run.full
+    return float(run.success[m].mean()) if m.any() else float("nan")
+
+
+def c8(groups) -> Claim:
+    text = ("Both reasons for C7 separate: a smaller state space early, and the carried-over "
+            "action values (vs the same schedule with Q reset to 0).")
+    rule = ("(a) carried values: mean success after the first added axis, proposed > "
+            f"proposed-reset (one-sided Mann-Whitney U, p < {ALPHA}); (b) smaller state space: "
+            "trials to the C7 level, proposed-reset < fixed-k4 (the reset variant gets no "
+            "carried values, so any gain is the state space's; one-sided Mann-Whitney U); "
+            "reproduced if both hold, partly if one does")
+    prop, reset, k4 = (groups.get(v, []) for v in ("proposed", "proposed-reset", "fixed-k4"))
+    if not prop or not reset or not k4:
+        return Claim("C8", text, "not", rule, [], "not testable: a variant is missing")
+    gp = [post_growth_success(r) for r in prop]
+    gr = [post_growth_success(r) for r in reset]
+    gp_f, gr_f = [x for x in gp if math.isfinite(x)], [x for x in gr if math.isfinite(x)]
+    level = c7_level(groups)
+    tr = [trials_to_level(r, level) for r in reset]
+    t4 = [trials_to_level(r, level) for r in k4]
+    pa = _mwu_less(gr_f, gp_f) if gp_f and gr_f else float("nan")
+    pb = _mwu_less(tr, t4)
+    nums = [("seeds that added an axis, proposed / proposed-reset",
+             f"{len(gp_f)} / {len(gr_f)} of {len(prop)}"),
+            ("(a) success after the first added axis, proposed", _ci(gp_f)),
+            ("(a) the same, proposed-reset", _ci(gr_f)),
+            ("(a) Mann-Whitney U, one-sided p (reset < proposed)", f"{pa:.3g}"),
+            ("(b) trials to the C7 level, proposed-reset, per seed",
+             _trials([_censor(r, t) for r, t in zip(reset, tr)])),
+            ("(b) Mann-Whitney U, one-sided p (reset < fixed-k4)", f"{pb:.3g}")]
+    note = "" if gp_f and gr_f else "(a) not testable: no axis was added"
+    return Claim("C8", text, _verdict(int(pa < ALPHA) + int(pb < ALPHA), 2), rule, nums, note)
+
+
+def _verdict(n_ok: int, n: int) -> str:
+    return "reproduced" if n_ok == n else ("partly" if n_ok else "not")
+
+
+def all_claims(runs: list[Run]) -> list[Claim]:
+    groups = by_variant(runs)
+    return [f(groups) for f in (c1, c2, c3, c4, c5, c6, c7, c8)]
+
+
+def curve_summary(runs: list[Run]) -> dict[str, dict]:
+    """Per variant: seeds, best success, final smoothed success/collision, top speed, dims."""
+    out = {}
+    for v, rs in by_variant(runs).items():
+        fin_s = [smoothed(r.success, r.full)[-1] for r in rs]
+        fin_c = [smoothed(r.collision, r.full)[-1] for r in rs]
+        out[v] = {"seeds": len(rs), "trials": rs[0].trials,
+                  "best": _ci([best_success(r) for r in rs]), "final_success": _ci(fin_s),
+                  "final_collision": _ci(fin_c),
+                  "top_speed": f"{np.mean([max_speed(r) for r in rs]):.2f}",
+                  "final_dim": f"{np.mean([r.dim[-1] for r in rs]):.1f}",
+                  "wall_s": f"{np.nanmean([r.wall_s for r in rs]):.0f}"}
+    return out

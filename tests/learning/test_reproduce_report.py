@@ -1,0 +1,160 @@
+"""The report and its verdicts come from the result files (hand-made records, no training)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from learning.reproduce.claims import all_claims, c1, c7, c8
+from learning.reproduce.figures import make_figures
+from learning.reproduce.report import render_report
+from learning.reproduce.results import (
+    ResultError,
+    by_variant,
+    load_run,
+    load_runs,
+    mean_band,
+    settled_by_speed,
+    smoothed,
+    trials_to_level,
+)
+from tests.learning.reproduce_fixtures import paper_like_sweep, record, write
+
+
+def _verdicts(out):
+    return {c.cid: c.verdict for c in all_claims(load_runs(out))}
+
+
+def test_report_changes_when_a_result_file_changes(tmp_path):
+    paper_like_sweep(tmp_path)
+    before = render_report(tmp_path)
+    path = tmp_path / "runs" / "fixed-k2-s3.json"
+    rec = json.loads(path.read_text())
+    rec["bins"]["success"] = [min(1.0, s + 0.15) for s in rec["bins"]["success"]]
+    path.write_text(json.dumps(rec))
+    after = render_report(tmp_path)
+    assert after != before
+    assert "C1" in after
+
+
+def test_verdict_flips_when_the_curves_say_otherwise(tmp_path):
+    paper_like_sweep(tmp_path)
+    assert _verdicts(tmp_path)["C1"] == "reproduced"
+    # k = 1 now peaks at 30 %: "about 80 % whatever k" no longer holds
+    for seed in range(5):
+        p = tmp_path / "runs" / f"fixed-k1-s{seed}.json"
+        rec = json.loads(p.read_text())
+        rec["bins"]["success"] = [0.3 * s for s in rec["bins"]["success"]]
+        p.write_text(json.dumps(rec))
+    assert _verdicts(tmp_path)["C1"] == "not"
+
+
+def test_paper_shaped_records_reproduce_the_claims(tmp_path):
+    paper_like_sweep(tmp_path)
+    v = _verdicts(tmp_path)
+    assert v["C1"] == "reproduced"
+    assert v["C2"] == "reproduced"
+    assert v["C3"] == "reproduced"
+    assert v["C5"] == "reproduced"
+    assert v["C7"] == "reproduced"
+    assert v["C8"] == "reproduced"
+
+
+def test_c7_not_reproduced_when_proposed_is_slower(tmp_path):
+    paper_like_sweep(tmp_path)
+    groups = by_variant(load_runs(tmp_path))
+    slow = []
+    for r in groups["proposed"]:
+        r.success = np.concatenate([np.zeros(40), r.success[:20] * 0.5])
+        slow.append(r)
+    groups["proposed"] = slow
+    claim = c7(groups)
+    assert claim.verdict in ("partly", "not")
+    assert any("Mann-Whitney" in k for k, _ in claim.numbers)
+
+
+def test_c8_untestable_without_an_added_axis(tmp_path):
+    paper_like_sweep(tmp_path)
+    groups = by_variant(load_runs(tmp_path))
+    for v in ("proposed", "proposed-reset"):
+        for r in groups[v]:
+            r.changes = [c for c in r.changes if not c["reason"].endswith("axis")]
+    claim = c8(groups)
+    assert "not testable" in claim.note
+    assert claim.verdict != "reproduced"
+
+
+def test_missing_variant_is_not_testable(tmp_path):
+    paper_like_sweep(tmp_path, seeds=2)
+    groups = by_variant(load_runs(tmp_path))
+    del groups["fixed-k3"]
+    claim = c1(groups)
+    assert claim.verdict == "not" and "not testable" in claim.note
+
+
+def test_bad_result_file_gives_a_clear_error(tmp_path):
+    (tmp_path / "runs").mkdir()
+    (tmp_path / "runs" / "x.json").write_text(json.dumps({"schema": "other"}))
+    with pytest.raises(ResultError, match="not a soccerbot.reproduce.run"):
+        load_runs(tmp_path)
+    with pytest.raises(ResultError, match="no run records"):
+        load_runs(tmp_path / "empty")
+
+
+def test_smoothed_ignores_windows_with_easy_missions():
+    s = smoothed(np.array([1, 1, 1, 0.0, 0, 0, 0, 0]),
+                 np.array([False, True, True, True, True, True, True, True]), window=3)
+    assert np.isnan(s[:3]).all()
+    assert s[3] == pytest.approx(2 / 3)
+    assert s[-1] == 0.0
+
+
+def test_trials_to_level_censors_runs_that_never_reach_it(tmp_path):
+    rec = record("fixed-k1", 0, [0.0] * 10 + [0.9] * 10)
+    run = load_run(write(tmp_path, rec))
+    assert trials_to_level(run, 0.85) == 1500  # 5-bin mean reaches it at the 15th bin
+    assert trials_to_level(run, 0.95) == run.trials + 100
+
+
+def test_settled_rates_use_the_last_bins_at_each_speed(tmp_path):
+    speed = [0.0] * 6 + [0.05] + [0.1] * 6
+    succ = [0.2] * 6 + [0.5] + [0.6] * 6
+    run = load_run(write(tmp_path, record("fixed-k1", 0, succ, speed=speed)))
+    st = settled_by_speed(run)
+    assert set(st) == {0.0, 0.1}  # the straddling bin (0.05) is left out
+    assert st[0.1][0] == pytest.approx(0.6)
+
+
+def test_mean_band_contains_the_mean_and_narrows_with_agreement():
+    m, lo, hi = mean_band([np.array([0.1, 0.5]), np.array([0.3, 0.5])])
+    assert np.all(lo <= m) and np.all(m <= hi)
+    assert hi[1] - lo[1] == pytest.approx(0.0)
+    assert hi[0] - lo[0] > 0
+
+
+def test_figures_are_written_for_every_variant(tmp_path):
+    paper_like_sweep(tmp_path, seeds=2)
+    paths = make_figures(load_runs(tmp_path), tmp_path)
+    names = {p.name for p in paths}
+    assert {"fig4_fixed_k1.png", "fig7_fixed_k4.png", "fig8_proposed.png",
+            "c8_q_reset.png"} <= names
+    assert all(p.stat().st_size > 5000 for p in paths)
+
+
+def test_closedloop_gap_is_reported(tmp_path):
+    paper_like_sweep(tmp_path, seeds=2)
+    cl = tmp_path / "closedloop"
+    cl.mkdir()
+    rec = {"schema": "soccerbot.closedloop", "policy": "p.npz", "trials_per_speed": 10,
+           "wall_s": 3.0, "settings": {"resolution": "160x120"},
+           "speeds": [{"speed": 0.0,
+                       "pybullet": {"success": 0.1, "collision": 0.0, "outcomes": {"goal": 1}},
+                       "fastsim": {"success": 0.5, "collision": 0.0, "outcomes": {"goal": 5}}}]}
+    (cl / "eval.json").write_text(json.dumps(rec))
+    text = render_report(tmp_path)
+    assert "differs from the fast simulator's by -40.0 points" in text
+    rec["speeds"][0]["pybullet"]["success"] = 0.45
+    (cl / "eval.json").write_text(json.dumps(rec))
+    assert "within 15% points" in render_report(tmp_path)

@@ -1,0 +1,92 @@
+"""A tiny sweep end to end (real identification and training, tiny trial counts), the
+executors' plumbing, and the plan's bad input."""
+
+from __future__ import annotations
+
+import io
+
+import pytest
+
+from learning.reproduce.executors import LocalExecutor, SweepError, make_executor
+from learning.reproduce.plan import SweepPlan, make_plan, scheduler_settings
+from learning.reproduce.sweep import Progress, run_sweep
+from tests.learning.reproduce_fixtures import check_sweep_output, tiny_plan
+
+
+def test_tiny_sweep_end_to_end_in_a_process_pool(tmp_path):
+    plan = tiny_plan()
+    log = io.StringIO()
+    summary = run_sweep(plan, tmp_path, LocalExecutor(workers=2), stream=log)
+    assert summary["runs"] == 2
+    check_sweep_output(tmp_path, plan)
+    lines = log.getvalue().strip().splitlines()
+    assert lines and "runs 2/2" in lines[-1] and "400/400" in lines[-1]
+
+
+def test_resume_keeps_finished_runs(tmp_path):
+    plan = tiny_plan(("fixed-k1",))
+    run_sweep(plan, tmp_path, LocalExecutor(workers=0), stream=None, report=False)
+    path = tmp_path / "runs" / "fixed-k1-s0.json"
+    stamp = path.stat().st_mtime_ns
+    summary = run_sweep(plan, tmp_path, LocalExecutor(workers=0), stream=None, resume=True,
+                        report=False)
+    assert summary["runs"] == 0 and path.stat().st_mtime_ns == stamp
+
+
+def _boom(x):
+    raise RuntimeError(f"bad {x}")
+
+
+def _square(x, progress=None):
+    if progress is not None:
+        progress(f"r{x}", 100 * x)
+    return x * x
+
+
+def test_local_pool_returns_results_in_order_with_progress():
+    seen = []
+    res = LocalExecutor(workers=2).run([(f"t{i}", _square, (i,)) for i in range(5)],
+                                       on_progress=lambda rid, t: seen.append((rid, t)))
+    assert res == [0, 1, 4, 9, 16]
+    assert sorted(seen) == [(f"r{i}", 100 * i) for i in range(5)]
+
+
+def test_failed_task_names_itself():
+    with pytest.raises(SweepError, match="task t1 failed"):
+        LocalExecutor(workers=1).run([("t1", _boom, (3,))])
+
+
+def test_progress_line_counts_trials_and_runs():
+    p = Progress(1000, 2, stream=None)
+    p.update("a", 300)
+    p.update("a", 200)  # out-of-order report does not go backwards
+    p.run_done("b", 500)
+    line = p.line()
+    assert "800/1,000" in line and "runs 1/2" in line
+
+
+@pytest.mark.parametrize("kwargs, msg", [
+    ({"seeds": ()}, "at least one seed"),
+    ({"seeds": (1, 1)}, "distinct"),
+    ({"seeds": (0,), "variants": ("fixed-k9",)}, "unknown variant"),
+])
+def test_bad_plan_is_a_clear_error(kwargs, msg):
+    with pytest.raises(ValueError, match=msg):
+        SweepPlan(trials=200, **kwargs)
+
+
+def test_bad_executor_and_sizes_are_clear_errors():
+    with pytest.raises(ValueError, match="unknown executor"):
+        make_executor("slurm")
+    with pytest.raises(ValueError, match="--address is for --executor ray"):
+        make_executor("local", address="x:1")
+    with pytest.raises(ValueError, match="--seeds"):
+        make_plan(0)
+    with pytest.raises(ValueError, match="at least 100 trials"):
+        make_plan(1, trials=50).runs()
+
+
+def test_scheduler_scales_with_run_length():
+    short, long = scheduler_settings(4000), scheduler_settings(80_000)
+    assert short["window"] < long["window"] and short["patience"] < long["patience"]
+    assert long == {"window": 1000, "check_every": 100, "patience": 5000}
