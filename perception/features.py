@@ -268,7 +268,7 @@ def _hull(mask: np.ndarray) -> np.ndarray | None:
         # Pieces split by an occluder are kept; specks (JPEG and blur colour fringes that
         # survive the erosion, mostly at the border) are not.
         areas = [cv2.contourArea(c) + len(c) for c in contours]
-        keep = max(4.0, 0.03 * max(areas))
+        keep = min(max(4.0, 0.03 * max(areas)), max(areas))  # the largest always stays
         pts = np.concatenate([c for c, a in zip(contours, areas) if a >= keep])
     else:
         pts = contours[0]

@@ -158,3 +158,20 @@ def test_non_contiguous_image_is_accepted():
     img = S.synthetic_image(CAM, sc, 0)
     flipped = img[:, ::-1][:, ::-1]  # a strided view with the same content
     np.testing.assert_allclose(extract_features(flipped).vector(), extract_features(img).vector())
+
+
+def test_random_blobs_never_raise_or_give_nan():
+    rng = np.random.default_rng(9)
+    colours = [(255, 102, 0), (242, 217, 13), (217, 26, 191), (26, 115, 31), (40, 60, 230)]
+    for _ in range(60):
+        img = np.zeros((48, 64, 3), np.uint8)
+        img[:] = colours[3]
+        for _ in range(rng.integers(1, 12)):
+            y, x = rng.integers(0, 48), rng.integers(0, 64)
+            hh, ww = rng.integers(1, 6, 2)
+            img[y:y + hh, x:x + ww] = colours[rng.integers(0, 5)]
+        f = extract_features(img)
+        v = f.vector()
+        assert np.isfinite(v).all()
+        assert f.ball_visible == bool(v[0] > 0) and f.goal_visible == bool(v[4] > 0)
+        assert f.robot_visible == bool(v[15] > 0)
