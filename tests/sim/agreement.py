@@ -1,0 +1,239 @@
+"""Agreement of the fast simulator (:class:`sim.fastsim.FastSim`) with the pybullet world
+(:class:`sim.world.PybulletWorld`): shared by ``tests/sim/test_sim_agreement.py`` and
+``benchmarks/bench_sim_agreement.py``.
+
+A *rollout* is a start from :func:`sim.rules.sample_starts`, a keeper speed and an open-loop
+action sequence. Both simulators play the same rollout; we compare
+
+* poses after every control period over the first :data:`POSE_HORIZON_STEPS` periods (1 s):
+  learner ``(x, y)`` and yaw, keeper ``(x, y)``, ball ``(x, y)``;
+* the *event types* seen during the whole rollout: the set of ``goal``, ``ball_out`` and
+  ``collision`` (a rollout is far shorter than the time-out). Both simulators stop at a
+  terminal event.
+
+Rollout generator (decisions, so that events actually occur and are compared):
+
+* durations 1-3 s (10-30 control periods), uniform;
+* starts from ``sample_starts`` with a difficulty drawn uniformly from
+  :data:`DIFFICULTIES` (the easy starts put the learner behind the ball facing the goal, so
+  goals happen); starts where the ball or the keeper overlaps the learner are redrawn
+  (:func:`start_is_clear`);
+* keeper speed fraction from :data:`KEEPER_SPEEDS`;
+* actions uniformly random over the 7 actions in half the rollouts and over the three
+  forward actions in the other half (pushing rollouts: they produce the goals and the
+  collisions), each held for 2-5 control periods (as a learner holds its action).
+
+The fast simulator runs all rollouts of a batch at once (one ``FastSim`` of ``n`` trials);
+the pybullet world runs them one after another, re-built by ``reset`` for each.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from sim.fastsim import FastSim
+from sim.field import BALL_RADIUS_M, CONTROL_PERIOD_S, ROBOT_LENGTH_M, ROBOT_WIDTH_M
+from sim.kinematics import ACTION_BY_NAME, ACTIONS, NUM_ACTIONS, action_to_modules
+from sim.rules import CONTACT_MARGIN_M, Starts, boxes_touch, sample_starts
+
+POSE_HORIZON_STEPS = int(round(1.0 / CONTROL_PERIOD_S))  #: poses compared over 1 s
+MIN_STEPS, MAX_STEPS = 10, 30  #: rollout length, control periods (1-3 s)
+KEEPER_SPEEDS = (0.0, 0.5, 1.0)
+DIFFICULTIES = (0.0, 0.5, 1.0)
+HOLD_MIN, HOLD_MAX = 2, 5  #: an action is held this many control periods
+EVENT_TYPES = ("goal", "ball_out", "collision")
+_FORWARD = np.array([ACTION_BY_NAME[n].index for n in ("forward", "forward_left",
+                                                        "forward_right")])
+
+
+@dataclass(frozen=True)
+class Rollouts:
+    """A batch of ``n`` rollout specifications.
+
+    Attributes:
+        starts: start poses, ``len == n``.
+        keeper_speed: keeper speed fraction per rollout, ``(n,)``.
+        actions: action index per control period, ``(n, MAX_STEPS)`` int.
+        steps: rollout length in control periods, ``(n,)`` int.
+    """
+
+    starts: Starts
+    keeper_speed: np.ndarray
+    actions: np.ndarray
+    steps: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.steps)
+
+
+def start_is_clear(s: Starts) -> np.ndarray:
+    """Bool ``(n,)``: the ball is clear of the learner's chassis and the robots do not touch.
+
+    ``sample_starts`` clips the learner's position to the field after placing it relative to
+    the ball, which can put the learner onto the ball (or onto the keeper) near a wall; the
+    two simulators resolve such an interpenetration differently (pybullet ejects the ball at
+    metres per second), so these starts are redrawn here.
+    """
+    dx, dy = s.ball_x - s.learner_x, s.ball_y - s.learner_y
+    c, sn = np.cos(s.learner_yaw), np.sin(s.learner_yaw)
+    bx, by = c * dx + sn * dy, -sn * dx + c * dy
+    hl, hw = ROBOT_LENGTH_M / 2, ROBOT_WIDTH_M / 2
+    gap = np.hypot(bx - np.clip(bx, -hl, hl), by - np.clip(by, -hw, hw)) - BALL_RADIUS_M
+    robots = boxes_touch(s.learner_x, s.learner_y, s.learner_yaw, s.keeper_x, s.keeper_y,
+                         s.keeper_yaw)
+    return (gap > CONTACT_MARGIN_M) & ~robots
+
+
+def make_rollouts(rng: np.random.Generator, n: int) -> Rollouts:
+    """``n`` seeded random rollouts (see the module docstring for the distribution)."""
+    rows = []
+    for d in rng.choice(DIFFICULTIES, n):
+        while True:
+            row = sample_starts(rng, 1, difficulty=float(d))
+            if start_is_clear(row)[0]:
+                break
+        rows.append(row)
+    starts = Starts(*(np.concatenate([getattr(r, f) for r in rows])
+                      for f in Starts.__dataclass_fields__))
+    keeper_speed = rng.choice(KEEPER_SPEEDS, n)
+    actions = np.zeros((n, MAX_STEPS), dtype=np.int64)
+    pushing = rng.random(n) < 0.5
+    for i in range(n):
+        t = 0
+        while t < MAX_STEPS:
+            hold = int(rng.integers(HOLD_MIN, HOLD_MAX + 1))
+            a = rng.choice(_FORWARD) if pushing[i] else rng.integers(NUM_ACTIONS)
+            actions[i, t:t + hold] = a
+            t += hold
+    steps = rng.integers(MIN_STEPS, MAX_STEPS + 1, n)
+    return Rollouts(starts, keeper_speed, actions, steps)
+
+
+@dataclass
+class Trace:
+    """What one simulator did in a batch of rollouts.
+
+    Attributes:
+        poses: ``(n, POSE_HORIZON_STEPS, 8)``: learner x, y, yaw, keeper x, y, yaw, ball x, y
+            after each of the first control periods (NaN after a terminal event).
+        events: per rollout, the set of event types seen.
+    """
+
+    poses: np.ndarray
+    events: list[frozenset[str]]
+
+
+def run_fast(r: Rollouts) -> Trace:
+    """Play every rollout in one batched :class:`FastSim`."""
+    n = len(r)
+    sim = FastSim(n, keeper_speed=r.keeper_speed)
+    sim.reset(r.starts)
+    poses = np.full((n, POSE_HORIZON_STEPS, 8), np.nan)
+    events: list[set[str]] = [set() for _ in range(n)]
+    for t in range(int(r.steps.max())):
+        active = t < r.steps
+        was_done = sim.done.copy()
+        # Rollouts past their length play "stop" but their events are not counted.
+        res = sim.step(np.where(active, r.actions[:, t], 0))
+        for i in np.flatnonzero(active & ~was_done):
+            events[i].update(e for e in res.events(i) if e in EVENT_TYPES)
+        if t < POSE_HORIZON_STEPS:
+            p = sim.poses()
+            row = np.concatenate([p["learner"], p["keeper"], p["ball"]], axis=1)
+            poses[:, t] = np.where((active & ~was_done)[:, None], row, np.nan)
+    return Trace(poses, [frozenset(e) for e in events])
+
+
+def run_world(world, r: Rollouts) -> Trace:
+    """Play every rollout in one :class:`sim.world.PybulletWorld`, one after another.
+
+    The world's keeper speed is its config's; rollouts whose keeper speed differs are played
+    by the world given in a dict ``{speed: world}`` instead (pass that dict as ``world``).
+    """
+    n = len(r)
+    poses = np.full((n, POSE_HORIZON_STEPS, 8), np.nan)
+    events: list[frozenset[str]] = []
+    for i in range(n):
+        w = world[float(r.keeper_speed[i])] if isinstance(world, dict) else world
+        w.reset(r.starts.row(i))
+        seen: set[str] = set()
+        for t in range(int(r.steps[i])):
+            a = ACTIONS[int(r.actions[i, t])]
+            speed, steer = action_to_modules(a.v, a.phi)
+            w.apply_module_command("learner", speed, steer)
+            seen.update(e for e in w.step(CONTROL_PERIOD_S) if e in EVENT_TYPES)
+            if t < POSE_HORIZON_STEPS:
+                p = w.poses()
+                poses[i, t] = (*p["learner"], *p["keeper"], *p["ball"])
+            if w.done:
+                break
+        events.append(frozenset(seen))
+    return Trace(poses, events)
+
+
+def make_worlds(seed: int = 0) -> dict:
+    """One pybullet world per keeper speed of :data:`KEEPER_SPEEDS` (close them after)."""
+    from sim.world import PybulletWorld, WorldConfig
+
+    return {s: PybulletWorld(WorldConfig(keeper_speed=s, seed=seed)) for s in KEEPER_SPEEDS}
+
+
+@dataclass(frozen=True)
+class Errors:
+    """Per-rollout maximum error over the compared periods (m, rad), each ``(n,)``; NaN
+    where no period was compared in both simulators."""
+
+    learner: np.ndarray
+    learner_yaw: np.ndarray
+    keeper: np.ndarray
+    ball: np.ndarray
+
+
+def pose_errors(a: Trace, b: Trace) -> Errors:
+    """Largest position / heading difference of each rollout over the periods both
+    simulators played (before either's terminal event)."""
+    d = a.poses - b.poses
+
+    def worst(x):
+        with np.errstate(all="ignore"):
+            x = np.where(np.isnan(x), -np.inf, x)
+            m = x.max(axis=1)
+        return np.where(np.isinf(m), np.nan, m)
+
+    yaw = np.abs(np.angle(np.exp(1j * d[..., 2])))
+    return Errors(worst(np.hypot(d[..., 0], d[..., 1])), worst(yaw),
+                  worst(np.hypot(d[..., 3], d[..., 4])), worst(np.hypot(d[..., 6], d[..., 7])))
+
+
+def event_agreement(a: Trace, b: Trace) -> np.ndarray:
+    """Bool ``(n,)``: both simulators saw the same set of event types in the rollout."""
+    return np.array([x == y for x, y in zip(a.events, b.events)])
+
+
+def event_table(a: Trace, b: Trace) -> dict[str, tuple[int, int, int]]:
+    """Per event type: (rollouts with it in both, only in ``a``, only in ``b``)."""
+    out = {}
+    for e in EVENT_TYPES:
+        ia = np.array([e in x for x in a.events])
+        ib = np.array([e in x for x in b.events])
+        out[e] = (int((ia & ib).sum()), int((ia & ~ib).sum()), int((~ia & ib).sum()))
+    return out
+
+
+#: Stated pose tolerances over 1 s of a random rollout (m, rad): the fast simulator steers
+#: instantly while the pybullet world's steering joints slew at ``STEER_RATE_RPS`` (a full
+#: left-right swing lags the heading by up to ~0.34 rad), and the two resolve contacts
+#: (robot-robot blocking, ball pushes) differently.
+POSE_TOLERANCE = {"learner": 0.08, "learner_yaw": 0.40, "keeper": 0.10, "ball": 0.25}
+
+
+def within_tolerance(err: Errors) -> dict[str, float]:
+    """Fraction of the compared rollouts within :data:`POSE_TOLERANCE`, per quantity."""
+    out = {}
+    for k, tol in POSE_TOLERANCE.items():
+        v = getattr(err, k)
+        v = v[~np.isnan(v)]
+        out[k] = float(np.mean(v <= tol)) if len(v) else float("nan")
+    return out

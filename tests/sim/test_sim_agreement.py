@@ -1,0 +1,116 @@
+"""The fast simulator agrees with the pybullet world (same start, same actions).
+
+Tight tolerances on scripted scenes where the two models are meant to coincide, the stated
+loose ones (``agreement.POSE_TOLERANCE``) on random rollouts; the full 1,000-rollout figure
+is ``benchmarks/bench_sim_agreement.py``.
+"""
+
+import numpy as np
+import pytest
+
+from sim.fastsim import FastSim
+from sim.field import MAX_STEER_RAD, VMAX_MPS, WHEELBASE_M
+from sim.keeper import GUARD_X_MAX_M, KEEPER_YAW_RAD
+from sim.kinematics import ACTION_BY_NAME
+from sim.projection import project_features
+from sim.rules import Starts
+from tests.sim import agreement as ag
+
+pytest.importorskip("pybullet", reason="the agreement tests need the sim extra (pybullet)")
+
+N_RANDOM = 30
+FORWARD = ACTION_BY_NAME["forward"].index
+FORWARD_LEFT = ACTION_BY_NAME["forward_left"].index
+STOP = ACTION_BY_NAME["stop"].index
+FAR_KEEPER = (GUARD_X_MAX_M, 1.7, KEEPER_YAW_RAD)
+
+
+@pytest.fixture(scope="module")
+def worlds():
+    ws = ag.make_worlds()
+    yield ws
+    for w in ws.values():
+        w.close()
+
+
+@pytest.fixture(scope="module")
+def random_traces(worlds):
+    r = ag.make_rollouts(np.random.default_rng(2024), N_RANDOM)
+    return r, ag.run_world(worlds, r), ag.run_fast(r)
+
+
+def scene(learner, ball, keeper, actions, keeper_speed=0.0) -> ag.Rollouts:
+    """One rollout from given poses and actions (at most ``ag.MAX_STEPS``)."""
+    starts = Starts(*(np.array([v], float) for v in (*learner, *ball, *keeper)))
+    acts = np.zeros((1, ag.MAX_STEPS), dtype=np.int64)
+    acts[0, :len(actions)] = actions
+    return ag.Rollouts(starts, np.array([keeper_speed]), acts, np.array([len(actions)]))
+
+
+def both(worlds, r):
+    return ag.run_world(worlds, r), ag.run_fast(r)
+
+
+def test_straight_push_agrees_within_centimetres(worlds):
+    w, f = both(worlds, scene((-1.0, 0.0, 0.0), (-0.68, 0.0), FAR_KEEPER, [FORWARD] * 10))
+    e = ag.pose_errors(w, f)
+    assert e.learner[0] < 0.01 and e.learner_yaw[0] < 0.01
+    assert e.ball[0] < 0.02   # pushed 0.5 m by the flat bumper in both
+    assert w.poses[0, -1, 6] > -0.68 + 0.4   # and it really was pushed
+
+
+def test_held_turn_differs_only_by_the_steering_slew(worlds):
+    from sim.world import STEER_RATE_RPS
+
+    w, f = both(worlds, scene((-1.0, 0.0, 0.0), (-2.5, 1.5), FAR_KEEPER, [FORWARD_LEFT] * 10))
+    e = ag.pose_errors(w, f)
+    # The world's steering reaches MAX_STEER_RAD after MAX_STEER_RAD / STEER_RATE_RPS; on
+    # average it lags by half of that, at the full turn rate.
+    omega = VMAX_MPS * np.tan(MAX_STEER_RAD) / (WHEELBASE_M / 2)
+    lag_rad = omega * MAX_STEER_RAD / STEER_RATE_RPS / 2
+    assert e.learner_yaw[0] < lag_rad + 0.02
+    # That heading lag on the 0.26 m turning circle, plus the straighter path while steering.
+    assert e.learner[0] < 0.05
+
+
+def test_keeper_chase_agrees(worlds):
+    w, f = both(worlds, scene((-2.0, -1.0, 0.0), (2.2, 0.9), (GUARD_X_MAX_M, -0.5,
+                                                              KEEPER_YAW_RAD),
+                              [STOP] * 10, keeper_speed=1.0))
+    e = ag.pose_errors(w, f)
+    moved = np.hypot(*(w.poses[0, -1, 3:5] - [GUARD_X_MAX_M, -0.5]))
+    assert moved > 0.3   # it chased
+    assert e.keeper[0] < 0.08
+
+
+def test_head_on_collision_is_one_event_in_both(worlds):
+    w, f = both(worlds, scene((1.5, 0.0, 0.0), (-2.0, 1.5), (2.2, 0.0, KEEPER_YAW_RAD),
+                              [FORWARD] * 20))
+    assert w.events == f.events == [frozenset({"collision"})]
+
+
+def test_random_rollouts_poses_within_stated_tolerance(random_traces):
+    _, w, f = random_traces
+    frac = ag.within_tolerance(ag.pose_errors(w, f))
+    # Benchmark (1,000 rollouts): >= 0.9 for every quantity; 30 rollouts get a looser bound.
+    assert all(v >= 0.8 for v in frac.values()), frac
+
+
+def test_random_rollouts_have_the_same_events(random_traces):
+    _, w, f = random_traces
+    agree = ag.event_agreement(w, f)
+    # Benchmark target 95 % over 1,000 rollouts; 30 rollouts get a looser bound.
+    assert agree.mean() >= 0.8, ag.event_table(w, f)
+    assert any(w.events) and any(f.events)   # the rollouts do produce events to compare
+
+
+def test_fastsim_observation_is_the_projection_of_its_own_poses():
+    sim = FastSim(256, keeper_speed=0.5, seed=9)
+    rng = np.random.default_rng(9)
+    for _ in range(15):
+        res = sim.step(rng.integers(0, 7, 256))
+    p = sim.poses()
+    ball, goal, robot = project_features(sim.camera, *p["learner"].T, *p["ball"].T,
+                                         *p["keeper"].T)
+    assert np.array_equal(res.features, np.concatenate([ball, goal, robot], 1))
+    assert (res.features[:, 0] > 0).any()   # some balls in view, so the check has content
