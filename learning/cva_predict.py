@@ -116,10 +116,16 @@ def predict_k_step(model: CvaModel, u: np.ndarray, y: np.ndarray, k: int) -> np.
     return out
 
 
-def nrmse(y_true: np.ndarray, y_pred: np.ndarray, burn_in: int = 0) -> float:
-    """Root of the mean over channels of ``MSE_j / var_j`` (NaN rows and burn-in skipped)."""
+def nrmse(y_true: np.ndarray, y_pred: np.ndarray, burn_in: int = 0,
+          scale: np.ndarray | None = None) -> float:
+    """Root of the mean over channels of ``MSE_j / var_j`` (NaN rows and burn-in skipped).
+
+    ``var_j`` is the variance of ``y_true``'s channel, or ``scale**2`` when given (use the
+    model's ``scaling.y_std`` on held-out data where a channel may be constant, e.g. an
+    object never seen).
+    """
     yt, yp = np.asarray(y_true)[burn_in:], np.asarray(y_pred)[burn_in:]
     ok = np.all(np.isfinite(yp), axis=1)
     yt, yp = yt[ok], yp[ok]
-    var = np.maximum(yt.var(0), 1e-300)
-    return float(np.sqrt(np.mean(((yt - yp) ** 2).mean(0) / var)))
+    var = yt.var(0) if scale is None else np.asarray(scale, dtype=float) ** 2
+    return float(np.sqrt(np.mean(((yt - yp) ** 2).mean(0) / np.maximum(var, 1e-300))))

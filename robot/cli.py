@@ -25,6 +25,8 @@ COMMAND_MODULES: tuple[str, ...] = (
     "reproduce",
     "evaluate",
     "calibrate",
+    "identify",
+    "collect",
 )
 
 
