@@ -25,7 +25,9 @@ Method (one HSV conversion, one ``inRange`` per object):
       viewing rays and the sphere's silhouette cone is fitted linearly (``ray . m = 1``,
       ``cos(alpha) = 1/|m|``); points well inside the fitted cone (cut by an occluder) are
       dropped and the cone refitted.
-      When the outline is cut (border, keeper, the robot's own bumper at the image bottom),
+      Outline points next to keeper pixels are left out (the keeper may hide the ball there)
+      unless they are most of the outline (the ball is in front of the keeper). When the
+      outline is cut (border, keeper, the robot's own bumper at the image bottom),
       only the direction is fitted, for a ball resting on the ground (the calibration's camera
       height and pitch give its distance, hence its size): a short arc then still gives the
       true centre and size.
@@ -222,8 +224,24 @@ def _ball(mask: np.ndarray, robot_mask: np.ndarray, f: float, ground) -> np.ndar
         return None
     rays = np.column_stack([(every - [w / 2, h / 2]) / f, np.ones(len(every))])
     rays /= np.sqrt(np.einsum("ij,ij->i", rays, rays))[:, None]
-    fit = _fit_cone(rays[~on_border], f)
-    if fit is not None and fit[2] and not on_border.any():
+    # Outline points next to the keeper may be where the keeper hides the ball (a cap above
+    # the keeper also fits a small, far circle): leave them out unless they are most of the
+    # outline (then the ball is in front of the keeper and they are its true edge).
+    use = ~on_border
+    x0, y0, bw, bh = cv2.boundingRect(best)
+    x0, y0, x1, y1 = max(x0 - 3, 0), max(y0 - 3, 0), min(x0 + bw + 3, w), min(y0 + bh + 3, h)
+    near = robot_mask[y0:y1, x0:x1]
+    touching = bool(near.any())
+    if touching:
+        near = cv2.dilate(near, _KERNEL5)
+        ij = best[:, 0, :]
+        adj = near[ij[:, 1] - y0, ij[:, 0] - x0] > 0
+        if np.count_nonzero(use & ~adj) >= max(5, 0.4 * np.count_nonzero(use)):
+            use &= ~adj
+        else:
+            touching = False
+    fit = _fit_cone(rays[use], f)
+    if fit is not None and fit[2] and not on_border.any() and not touching:
         c, alpha = fit[0], fit[1] + _BALL_EDGE_PX / f  # whole outline seen: free fit
     else:
         # Cut by the border or an occluder: fit the direction of a ball on the ground.
@@ -232,7 +250,7 @@ def _ball(mask: np.ndarray, robot_mask: np.ndarray, f: float, ground) -> np.ndar
         else:
             m = every.mean(axis=0)
             c0 = np.array([(m[0] - w / 2) / f, (m[1] - h / 2) / f, 1.0])
-        fit = _fit_ground(rays[~on_border], c0, f, ground)
+        fit = _fit_ground(rays[use], c0, f, ground)
         if fit is None:
             return None
         c, alpha = fit
@@ -251,8 +269,11 @@ def _ball(mask: np.ndarray, robot_mask: np.ndarray, f: float, ground) -> np.ndar
     win = (slice(max(iv - 1, 0), iv + 2), slice(max(iu - 1, 0), iu + 2))
     if np.count_nonzero(robot_mask[win]) > np.count_nonzero(mask[win]):
         return None
-    if math.pi * a * b < 0.7 * cv2.contourArea(best):
-        return None  # a degenerate fit (a sliver at the border): the cone misses the blob
+    blob = cv2.contourArea(best) + 0.5 * len(best)  # ~ pixel count
+    if math.pi * a * b < 0.7 * blob:
+        return None  # a degenerate fit: the cone misses the blob
+    if on_border.any() and blob < 0.15 * math.pi * a * b:
+        return None  # a sliver at the border: too little of the outline to place the ball
     return np.array([math.pi * a * b / (w * h), (u - w / 2) / (w / 2), (v - h / 2) / (h / 2),
                      math.sqrt(a * b) / w])
 
