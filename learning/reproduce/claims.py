@@ -232,29 +232,45 @@ def c5(groups) -> Claim:
     return Claim("C5", text, "partly" if (ok12 or ok23 or ordered) else "not", rule, nums)
 
 
+def c6_window(run: Run) -> tuple[float, float]:
+    """The bins "around 15,000 trials" of one run: (lo, hi] in trials.
+
+    Counted from the run's first bin at the target difficulty (the paper has no easy
+    missions); when fewer than 20,000 trials follow it, the paper's 10,000-20,000 of 80,000
+    are scaled to the same fraction of what follows.
+    """
+    full = np.flatnonzero(run.full)
+    offset = float(run.bin_end[full[0]] - 100) if len(full) else 0.0
+    rest = run.trials - offset
+    if rest >= C6_WINDOW[1]:
+        return offset + C6_WINDOW[0], offset + C6_WINDOW[1]
+    return (offset + C6_WINDOW[0] / C6_PAPER_TRIALS * rest,
+            offset + C6_WINDOW[1] / C6_PAPER_TRIALS * rest)
+
+
 def c6(groups) -> Claim:
     text = "With k = 4 the collision rate is much lower than the success rate around 15,000 trials."
     runs = groups.get("fixed-k4", [])
-    rule = (f"success - collision over the bins in the window, per seed; reproduced if the mean "
-            f"is >= {_pct(C6_MARGIN)} and its 95 % CI is above 0; partly if the mean is > 0")
+    rule = ("success - collision over the bins around 15,000 trials (counted from the end of "
+            "the easy missions; for runs with fewer than 20,000 trials after them, the paper's "
+            f"{C6_WINDOW[0]:,}-{C6_WINDOW[1]:,} of {C6_PAPER_TRIALS:,} trials scaled to the "
+            f"same fraction), per seed; reproduced if the mean is >= {_pct(C6_MARGIN)} and its "
+            "95 % CI is above 0; partly if the mean is > 0")
     if not runs:
         return Claim("C6", text, "not", rule, [], "not testable: no fixed-k4 runs")
-    length = min(r.trials for r in runs)
-    if length >= C6_WINDOW[1]:
-        lo, hi, how = *C6_WINDOW, "as in the paper"
-    else:
-        lo = C6_WINDOW[0] / C6_PAPER_TRIALS * length
-        hi = C6_WINDOW[1] / C6_PAPER_TRIALS * length
-        how = (f"scaled: the paper's {C6_WINDOW[0]:,}-{C6_WINDOW[1]:,} of {C6_PAPER_TRIALS:,} "
-               f"trials as the same fraction of these {length:,}-trial runs")
-    diffs, succ, coll = [], [], []
+    diffs, succ, coll, wins = [], [], [], []
     for r in runs:
-        m = (r.bin_end > lo) & (r.bin_end <= hi + 1e-9)
+        lo, hi = c6_window(r)
+        m = (r.bin_end > lo) & (r.bin_end <= hi + 1e-9) & r.full
+        if not m.any():  # a window narrower than a bin: the bin it falls in
+            m = (r.bin_end >= hi) & r.full
+            m &= np.cumsum(m) == 1
         if m.any():
+            wins.append(f"{int(r.bin_end[m][0]) - 100:,}-{int(r.bin_end[m][-1]):,}")
             succ.append(float(r.success[m].mean()))
             coll.append(float(r.collision[m].mean()))
             diffs.append(succ[-1] - coll[-1])
-    nums = [("window (trials)", f"{int(lo):,}-{int(hi):,} ({how})"), ("success", _ci(succ)),
+    nums = [("window per seed (trials)", ", ".join(wins) or "none"), ("success", _ci(succ)),
             ("collision", _ci(coll)), ("success - collision", _ci(diffs))]
     if not diffs:
         return Claim("C6", text, "not", rule, nums, "not testable: no bins in the window")

@@ -22,10 +22,13 @@ restores the paper's length on a bigger machine or a Ray cluster.
 
 Start distribution (a named departure): the learner does not score from the full start
 distribution (``sim.rules.sample_starts`` difficulty 1) within a few thousand trials (it
-needs tens of thousands, see LEARNING-NOTES), so the default sweep draws its starts at
-difficulty :data:`FULL_DIFFICULTY`, reached through Learning from Easy Missions
-(:func:`lem_levels`); every performance number is measured at that difficulty.
-``--difficulty 1`` with ``--trials 80000`` is the paper-sized experiment.
+needs tens of thousands, see LEARNING-NOTES), so the default sweep draws every start at
+difficulty :data:`FULL_DIFFICULTY` (the easiest missions: ball about 1 m before the goal,
+learner behind it); every performance number is measured there. A harder target difficulty
+is reached through Learning from Easy Missions (:func:`lem_levels`), whose level test
+(``learning.curriculum.EasyMissions``: 60 % over 300 trials, else 4,000 trials per level)
+is sized for long runs: in a 1,500-trial run at target 0.25, k = 1 never left level 0.
+``--difficulty 1 --trials 80000`` is the paper-sized experiment.
 """
 
 from __future__ import annotations
@@ -42,9 +45,11 @@ VARIANTS: dict[str, dict] = {
 }
 FIXED_VARIANTS = ("fixed-k1", "fixed-k2", "fixed-k3", "fixed-k4")
 
-FULL_TRIALS = 2000  #: trials per run of the full sweep (see the module docstring)
-QUICK_TRIALS = 500  #: trials per run of ``--quick``
-FULL_DIFFICULTY = 0.25  #: start difficulty of the sweep (module docstring)
+FULL_TRIALS = 1500  #: trials per run of the full sweep (see the module docstring)
+QUICK_TRIALS = 300  #: trials per run of ``--quick``
+QUICK_SEEDS = 2  #: ``--quick`` runs at most this many seeds
+FULL_DIFFICULTY = 0.0  #: start difficulty of the sweep (module docstring)
+QUICK_DIFFICULTY = 0.0  #: ``--quick``: the easiest starts, learnable without easy missions
 #: Learning from Easy Missions levels of the learner (learning.train.TrainConfig default)
 LEM_LEVELS = (0.0, 0.25, 0.5, 0.75, 1.0)
 FULL_EXPLORATION = {"n_trials": 300, "steps": 150}  #: identification data per seed
@@ -153,9 +158,18 @@ class SweepPlan:
 def make_plan(n_seeds: int = 5, quick: bool = False, trials: int | None = None,
               first_seed: int = 0, variants=None, batch: int | None = None,
               difficulty: float | None = None) -> SweepPlan:
-    """The default plan (``quick`` = the one-minute first look)."""
+    """The default plan.
+
+    ``quick`` is the one-minute first look: at most :data:`QUICK_SEEDS` seeds,
+    :data:`QUICK_TRIALS` trials per run, less identification data, and the easiest starts
+    (:data:`QUICK_DIFFICULTY`) without easy missions (they need more trials than a quick run
+    has). Neither runs the per-run frozen-policy evaluation (``eval_trials``; the claims use
+    the training curves, and ``soccerbot evaluate`` measures a policy on its own).
+    """
     if n_seeds < 1:
         raise ValueError(f"--seeds must be >= 1, got {n_seeds}")
+    if quick:
+        n_seeds = min(n_seeds, QUICK_SEEDS)
     default = QUICK_TRIALS if quick else FULL_TRIALS
     return SweepPlan(
         seeds=tuple(range(first_seed, first_seed + n_seeds)),
@@ -163,7 +177,9 @@ def make_plan(n_seeds: int = 5, quick: bool = False, trials: int | None = None,
         variants=tuple(variants or VARIANTS),
         exploration=dict(QUICK_EXPLORATION if quick else FULL_EXPLORATION),
         batch=int(batch or (128 if quick else 256)),
-        eval_trials=100 if quick else 200,
-        difficulty=FULL_DIFFICULTY if difficulty is None else float(difficulty),
+        eval_trials=0,
+        difficulty=(QUICK_DIFFICULTY if quick else FULL_DIFFICULTY) if difficulty is None
+        else float(difficulty),
+        lem=not quick,
         quick=quick,
     )

@@ -120,11 +120,12 @@ def render_report(out) -> str:
              f" (the paper's x axis runs to 80,000; chosen so that the whole sweep fits the "
              f"machine, see `learning/reproduce/plan.py`).",
              f"- Start difficulty (`sim.rules.sample_starts`; 1 = the full start distribution):"
-             f" {', '.join(sorted({f'{r.target_difficulty:g}' for r in runs}))}, reached "
-             "through Learning from Easy Missions; every rate below is measured at it (bins "
-             "still under easy missions are left out, and shaded in the figures). A departure "
-             "from the full distribution, named because the learner does not score from it "
-             "within this many trials.",
+             f" {', '.join(sorted({f'{r.target_difficulty:g}' for r in runs}))} (above 0 it "
+             "is reached through Learning from Easy Missions; bins still under easy missions "
+             "are left out of every rate and shaded in the figures). Every rate below is "
+             "measured at it. A departure from the full distribution, named because the "
+             "learner does not score from it within this many trials (see "
+             "`learning/reproduce/plan.py`).",
              f"- Scheduler window / patience: {_sched(plan)}.",
              f"- Identification data per seed: {plan.get('exploration', 'n/a')} (exploration "
              "at full keeper speed).",

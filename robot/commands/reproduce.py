@@ -19,12 +19,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seeds", type=int, default=5, help="independent seeds (default 5)")
     p.add_argument("--first-seed", type=int, default=0)
     p.add_argument("--out", default="results", help="output folder (default results/)")
-    p.add_argument("--quick", action="store_true", help="a small sweep for a first look (~1 min)")
+    p.add_argument("--quick", action="store_true",
+                   help="a small sweep for a first look (~1 min: at most 2 seeds, 300 trials "
+                        "per run)")
     p.add_argument("--trials", type=int, default=None,
-                   help="training trials per run (default: 2,000; --quick 500; paper 80,000)")
+                   help="training trials per run (default: 1,500; --quick 300; paper 80,000)")
     p.add_argument("--difficulty", type=float, default=None,
-                   help="start difficulty of the runs, 0..1 (default 0.25; 1 = the full start "
-                        "distribution)")
+                   help="start difficulty of the runs, 0..1 (default 0, the easiest starts; "
+                        "1 = the full start distribution)")
     p.add_argument("--executor", choices=("local", "ray"), default="local")
     p.add_argument("--address", default=None, help="Ray cluster address (--executor ray)")
     p.add_argument("--workers", type=int, default=None,

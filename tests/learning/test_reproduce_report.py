@@ -53,13 +53,22 @@ def test_verdict_flips_when_the_curves_say_otherwise(tmp_path):
 
 def test_paper_shaped_records_reproduce_the_claims(tmp_path):
     paper_like_sweep(tmp_path)
+    assert set(_verdicts(tmp_path).values()) == {"reproduced"}
+
+
+def test_collisions_above_success_break_c4_and_c6(tmp_path):
+    paper_like_sweep(tmp_path)
+    for k in range(1, 5):
+        for seed in range(5):
+            p = tmp_path / "runs" / f"fixed-k{k}-s{seed}.json"
+            rec = json.loads(p.read_text())
+            rec["bins"]["collision"] = [0.02] * len(rec["bins"]["collision"])
+            if k == 4:
+                rec["bins"]["collision"] = [0.9] * len(rec["bins"]["collision"])
+            p.write_text(json.dumps(rec))
     v = _verdicts(tmp_path)
-    assert v["C1"] == "reproduced"
-    assert v["C2"] == "reproduced"
-    assert v["C3"] == "reproduced"
-    assert v["C5"] == "reproduced"
-    assert v["C7"] == "reproduced"
-    assert v["C8"] == "reproduced"
+    assert v["C6"] == "not"
+    assert v["C4"] == "not"  # pooled over k, collisions (24 %) stay below success (50 %)
 
 
 def test_c7_not_reproduced_when_proposed_is_slower(tmp_path):
