@@ -248,9 +248,12 @@ def project_features(camera: CameraModel, learner_x, learner_y, learner_yaw, bal
     r_area = f_area.sum(axis=1)
     with np.errstate(divide="ignore", invalid="ignore"):
         r_c = np.nan_to_num((f_area[..., None] * f_c).sum(axis=1) / r_area[:, None])
-    big = np.where(fok[..., None, None], faces, np.nan)
-    lo = np.nan_to_num(np.nanmin(big, axis=(1, 2), initial=np.inf), posinf=0.0)
-    hi = np.nan_to_num(np.nanmax(big, axis=(1, 2), initial=-np.inf), neginf=0.0)
+    used = np.broadcast_to(fok[..., None], faces.shape[:3])
+    lo = np.stack([np.where(used, faces[..., k], np.inf).reshape(n, -1).min(axis=1)
+                   for k in (0, 1)], axis=1)  # per coordinate: much faster than axis=(1, 2)
+    hi = np.stack([np.where(used, faces[..., k], -np.inf).reshape(n, -1).max(axis=1)
+                   for k in (0, 1)], axis=1)
+    lo, hi = np.where(np.isfinite(lo), lo, 0.0), np.where(np.isfinite(hi), hi, 0.0)
     r_vis = r_area >= MIN_AREA_FRAC * img_area
     robot = np.concatenate([(r_area / img_area)[:, None], _normalise_xy(camera, r_c),
                             ((hi[:, 0] - lo[:, 0]) / w)[:, None],
@@ -276,7 +279,11 @@ def project_features(camera: CameraModel, learner_x, learner_y, learner_yaw, bal
     bc, (ba, bb) = o["ball_center"], o["ball_axes"].T
     inside = (bc[:, 0] >= 0) & (bc[:, 0] <= w) & (bc[:, 1] >= 0) & (bc[:, 1] <= h)
     behind = o["ball_depth"] > o["robot_depth"]
-    hidden = np.any(fok & _point_in_convex(bc[:, None, :], faces), axis=1) & behind & r_vis
+    hidden = np.zeros(n, dtype=bool)
+    cand = np.nonzero(behind & r_vis & inside & o["ball_ok"])[0]  # only these can be hidden
+    if cand.size:
+        hidden[cand] = np.any(fok[cand] & _point_in_convex(bc[cand, None, :], faces[cand]),
+                              axis=1)
     b_vis = o["ball_ok"] & inside & ~hidden
     ball = np.stack([np.pi * ba * bb / img_area, *_normalise_xy(camera, bc).T,
                      np.sqrt(ba * bb) / w], axis=1)
