@@ -51,10 +51,15 @@ class ModularQ:
             are ``3**dim + 2``, see :mod:`learning.quantiser`).
         margin: how much worse, in the avoiding module's values, the shooting action may be
             before the state is a conflict.
+        plain: the non-modular baseline: one table ``Q_comb`` over the full state (ball x
+            goal x keeper) learned from the sum of the rewards, i.e. every state is in the
+            re-learning region from the start and stays there (the module tables still learn
+            but are never acted on).
     """
 
     def __init__(self, ball_dim: int, goal_dim: int, keeper_dim: int,
-                 n_actions: int = NUM_ACTIONS, margin: float = CONFLICT_MARGIN) -> None:
+                 n_actions: int = NUM_ACTIONS, margin: float = CONFLICT_MARGIN,
+                 plain: bool = False) -> None:
         self.ball_dim, self.goal_dim, self.keeper_dim = int(ball_dim), int(goal_dim), int(
             keeper_dim)
         self.n_actions = int(n_actions)
@@ -65,6 +70,9 @@ class ModularQ:
         self.q_avoid = np.zeros((self.n_keeper, self.n_actions))
         self.q_comb = np.zeros((self.n_ball * self.n_goal * self.n_keeper, self.n_actions))
         self.relearn = np.zeros(self.q_comb.shape[0], dtype=bool)
+        self.plain = bool(plain)
+        if self.plain:  # every state in the "re-learning" region: plain Q on the full state
+            self.relearn[:] = True
 
     # --- indices ---------------------------------------------------------------------------
     def shoot_state(self, ball_code, goal_code) -> np.ndarray:
@@ -85,6 +93,8 @@ class ModularQ:
         """Move newly conflicting combined states into the re-learning region (initialising
         their ``Q_comb`` rows to ``Q_shoot + Q_avoid``); returns the combined states."""
         comb = self.comb_state(shoot_s, keeper_s)
+        if self.plain:
+            return comb
         new = self.conflict(shoot_s, keeper_s) & ~self.relearn[comb]
         if new.any():
             c = comb[new]
@@ -107,20 +117,42 @@ class ModularQ:
 
         All targets are computed from the tables before any of them changes.
         """
-        a = np.asarray(action, np.int64)
+        v_shoot, v_avoid, v_comb = self.next_values(next_shoot_s, next_keeper_s, shoot_s,
+                                                    keeper_s)
+        self.update_targets(shoot_s, keeper_s, action,
+                            q_target(r_goal, v_shoot, terminal, gamma),
+                            q_target(r_collision, v_avoid, terminal, gamma),
+                            q_target(np.asarray(r_goal, float) + np.asarray(r_collision,
+                                                                              float),
+                                     v_comb, terminal, gamma), alpha)
+
+    def next_values(self, next_shoot_s, next_keeper_s, shoot_s=None, keeper_s=None):
+        """``(V_shoot, V_avoid, V_comb)`` of next states, each ``(B,)``: the modules' greedy
+        values and the value the robot acts on (``V_comb`` is computed only where the
+        transition's own state ``(shoot_s, keeper_s)`` is in the re-learning region, when
+        given; 0 elsewhere, where it is not used)."""
         ns, nk = np.asarray(next_shoot_s, np.int64), np.asarray(next_keeper_s, np.int64)
-        t_shoot = q_target(r_goal, self.q_shoot[ns].max(-1), terminal, gamma)
-        t_avoid = q_target(r_collision, self.q_avoid[nk].max(-1), terminal, gamma)
+        v_shoot, v_avoid = self.q_shoot[ns].max(-1), self.q_avoid[nk].max(-1)
+        v_comb = np.zeros(len(ns))
+        rel = (np.ones(len(ns), bool) if shoot_s is None
+               else self.relearn[self.comb_state(shoot_s, keeper_s)])
+        if rel.any():
+            v_comb[rel] = self.action_values(ns[rel], nk[rel]).max(-1)
+        return v_shoot, v_avoid, v_comb
+
+    def update_targets(self, shoot_s, keeper_s, action, t_shoot, t_avoid, t_comb,
+                       alpha: float = ALPHA) -> None:
+        """Move every module towards given targets (one-step or lambda-returns): the
+        shooting table towards ``t_shoot``, the avoiding one towards ``t_avoid``, the
+        combined one towards ``t_comb`` where the state is in the re-learning region."""
+        shoot_s, keeper_s = np.asarray(shoot_s, np.int64), np.asarray(keeper_s, np.int64)
+        a = np.asarray(action, np.int64)
         comb = self.comb_state(shoot_s, keeper_s)
         rel = self.relearn[comb]
-        if rel.any():
-            v_next = self.action_values(ns[rel], nk[rel]).max(-1)
-            t_comb = q_target(np.asarray(r_goal)[rel] + np.asarray(r_collision)[rel], v_next,
-                              np.asarray(terminal)[rel], gamma)
         batched_update(self.q_shoot, shoot_s, a, t_shoot, alpha)
         batched_update(self.q_avoid, keeper_s, a, t_avoid, alpha)
         if rel.any():
-            batched_update(self.q_comb, comb[rel], a[rel], t_comb, alpha)
+            batched_update(self.q_comb, comb[rel], a[rel], np.asarray(t_comb)[rel], alpha)
 
     # --- growth ----------------------------------------------------------------------------
     def grow_keeper(self) -> None:
@@ -138,7 +170,7 @@ class ModularQ:
         """Zero every table (for the "no carried-over values" control of claim C8)."""
         for t in (self.q_shoot, self.q_avoid, self.q_comb):
             t[:] = 0.0
-        self.relearn[:] = False
+        self.relearn[:] = self.plain
 
     # --- persistence -----------------------------------------------------------------------
     def to_arrays(self) -> dict[str, np.ndarray]:
@@ -146,12 +178,13 @@ class ModularQ:
                 "q/relearn": self.relearn,
                 "q/dims": np.array([self.ball_dim, self.goal_dim, self.keeper_dim,
                                     self.n_actions]),
-                "q/margin": np.array(self.margin)}
+                "q/margin": np.array(self.margin), "q/plain": np.array(self.plain)}
 
     @classmethod
     def from_arrays(cls, arrays) -> ModularQ:
         bd, gd, kd, na = (int(v) for v in arrays["q/dims"])
-        m = cls(bd, gd, kd, na, float(arrays["q/margin"]))
+        plain = bool(arrays["q/plain"]) if "q/plain" in arrays else False
+        m = cls(bd, gd, kd, na, float(arrays["q/margin"]), plain)
         for name in ("shoot", "avoid", "comb"):
             t = np.asarray(arrays[f"q/{name}"], float)
             if t.shape != getattr(m, f"q_{name}").shape:

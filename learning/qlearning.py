@@ -57,6 +57,43 @@ def q_target(reward, next_value, terminal, gamma: float = GAMMA) -> np.ndarray:
     return reward + np.where(np.asarray(terminal, bool), 0.0, gamma * np.asarray(next_value))
 
 
+def lambda_returns(rewards, next_values, lengths, gamma: float = GAMMA,
+                   lam: float = 1.0) -> np.ndarray:
+    """Offline lambda-returns of whole trials (padded batch), a named departure from the
+    paper's one-step targets.
+
+    ``G_t = r_t + gamma * ((1 - lam) * V(s_{t+1}) + lam * G_{t+1})``, with ``G`` and ``V``
+    zero after a trial's last transition (it is terminal). ``lam = 1`` gives Monte-Carlo
+    returns, ``lam = 0`` the one-step targets of :func:`q_target`.
+
+    Args:
+        rewards: ``(m, L)`` rewards of each transition (zero padding after ``lengths``).
+        next_values: ``(m, L)`` ``max_a Q(s_{t+1}, a)`` of each transition's next state (the
+            value at ``t = lengths - 1`` is ignored: terminal).
+        lengths: ``(m,)`` transitions per trial, ``1..L``.
+        gamma, lam: discount and trace parameter, ``0 <= lam <= 1``.
+
+    Returns:
+        ``(m, L)`` targets (zero beyond each trial's length).
+    """
+    if not 0.0 <= lam <= 1.0:
+        raise ValueError(f"lambda must be in [0, 1], got {lam}")
+    r = np.asarray(rewards, float)
+    m, L = r.shape
+    t = np.arange(L)
+    lengths = np.asarray(lengths, np.int64)
+    inside = t[None, :] < lengths[:, None]
+    last = t[None, :] == lengths[:, None] - 1
+    v = np.where(inside & ~last, np.asarray(next_values, float), 0.0)
+    c = np.where(inside, r + gamma * (1.0 - lam) * v, 0.0)
+    out = np.zeros((m, L))
+    g = np.zeros(m)
+    for j in range(L - 1, -1, -1):  # backward recursion, vectorised over trials
+        g = c[:, j] + gamma * lam * np.where(inside[:, j] & ~last[:, j], g, 0.0)
+        out[:, j] = g
+    return np.where(inside, out, 0.0)
+
+
 def greedy(q_rows: np.ndarray, rng: np.random.Generator | None = None) -> np.ndarray:
     """Greedy action per row of ``(B, A)`` values; ties broken at random when ``rng`` is given
     (an all-zero new table would otherwise always pick action 0)."""

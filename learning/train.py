@@ -163,6 +163,10 @@ class TrainConfig:
     lem_levels: tuple = (0.0, 0.25, 0.5, 0.75, 1.0)  #: start difficulties of easy missions
     carry_values: bool = True  #: False = Q reset to 0 when an axis is added (claim C8)
     scheduler: dict = field(default_factory=dict)  #: extra ComplexityScheduler arguments
+    learner: str = "modular"  #: "modular" (the paper's) or "plain" (one Q over the full state)
+    lam: float | None = None  #: departure: offline lambda-returns at trial end (1 = Monte Carlo)
+    eval_every: int = 0  #: every so many finished trials, evaluate the frozen policy ...
+    eval_trials: int = 500  #: ... on this many trials from the full start distribution
 
 
 @dataclass
@@ -175,13 +179,14 @@ class RunResult:
     wall_s: float
     steps: int
     policy: LearnedPolicy | None = None
+    evals: list = field(default_factory=list)  #: periodic full-start evaluations
 
     def save(self, out) -> Path:
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
         d = {"config": self.config, "bins": self.bins, "changes": self.changes,
-            "lem_changes": self.lem_changes, "evaluation": self.evaluation,
-            "wall_s": self.wall_s, "steps": self.steps}
+             "lem_changes": self.lem_changes, "evaluation": self.evaluation,
+             "wall_s": self.wall_s, "steps": self.steps, "evals": self.evals}
         (out / "result.json").write_text(json.dumps(d, indent=1))
         if self.policy is not None:
             self.policy.save(out / "policy.npz")
@@ -211,6 +216,61 @@ class _Bins:
         return out
 
 
+class _Histories:
+    """Per-trial decision histories for the offline lambda-return departure (``cfg.lam``).
+
+    Each trial's transitions ``(shoot state, keeper code, action, goal reward, collision
+    reward)`` are kept until it ends; finished trials are queued and their lambda-returns
+    (:func:`learning.qlearning.lambda_returns`, from the tables as they are then) applied in
+    chunks of at least ``chunk`` trials, so the backward recursion is vectorised.
+    """
+
+    def __init__(self, n: int, cap: int, chunk: int = 128) -> None:
+        self.buf = np.zeros((n, cap, 5))
+        self.len = np.zeros(n, np.int64)
+        self.cap, self.chunk = cap, chunk
+        self.pending: list[np.ndarray] = []
+        self.pending_n = 0
+
+    def push(self, idx, s, k, a, rg, rc) -> None:
+        full = self.len[idx] >= self.cap  # cannot happen with cap > steps per trial
+        idx = idx[~full]
+        self.buf[idx, self.len[idx]] = np.stack([s, k, a, rg, rc], -1)[~full]
+        self.len[idx] += 1
+
+    def finish(self, idx) -> None:
+        for i in idx:
+            if self.len[i]:
+                self.pending.append(self.buf[i, :self.len[i]].copy())
+                self.pending_n += 1
+        self.len[idx] = 0
+
+    def drop(self) -> None:
+        self.len[:] = 0
+        self.pending, self.pending_n = [], 0
+
+    def flush(self, q: ModularQ, cfg, force: bool = False) -> None:
+        from learning.qlearning import lambda_returns
+
+        if not self.pending or (self.pending_n < self.chunk and not force):
+            return
+        lengths = np.array([len(h) for h in self.pending])
+        h = np.zeros((len(lengths), lengths.max(), 5))
+        for j, tr in enumerate(self.pending):
+            h[j, :len(tr)] = tr
+        self.pending, self.pending_n = [], 0
+        s, k, a = (h[..., c].astype(np.int64) for c in range(3))
+        ns, nk = np.roll(s, -1, axis=1), np.roll(k, -1, axis=1)
+        vs, va, vc = (v.reshape(s.shape) for v in q.next_values(ns.ravel(), nk.ravel(),
+                                                                  s.ravel(), k.ravel()))
+        gs = lambda_returns(h[..., 3], vs, lengths, cfg.gamma, cfg.lam)
+        ga = lambda_returns(h[..., 4], va, lengths, cfg.gamma, cfg.lam)
+        gc = lambda_returns(h[..., 3] + h[..., 4], vc, lengths, cfg.gamma, cfg.lam)
+        inside = np.arange(s.shape[1])[None, :] < lengths[:, None]
+        q.update_targets(s[inside], k[inside], a[inside], gs[inside], ga[inside], gc[inside],
+                         cfg.alpha)
+
+
 def run_trials(policy: LearnedPolicy, sim: FastSim, coder: StateCoder, n_trials: int,
                rng: np.random.Generator, cfg: TrainConfig, learn: bool,
                on_trial=None, difficulty=lambda: 1.0, speed=lambda: 0.0) -> int:
@@ -238,6 +298,9 @@ def run_trials(policy: LearnedPolicy, sim: FastSim, coder: StateCoder, n_trials:
     serial = np.arange(n)
     started, finished, steps = min(n, n_trials), 0, 0
     active = serial < n_trials  # trials that count (no new ones past n_trials)
+    from sim.fastsim import TIMEOUT_STEPS
+
+    hist = _Histories(n, TIMEOUT_STEPS + 2) if (learn and cfg.lam is not None) else None
     while finished < n_trials:
         b, g, k = coder.codes(u_prev, feats)
         shoot = q.shoot_state(b, g)
@@ -245,7 +308,10 @@ def run_trials(policy: LearnedPolicy, sim: FastSim, coder: StateCoder, n_trials:
         decide = active & (~has_prev | (comb != held) | (hold >= cfg.hold_cap))
         if learn:
             upd = decide & has_prev
-            if upd.any():
+            if hist is not None and upd.any():
+                u = np.flatnonzero(upd)
+                hist.push(u, prev_s[u], prev_k[u], act[u], r_goal[u], r_coll[u])
+            elif upd.any():
                 q.update(prev_s[upd], prev_k[upd], act[upd], r_goal[upd], r_coll[upd],
                          shoot[upd], k[upd], np.zeros(int(upd.sum()), bool), cfg.alpha,
                          cfg.gamma)
@@ -270,7 +336,11 @@ def run_trials(policy: LearnedPolicy, sim: FastSim, coder: StateCoder, n_trials:
         if not ended.any():
             continue
         e = np.flatnonzero(ended)
-        if learn:
+        if hist is not None:
+            hist.push(e, prev_s[e], prev_k[e], act[e], r_goal[e], r_coll[e])
+            hist.finish(e)
+            hist.flush(q, cfg)
+        elif learn:
             q.update(prev_s[e], prev_k[e], act[e], r_goal[e], r_coll[e], prev_s[e], prev_k[e],
                      np.ones(len(e), bool), cfg.alpha, cfg.gamma)
         grow = False
@@ -286,6 +356,9 @@ def run_trials(policy: LearnedPolicy, sim: FastSim, coder: StateCoder, n_trials:
         started += more
         active[stop] = False
         if grow:
+            if hist is not None:
+                hist.flush(q, cfg, force=True)
+                hist.drop()  # running trials' histories hold the old keeper codes
             q.grow_keeper()
             coder.keeper_dim = q.keeper_dim
             has_prev[:] = False
@@ -301,6 +374,8 @@ def run_trials(policy: LearnedPolicy, sim: FastSim, coder: StateCoder, n_trials:
             has_prev[restart] = False
             collided[restart] = False
             hold[restart] = 0
+    if hist is not None:
+        hist.flush(q, cfg, force=True)
     return steps
 
 
@@ -310,15 +385,28 @@ def train(models: dict, quantiser: Quantiser, cfg: TrainConfig, progress=None,
     check_dim(cfg.dim, models["keeper"].order)
     t0 = time.perf_counter()
     rng = np.random.default_rng(cfg.seed)
-    q = ModularQ(models["ball"].order, models["goal"].order, cfg.dim)
+    if cfg.learner not in ("modular", "plain"):
+        raise ValueError(f"learner must be 'modular' or 'plain', got {cfg.learner!r}")
+    q = ModularQ(models["ball"].order, models["goal"].order, cfg.dim,
+                 plain=cfg.learner == "plain")
     policy = LearnedPolicy(models, quantiser, q, cfg.hold_cap,
                            {"mode": cfg.mode, "seed": cfg.seed})
     sched = ComplexityScheduler(cfg.mode, cfg.dim, models["keeper"].order, cfg.speed,
                                 max_speed=cfg.max_speed, **cfg.scheduler)
     lem = EasyMissions(tuple(cfg.lem_levels)) if cfg.lem else None
     bins = _Bins()
+    evals: list[dict] = []
+    n_done = [0]
+    eval_wall = [0.0]
 
     def on_trial(serial, success, collided, speed):
+        n_done[0] += 1
+        if cfg.eval_every and n_done[0] % cfg.eval_every == 0:
+            te = time.perf_counter()
+            ev = evaluate(policy, cfg.eval_trials, speed=sched.speed,
+                          seed=cfg.seed + 1000 + n_done[0], epsilon=cfg.epsilon)
+            evals.append({"trial": n_done[0], **ev})
+            eval_wall[0] += time.perf_counter() - te
         rows = bins.add(serial, success, collided, speed, q.keeper_dim,
                         lem.difficulty if lem else 1.0)
         if progress is not None:
@@ -339,12 +427,12 @@ def train(models: dict, quantiser: Quantiser, cfg: TrainConfig, progress=None,
     steps = run_trials(policy, sim, coder, cfg.trials, rng, cfg, True, on_trial,
                        difficulty=lambda: lem.difficulty if lem else 1.0,
                        speed=lambda: sched.speed)
-    wall = time.perf_counter() - t0
+    wall = time.perf_counter() - t0 - eval_wall[0]  # training only
     policy.meta.update({"speed": sched.speed, "trials": cfg.trials})
     evaluation = evaluate(policy, eval_trials, speed=sched.speed, seed=cfg.seed + 1,
                           epsilon=cfg.epsilon) if eval_trials else {}
     return RunResult(asdict(cfg), bins.rows, [asdict(c) for c in sched.changes],
-                     lem.changes if lem else [], evaluation, wall, steps, policy)
+                     lem.changes if lem else [], evaluation, wall, steps, policy, evals)
 
 
 def evaluate(policy: LearnedPolicy, n_trials: int, speed: float = 0.0, seed: int = 0,

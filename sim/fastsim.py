@@ -27,6 +27,8 @@ pybullet world has to agree with them):
   The learner's front face is a flat bumper: a ball touching it is pushed straight ahead,
   along the robot's heading, which is what makes dribbling and shooting learnable (see
   LEARNING-NOTES).
+* A ball pinned between the learner and a wall stops the learner (it is moved back out of the
+  ball), so the bumper cannot squeeze the ball through the wall.
 * Ball: rolls with a constant deceleration ``BALL_ROLL_DECEL_MPS2``; bounces off the walls and
   the goal posts with restitution ``WALL_RESTITUTION``; the goal mouth is open to it.
 * Events after each control period, as :mod:`sim.rules`: goal, ball out, timeout end a trial
@@ -164,6 +166,7 @@ class FastSim:
         self.done = np.zeros(self.n, dtype=bool)
         self.in_contact = np.zeros(self.n, dtype=bool)
         self.keeper_speed = np.zeros(self.n)
+        self._feats: np.ndarray | None = None  #: last features of every trial
         self.set_keeper_speed(keeper_speed)
         self.reset()
 
@@ -189,7 +192,10 @@ class FastSim:
             starts: start poses, one row per reset trial (``len == n`` without ``mask``, or
                 ``== mask.sum()``); ``None`` samples them with :func:`sim.rules.sample_starts`.
             seed: re-seed the start sampler first.
-            mask: bool ``(n,)``; reset only these trials (the others keep running).
+            mask: bool ``(n,)``; reset only these trials (the others keep running). Only
+                their features are projected anew; the others' are the ones of the last
+                :meth:`step` / :meth:`features` call (poses must change only through this
+                class's methods).
             difficulty: start difficulty for sampled starts (default: the constructor's).
 
         Returns:
@@ -215,7 +221,11 @@ class FastSim:
             self.in_contact[idx] = False
         elif mask is not None and len(np.asarray(mask)) != self.n:
             raise ValueError(f"mask must have shape ({self.n},), got {np.shape(mask)}")
-        return self.features()
+        if mask is None or self._feats is None:
+            return self.features()
+        if len(idx):  # only the reset trials moved: project just those
+            self._feats[idx] = self.features(idx)
+        return self._feats.copy()
 
     def place(self, i: int, learner=None, ball=None, keeper=None) -> None:
         """Teleport trial ``i``'s objects (``(x, y, yaw)``, ``(x, y)``, ``(x, y, yaw)``);
@@ -227,6 +237,7 @@ class FastSim:
             self.bvx[i] = self.bvy[i] = 0.0
         if keeper is not None:
             self.kx[i], self.ky[i], self.kyaw[i] = keeper
+        self._feats = None  # the cached features no longer hold
 
     def poses(self) -> dict[str, np.ndarray]:
         """Copies of the ground-truth poses (for tests and plots; learners must not read it)."""
@@ -235,13 +246,21 @@ class FastSim:
                 "ball": np.stack([self.bx, self.by], -1),
                 "ball_velocity": np.stack([self.bvx, self.bvy], -1)}
 
-    def features(self) -> np.ndarray:
-        """The learner's camera features of every trial, ``(n, 20)``."""
+    def features(self, idx=None) -> np.ndarray:
+        """The learner's camera features of every trial, ``(n, 20)`` (or of the trials
+        ``idx`` only, ``(len(idx), 20)``)."""
         from sim.projection import project_features
 
-        ball, goal, robot = project_features(self.camera, self.lx, self.ly, self.lyaw,
-                                             self.bx, self.by, self.kx, self.ky, self.kyaw)
-        return np.concatenate([ball, goal, robot], axis=1)
+        if idx is None:
+            p = (self.lx, self.ly, self.lyaw, self.bx, self.by, self.kx, self.ky, self.kyaw)
+        else:
+            p = tuple(v[idx] for v in (self.lx, self.ly, self.lyaw, self.bx, self.by, self.kx,
+                                       self.ky, self.kyaw))
+        ball, goal, robot = project_features(self.camera, *p)
+        out = np.concatenate([ball, goal, robot], axis=1)
+        if idx is None:
+            self._feats = out.copy()
+        return out
 
     def step(self, actions) -> StepResult:
         """Advance every running trial by one control period with its action (0..6)."""
@@ -311,7 +330,29 @@ class FastSim:
         self._ball_box(self.kx, self.ky, self.kyaw, kvx, kvy, np.zeros(self.n),
                        KEEPER_RESTITUTION, 0.0)
         self._ball_walls()
+        self._unpin_learner()
         return overlap
+
+    def _unpin_learner(self) -> None:
+        """A ball the walls pushed back into the learner's chassis is pinned between them:
+        the learner gives way (moved back out of the ball along the contact normal), as a
+        pinned ball stops the robot in the pybullet world. Without this the bumper squeezed
+        the ball through the wall (a spurious "ball out")."""
+        dx, dy = self.bx - self.lx, self.by - self.ly
+        near = np.flatnonzero(dx * dx + dy * dy < (np.hypot(_HL, _HW) + _R) ** 2)
+        if not len(near):
+            return
+        c, s = np.cos(self.lyaw[near]), np.sin(self.lyaw[near])
+        lx, ly = c * dx[near] + s * dy[near], -s * dx[near] + c * dy[near]
+        ex, ey = lx - np.clip(lx, -_HL, _HL), ly - np.clip(ly, -_HW, _HW)
+        d = np.hypot(ex, ey)
+        hit = (d < _R - 1e-9) & (d > 1e-9)
+        if not hit.any():
+            return
+        i, c, s, ex, ey, d = near[hit], c[hit], s[hit], ex[hit], ey[hit], d[hit]
+        push = (_R - d) / d  # body-frame push of the ball, applied to the learner reversed
+        self.lx[i] -= (c * ex - s * ey) * push
+        self.ly[i] -= (s * ex + c * ey) * push
 
     def _ball_motion(self, live, dt) -> None:
         sp = np.hypot(self.bvx, self.bvy)

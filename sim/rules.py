@@ -31,6 +31,11 @@ from sim.field import (
 from sim.keeper import GUARD_X_MAX_M, KEEPER_YAW_RAD
 
 CONTACT_MARGIN_M = 0.01
+#: At full difficulty the learner starts anywhere in the half-plane behind the ball (seen
+#: from the goal): its bearing from the ball is within +-90 degrees of "straight behind".
+#: (Up to +-135 degrees, i.e. between the ball and the goal, even a hand-written feature
+#: controller scored only 25-35 %; see learning/EXPERIMENTS.md.)
+START_BEARING_SPREAD_RAD = np.pi / 2
 EVENT_NONE, EVENT_GOAL, EVENT_BALL_OUT, EVENT_TIMEOUT = 0, 1, 2, 3
 EVENT_NAMES = {EVENT_NONE: "none", EVENT_GOAL: "goal", EVENT_BALL_OUT: "ball_out",
                EVENT_TIMEOUT: "timeout"}
@@ -60,9 +65,12 @@ def sample_starts(rng: np.random.Generator, n: int, difficulty: float = 1.0) -> 
     """Seeded random starts.
 
     ``difficulty = 1`` is the full start distribution: the ball anywhere in a central region of
-    the field, the learner 0.4-1.5 m from the ball facing it within +-60 degrees, the keeper on
-    its guard line anywhere along the goal mouth. Smaller ``difficulty`` (Learning from Easy
-    Missions) puts the ball nearer the goal and the learner behind it, aligned with the goal.
+    the field (x from 1 m to 4 m before the goal line, |y| <= 1.5 m), the learner 0.35-1.5 m
+    from the ball, on the side of the ball away from the goal (bearing within
+    :data:`START_BEARING_SPREAD_RAD` of straight behind it), facing the ball within +-60
+    degrees, the keeper on its guard line anywhere along the goal mouth. Smaller
+    ``difficulty`` (Learning from Easy Missions) puts the ball nearer the goal and the learner
+    behind it, aligned with the goal.
     """
     if not 0.0 <= difficulty <= 1.0:
         raise ValueError(f"difficulty must be in [0, 1], got {difficulty}")
@@ -72,8 +80,8 @@ def sample_starts(rng: np.random.Generator, n: int, difficulty: float = 1.0) -> 
     ball_y = rng.uniform(-1.0, 1.0, n) * (0.3 + 1.2 * d)
     # Learner: behind the ball on the line from the goal centre (easy), anywhere around (hard).
     to_goal = np.arctan2(0.0 - ball_y, GOAL_LINE_X_M - ball_x)
-    spread = np.pi * d  # direction from the ball to the learner, relative to "behind"
-    back = to_goal + np.pi + rng.uniform(-spread, spread, n) * 0.75
+    spread = START_BEARING_SPREAD_RAD * d  # direction ball -> learner, relative to "behind"
+    back = to_goal + np.pi + rng.uniform(-spread, spread, n)
     dist = rng.uniform(0.35, 0.45 + 1.05 * d, n)
     learner_x = np.clip(ball_x + dist * np.cos(back), -HALF_LENGTH_M + 0.35, HALF_LENGTH_M - 0.35)
     learner_y = np.clip(ball_y + dist * np.sin(back), -HALF_WIDTH_M + 0.35, HALF_WIDTH_M - 0.35)

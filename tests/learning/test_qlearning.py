@@ -1,7 +1,13 @@
 import numpy as np
 import pytest
 
-from learning.qlearning import batched_update, epsilon_greedy, greedy, q_target
+from learning.qlearning import (
+    batched_update,
+    epsilon_greedy,
+    greedy,
+    lambda_returns,
+    q_target,
+)
 
 
 def test_single_update_matches_hand_computation():
@@ -46,3 +52,22 @@ def test_greedy_breaks_ties_at_random_and_epsilon_explores():
 def test_bad_learning_rate_is_rejected():
     with pytest.raises(ValueError, match="alpha"):
         batched_update(np.zeros((1, 1)), [0], [0], [1.0], alpha=0.0)
+
+
+def test_lambda_returns_match_hand_computation_and_limits():
+    r = np.array([[0.0, -0.3, 1.0], [0.5, 0.0, 0.0]])
+    v = np.array([[0.2, 0.4, 9.0], [7.0, 0.0, 0.0]])   # v at the last transition is ignored
+    lengths = np.array([3, 1])
+    g = lambda_returns(r, v, lengths, gamma=0.9, lam=0.5)
+    g2 = 1.0
+    g1 = -0.3 + 0.9 * (0.5 * 0.4 + 0.5 * g2)
+    g0 = 0.0 + 0.9 * (0.5 * 0.2 + 0.5 * g1)
+    assert g[0] == pytest.approx([g0, g1, g2])
+    assert g[1] == pytest.approx([0.5, 0.0, 0.0])
+    mc = lambda_returns(r, v, lengths, gamma=0.9, lam=1.0)[0]
+    assert mc == pytest.approx([0.9 * -0.3 + 0.81, -0.3 + 0.9, 1.0])
+    one = lambda_returns(r, v, lengths, gamma=0.9, lam=0.0)[0]
+    assert one == pytest.approx(q_target(r[0], np.array([0.2, 0.4, 0.0]),
+                                         np.array([False, False, True])))
+    with pytest.raises(ValueError, match="lambda"):
+        lambda_returns(r, v, lengths, lam=1.5)
