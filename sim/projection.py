@@ -37,12 +37,14 @@ Visibility rule (stateless; memory such as "lost to the left" belongs to the lea
       even when the border cuts part of it (perception fits the sphere's cone to the visible
       outline).
     * Goal and robot: visible when their silhouette clipped to the image (and to the camera's
-      near plane) has area ``>= MIN_AREA_FRAC`` of the image.
+      near plane) has area ``>= MIN_AREA_FRAC`` of the image; the robot also needs not to be
+      wholly inside the silhouette of a nearer ball.
 
-Occlusion: the projection ignores occlusion of the goal and of the keeper (by the keeper and
-by the ball): features describe the whole silhouette. Perception is built to recover it (convex
+Occlusion: the projection ignores partial occlusion of the goal and of the keeper (by the
+keeper, the ball, the learner's own bumper at the image bottom): features describe the whole
+silhouette. Perception is built to recover it (convex
 hull, then the occluded corners by extending the visible edges). Only the ball's visibility
-uses the keeper, as above.
+and the keeper's visibility use occlusion, as above.
 """
 
 from __future__ import annotations
@@ -255,6 +257,17 @@ def project_features(camera: CameraModel, learner_x, learner_y, learner_yaw, bal
                    for k in (0, 1)], axis=1)
     lo, hi = np.where(np.isfinite(lo), lo, 0.0), np.where(np.isfinite(hi), hi, 0.0)
     r_vis = r_area >= MIN_AREA_FRAC * img_area
+    # A keeper whose whole in-image silhouette lies inside the nearer ball's ellipse is hidden.
+    cand = np.nonzero(r_vis & o["ball_ok"] & (o["ball_depth"] < o["robot_depth"]))[0]
+    if cand.size:
+        ang = o["ball_angle"][cand]
+        e = np.stack([np.cos(ang), np.sin(ang)], axis=-1)[:, None, None, :]
+        d = faces[cand] - o["ball_center"][cand][:, None, None, :]
+        ax = o["ball_axes"][cand] + 1.0  # within a pixel of the outline counts as covered
+        q = ((d * e).sum(-1) / ax[:, 0, None, None]) ** 2 + (
+            (d[..., 1] * e[..., 0] - d[..., 0] * e[..., 1]) / ax[:, 1, None, None]) ** 2
+        covered = np.all((q <= 1.0) | ~fok[cand][..., None], axis=(1, 2))
+        r_vis[cand[covered]] = False
     robot = np.concatenate([(r_area / img_area)[:, None], _normalise_xy(camera, r_c),
                             ((hi[:, 0] - lo[:, 0]) / w)[:, None],
                             ((hi[:, 1] - lo[:, 1]) / h)[:, None]], axis=1)

@@ -191,3 +191,14 @@ def test_keeper_straddling_the_near_plane_gives_finite_clipped_features():
     assert np.isfinite(robot).all()
     if vis[0, 2]:
         assert 0 < robot[0, 0] <= 1.0 and 0 < robot[0, 3] <= 1.0 and 0 < robot[0, 4] <= 1.0
+
+
+def test_keeper_wholly_behind_a_nearer_ball_is_not_visible():
+    # The keeper is cut by the right border and the rest of it is behind the ball.
+    scene = (-0.174, -0.369, 1.096, 1.979, 0.743, 2.503, 0.702, 3.065)
+    _, _, robot, vis = project_features(CAM, *scene, return_visible=True)
+    assert vis[0, 0] and not vis[0, 2] and not robot.any()
+    # Without the ball in the way the same keeper is visible.
+    moved = (*scene[:3], -2.0, -1.5, *scene[5:])
+    _, _, robot, vis = project_features(CAM, *moved, return_visible=True)
+    assert vis[0, 2] and robot[0, 0] > 0
