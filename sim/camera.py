@@ -166,8 +166,11 @@ class CameraModel:
         m = np.zeros((4, 4))
         m[0, 0] = 2 * self.fx / w
         m[1, 1] = 2 * self.fy / h
-        m[0, 2] = 1 - 2 * self.cx / w
-        m[1, 2] = 2 * self.cy / h - 1
+        # pybullet's TinyRenderer samples each pixel at its corner rather than its centre, so
+        # without this half-pixel shift every rendered object sits ~(+0.5, -0.5) px away from
+        # where project() puts it (measured by benchmarks/bench_perception.py).
+        m[0, 2] = 1 - 2 * self.cx / w + 1.0 / w
+        m[1, 2] = 2 * self.cy / h - 1 + 1.0 / h
         m[2, 2] = -(f + n) / (f - n)
         m[2, 3] = -2 * f * n / (f - n)
         m[3, 2] = -1.0
