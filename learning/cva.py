@@ -38,13 +38,17 @@ Order selection (all criteria are computed and stored; ``criterion`` picks one):
 * ``"aic"``: the same with ``f_k = 1``.
 * ``"svc"``: Bauer's singular value criterion ``SVC(k) = s_{k+1}² + 2 k q ln(N) / N``.
 * ``"knee"``: the largest ratio ``s_k / max(s_{k+1}, s_floor)`` when it is at least
-  ``knee_ratio`` (default 5), ``s_floor = sqrt(l (m+q) / N)`` being the size of canonical
+  ``knee_ratio`` (default 2.5), ``s_floor = sqrt(l (m+q) / N)`` being the size of canonical
   correlations that pure noise produces.
 * ``"aicc_knee"`` (**default**): ``min(AICc order, knee order)``. On finite-order linear data
   the knee is absent or above the true order, so this is AICc; on long task recordings
   (nonlinear, 10^5+ samples) AIC keeps adding states that each buy a sliver of likelihood
   while the correlations show a clear knee (0.97, 0.91, 0.89, 0.80, then 0.08), and the knee
-  caps it there.
+  caps it there. Measured on 60,000 FastSim samples (keeper at full speed, random held
+  actions): AICc 13 / 7 / 40 for keeper / ball / goal; correlations keeper 0.99 0.93 0.91
+  0.80 0.76 | 0.29, ball 0.93 0.86 0.84 0.73 | 0.18, goal smooth (no knee): the default gives
+  5 / 4 / 40. On synthetic systems a ratio of 2.5 also caps AICc's occasional over-pick (see
+  benchmarks/bench_cva.py).
 
 The lag ``l`` (past = future length), when not given, is the AIC-best ARX order
 ``y(t) ~ [u(t), u(t-1..t-p), y(t-1..t-p)]``, ``p = 1..max_lag``, with
@@ -382,7 +386,7 @@ def _past_index(lag, m, q, t):
 
 def fit(mom: CvaMoments, order: int | None = None, criterion: str = "aicc_knee",
         max_order: int | None = None, kalman: str = "regression", ridge: float = 1e-10,
-        knee_ratio: float = 5.0) -> CvaModel:
+        knee_ratio: float = 2.5) -> CvaModel:
     """CVA from accumulated moments. See module docstring for the method and criteria."""
     if criterion not in CRITERIA:
         raise ValueError(f"criterion must be one of {CRITERIA}, got {criterion!r}")
@@ -499,7 +503,7 @@ def _order_curves(sz, s, kfit, kmax, m, q, n_s, l, knee_ratio, trials=None,
     orders = {"aic": a_k, "aicc": ac_k, "aicc_regression": int(np.argmin(reg[1:])) + 1,
               "svc": int(np.argmin(svc[1:])) + 1, "knee": knee, "aicc_knee": min(ac_k, knee)}
     return {"aicc": aicc, "aic_plain": aic, "aicc_regression": reg, "svc": svc,
-            "knee_ratio": ratio, "orders": orders}
+            "knee_ratios": ratio, "orders": orders}
 
 
 def _state_space(sz, kfit, n, m, q, kalman) -> dict:
@@ -529,7 +533,7 @@ def _state_space(sz, kfit, n, m, q, kalman) -> dict:
 
 def identify(inputs, outputs, lag: int | None = None, order: int | None = None,
              criterion: str = "aicc_knee", max_order: int | None = None, max_lag: int = 15,
-             kalman: str = "regression") -> CvaModel:
+             kalman: str = "regression", knee_ratio: float = 2.5) -> CvaModel:
     """Identify a state-space model by CVA from several independent trials.
 
     Args:
@@ -541,6 +545,7 @@ def identify(inputs, outputs, lag: int | None = None, order: int | None = None,
             (default ``min(l q, 40)``).
         criterion: one of :data:`CRITERIA` (default ``"aicc_knee"``).
         kalman: ``"regression"`` (K from residuals) or ``"dare"``.
+        knee_ratio: smallest ``s_k / s_{k+1}`` that counts as a knee (module docstring).
 
     Returns:
         The :class:`CvaModel`; ``model.info`` holds every criterion's curve and choice.
@@ -549,7 +554,7 @@ def identify(inputs, outputs, lag: int | None = None, order: int | None = None,
         ValueError: NaN/inf, mismatched lengths or channel counts, too few samples for the lag.
     """
     return fit(compute_moments(inputs, outputs, lag, max_lag), order=order,
-               criterion=criterion, max_order=max_order, kalman=kalman)
+               criterion=criterion, max_order=max_order, kalman=kalman, knee_ratio=knee_ratio)
 
 
 # Prediction helpers live in learning.cva_predict (kept here as names for convenience).
