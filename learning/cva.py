@@ -429,7 +429,10 @@ def fit(mom: CvaMoments, order: int | None = None, criterion: str = "aicc_knee",
     tmat[kfit + m + q:, dp + m + q:] = jfull
     sz = tmat @ g[np.ix_(idx, idx)] @ tmat.T
 
-    curves = _order_curves(sz, s, kfit, kmax, m, q, n_s, l, knee_ratio, mom.trials, kalman)
+    # With the order given, the (costlier) Kalman-filter AIC curve is skipped: info then
+    # holds the regression-residual curve only.
+    curves = _order_curves(sz, s, kfit, kmax, m, q, n_s, l, knee_ratio,
+                           mom.trials if order is None else None, kalman)
     chosen = {name: int(c) for name, c in curves.pop("orders").items()}
     n = int(order) if order is not None else chosen[criterion]
     model = _state_space(sz, kfit, n, m, q, kalman)
