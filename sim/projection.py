@@ -1,5 +1,17 @@
 """Analytic ground-truth image features: the ball sphere, the goal mouth and the keeper's box
-projected through the camera model, batched over N scenes (numpy only, no loop over scenes).
+projected through the camera model, batched over N scenes.
+
+Implementation: :func:`project_features` is one numba-compiled loop over scenes
+(``_features_kernel``; ~4-5 M scenes/s on one core, benchmarks/bench_projection.py). Numba
+rather than numpy because the numpy version (clip every polygon of every scene, then mask)
+peaked at ~0.1 M scenes/s and the fast simulator needs several million: per scene only the
+camera-facing faces are projected and only polygons that cross a border are clipped. The
+kernel follows the numpy definition operation by operation (same formulas, same vertex
+order); tests/sim/test_projection.py keeps that numpy implementation as the oracle and checks
+equality (1e-9 relative, identical visibility) on 22,000 scenes with every edge case. The
+compiled code is cached on disk next to this file (or not at all where that is read-only);
+the first call on a fresh install compiles for ~5-11 s, later processes load it in ~0.4 s.
+:func:`project_outlines` / :func:`clip_to_image` stay numpy (drawing synthetic test images).
 
 This is THE definition of the features the learner observes. Perception (``perception/``)
 measures the same quantities from pixels, and the fast simulator calls
@@ -49,6 +61,9 @@ and the keeper's visibility use occlusion, as above.
 
 from __future__ import annotations
 
+import math
+
+import numba
 import numpy as np
 
 from sim.camera import CameraModel
@@ -212,17 +227,394 @@ def project_outlines(camera: CameraModel, learner_x, learner_y, learner_yaw, bal
     return out
 
 
-def _point_in_convex(p: np.ndarray, poly: np.ndarray) -> np.ndarray:
-    """Whether points (..., 2) lie in convex polygons (..., M, 2) of either orientation."""
-    e = np.roll(poly, -1, axis=-2) - poly
-    w = p[..., None, :] - poly
-    cr = e[..., 0] * w[..., 1] - e[..., 1] * w[..., 0]
-    return np.all(cr >= -1e-9, axis=-1) | np.all(cr <= 1e-9, axis=-1)
+# --- the compiled per-scene kernel -----------------------------------------------------------
+# One loop over scenes, small fixed scratch buffers, and clipping only of the polygons that
+# cross a plane. It follows project_outlines() + the former numpy project_features() operation
+# by operation (same formulas, same vertex order), so results agree with them to rounding;
+# tests/sim/test_projection.py keeps that numpy implementation as the oracle.
+_BOX_FACES_C = np.ascontiguousarray(_BOX_FACES)
+_GOAL_W = np.ascontiguousarray(_GOAL_CORNERS)
+_BOX_L = np.ascontiguousarray(_BOX_CORNERS)
+#: Face f faces a camera at keeper-frame position p when
+#: ``_FACE_SIGN[f] * (p[_FACE_AXIS[f]] - _FACE_VALUE[f]) > 0`` (p beyond the face's plane).
+_FACE_AXIS = np.array([int(np.flatnonzero(np.ptp(_BOX_CORNERS[fc], axis=0) == 0)[0])
+                       for fc in _BOX_FACES])
+_FACE_VALUE = np.array([_BOX_CORNERS[fc[0], a] for fc, a in zip(_BOX_FACES, _FACE_AXIS)])
+_FACE_SIGN = np.sign(_FACE_VALUE - _BOX_CORNERS.mean(axis=0)[_FACE_AXIS])
+_MAXV = 16  # vertices of a clipped polygon: 4 + 1 (near plane) + 4 (image borders) <= 9
+
+
+def _jit(func):
+    """``numba.njit(cache=True)``, or without the on-disk cache where none is writable."""
+    try:
+        return numba.njit(cache=True, fastmath=False, nogil=True)(func)
+    except RuntimeError:  # numba: "cannot cache function ...: no locator available"
+        return numba.njit(cache=False, fastmath=False, nogil=True)(func)
+
+
+@numba.njit(inline="always")
+def _cam_frame(px, py, pz, camx, camy, camz, c, s, cp, sp):
+    # sim.camera.CameraModel.world_to_camera for one point, the same operations.
+    dx, dy, dz = px - camx, py - camy, pz - camz
+    f = c * dx + s * dy
+    l = -s * dx + c * dy
+    return -l, -(sp * f + cp * dz), cp * f - sp * dz
+
+
+# Scratch rows of the kernel's (_NROWS, _MAXV) buffer (row indices, so no array views are made).
+_X, _Y, _Z, _NX, _NY, _NZ, _DIST, _AU, _AV, _BU, _BV = range(11)
+_NROWS = 11
+
+
+@numba.njit(inline="always")
+def _clip_rows(buf, ru, rv, k, axis, lim, neg, wu, wv):
+    """One Sutherland-Hodgman step against the border ``axis = lim`` (inside: ``>= lim``, or
+    ``<= lim`` when ``neg``) of the polygon in rows (ru, rv); the result goes to rows (wu, wv)
+    when it is cut. Returns (vertex count, cut?); count -1 when wholly outside."""
+    n_in = 0
+    for i in range(k):
+        d = buf[ru if axis == 0 else rv, i] - lim
+        if neg:
+            d = -d
+        buf[_DIST, i] = d
+        if d >= 0:
+            n_in += 1
+    if n_in == 0:
+        return -1, False
+    if n_in == k:
+        return k, False
+    m = 0
+    for i in range(k):
+        j = i + 1 if i + 1 < k else 0
+        di, dj = buf[_DIST, i], buf[_DIST, j]
+        ins = di >= 0
+        if ins:
+            buf[wu, m], buf[wv, m] = buf[ru, i], buf[rv, i]
+            m += 1
+        if ins != (dj >= 0):
+            t = di / (di - dj)
+            buf[wu, m] = buf[ru, i] + t * (buf[ru, j] - buf[ru, i])
+            buf[wv, m] = buf[rv, i] + t * (buf[rv, j] - buf[rv, i])
+            m += 1
+    return m, True
+
+
+@numba.njit(cache=True)
+def _polygon_to_image(buf, k, near, cx, cy, fx, fy, w, h, ou, ov, orow):
+    """Camera-frame polygon (k vertices in rows _X, _Y, _Z of buf) -> near-plane clip ->
+    pixels -> image clip, result in ou[orow, :], ov[orow, :]. Returns its vertex count, or -1
+    when clipped away entirely."""
+    n_in = 0
+    for i in range(k):
+        d = buf[_Z, i] - near
+        buf[_DIST, i] = d
+        if d >= 0:
+            n_in += 1
+    if n_in == 0:
+        return -1
+    rx, ry, rz = _X, _Y, _Z
+    if n_in < k:  # 3-D clip into rows _NX, _NY, _NZ
+        m = 0
+        for i in range(k):
+            j = i + 1 if i + 1 < k else 0
+            di, dj = buf[_DIST, i], buf[_DIST, j]
+            ins = di >= 0
+            if ins:
+                buf[_NX, m], buf[_NY, m], buf[_NZ, m] = buf[_X, i], buf[_Y, i], buf[_Z, i]
+                m += 1
+            if ins != (dj >= 0):
+                t = di / (di - dj)
+                buf[_NX, m] = buf[_X, i] + t * (buf[_X, j] - buf[_X, i])
+                buf[_NY, m] = buf[_Y, i] + t * (buf[_Y, j] - buf[_Y, i])
+                buf[_NZ, m] = buf[_Z, i] + t * (buf[_Z, j] - buf[_Z, i])
+                m += 1
+        k = m
+        rx, ry, rz = _NX, _NY, _NZ
+    for i in range(k):  # _to_pixels
+        z = max(buf[rz, i], 1e-9)
+        buf[_AU, i] = cx + fx * buf[rx, i] / z
+        buf[_AV, i] = cy + fy * buf[ry, i] / z
+    return _clip_image_rows(buf, k, w, h, ou, ov, orow)
+
+
+@numba.njit(inline="always")
+def _clip_image_rows(buf, k, w, h, ou, ov, orow):
+    """The pixel polygon in rows _AU, _AV of buf clipped to ``[0, W] x [0, H]`` (borders
+    u >= 0, u <= W, v >= 0, v <= H in this order, as clip_to_image) into ou[orow], ov[orow].
+    Returns its vertex count, or -1 when clipped away entirely."""
+    umin = vmin = np.inf
+    umax = vmax = -np.inf
+    for i in range(k):
+        u, v = buf[_AU, i], buf[_AV, i]
+        umin, umax = min(umin, u), max(umax, u)
+        vmin, vmax = min(vmin, v), max(vmax, v)
+    if umax < 0.0 or umin > w or vmax < 0.0 or vmin > h:
+        return -1  # what the clip stage of that border finds (to rounding of earlier cuts)
+    ru, rv = _AU, _AV
+    if not (umin >= 0.0 and umax <= w and vmin >= 0.0 and vmax <= h):
+        # Ping-pong between rows A and B.
+        for stage in range(4):
+            axis = stage // 2
+            lim = 0.0 if stage % 2 == 0 else (w if axis == 0 else h)
+            wu, wv = (_BU, _BV) if ru == _AU else (_AU, _AV)
+            k, cut = _clip_rows(buf, ru, rv, k, axis, lim, stage % 2 == 1, wu, wv)
+            if k < 0:
+                return -1
+            if cut:
+                ru, rv = wu, wv
+    for i in range(k):
+        ou[orow, i], ov[orow, i] = buf[ru, i], buf[rv, i]
+    return k
+
+
+@numba.njit(inline="always")
+def _area_centroid(us, vs, r, k):
+    """Signed shoelace area and centroid (0, 0 when the area is 0) of the k-gon in row r."""
+    a = sx = sy = 0.0
+    for i in range(k):
+        j = i + 1 if i + 1 < k else 0
+        cr = us[r, i] * vs[r, j] - us[r, j] * vs[r, i]
+        a += cr
+        sx += (us[r, i] + us[r, j]) * cr
+        sy += (vs[r, i] + vs[r, j]) * cr
+    a *= 0.5
+    if a == 0.0:
+        return a, 0.0, 0.0
+    return a, sx / 6.0 / a, sy / 6.0 / a
+
+
+@_jit
+def _features_kernel(lx, ly, lyaw, bx, by, kx, ky, kyaw, p, ball, goal, robot, vis):
+    cx, cy, fx, fy, w, h, mx, my, mz, cp, sp, near, thr, radius = (
+        p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8], p[9], p[10], p[11], p[12], p[13])
+    hw, hh, img_area = w / 2, h / 2, w * h
+    buf = np.empty((_NROWS, _MAXV))
+    gu, gv = np.empty((1, _MAXV)), np.empty((1, _MAXV))
+    fu, fv = np.empty((6, _MAXV)), np.empty((6, _MAXV))
+    fk = np.empty(6, np.int64)
+    vc = np.empty((8, 5))  # camera frame x, y, z and pixel u, v (when z >= near)
+    for n in range(lx.shape[0]):
+        c, s = np.cos(lyaw[n]), np.sin(lyaw[n])
+        camx = lx[n] + c * mx - s * my
+        camy = ly[n] + s * mx + c * my
+
+        # Ball: the sphere's silhouette ellipse (project_outlines).
+        b0, b1, b2 = _cam_frame(bx[n], by[n], radius, camx, camy, mz, c, s, cp, sp)
+        d = np.sqrt(b0 * b0 + b1 * b1 + b2 * b2)
+        rho = np.sqrt(b0 * b0 + b1 * b1)
+        sin_a = min(max(radius / d, 0.0), 1.0)
+        cos_a = np.sqrt(1.0 - sin_a**2)
+        cos_t, sin_t = b2 / d, rho / d
+        denom = cos_t**2 - sin_a**2
+        ball_ok = (d > radius) and (b2 > near) and (denom > 1e-6)
+        if not ball_ok:
+            denom = 1.0
+        r0 = sin_t * cos_t / denom
+        ba = sin_a * cos_a / denom * fx
+        bb = sin_a / np.sqrt(denom) * fx
+        if rho > 1e-12:
+            ex, ey = b0 / max(rho, 1e-12), b1 / max(rho, 1e-12)
+        else:
+            ex, ey = 1.0, 0.0
+        bcu, bcv = cx + fx * r0 * ex, cy + fy * r0 * ey
+
+        # Keeper: camera-facing faces of the box, each clipped (near plane, image).
+        ck, sk = np.cos(kyaw[n]), np.sin(kyaw[n])
+        robot_depth = 0.0
+        all_front = True
+        all_behind = True
+        for j in range(8):
+            v0, v1, v2 = _cam_frame(kx[n] + ck * _BOX_L[j, 0] - sk * _BOX_L[j, 1],
+                                    ky[n] + sk * _BOX_L[j, 0] + ck * _BOX_L[j, 1],
+                                    _BOX_L[j, 2], camx, camy, mz, c, s, cp, sp)
+            vc[j, 0], vc[j, 1], vc[j, 2] = v0, v1, v2
+            robot_depth += v2
+            if v2 >= near:  # then _to_pixels of this vertex, done once
+                vc[j, 3], vc[j, 4] = cx + fx * v0 / v2, cy + fy * v1 / v2
+            else:
+                all_front = False
+            all_behind = all_behind and not v2 >= near
+        robot_depth = robot_depth / 8
+        r_area = rcu = rcv = 0.0
+        lo_u = lo_v = np.inf
+        hi_u = hi_v = -np.inf
+        any_face = False
+        for f in range(6):
+            fk[f] = -1
+        if all_front:  # a box wholly beyond one image border has no face in view
+            umin = vmin = np.inf
+            umax = vmax = -np.inf
+            for j in range(8):
+                umin, umax = min(umin, vc[j, 3]), max(umax, vc[j, 3])
+                vmin, vmax = min(vmin, vc[j, 4]), max(vmax, vc[j, 4])
+            skip = umax < 0.0 or umin > w or vmax < 0.0 or vmin > h
+        else:
+            skip = all_behind  # every face is cut away by the near plane
+        # The camera in the keeper's frame: a face faces it when it is beyond the face's plane.
+        dxk, dyk = camx - kx[n], camy - ky[n]
+        pk0, pk1 = ck * dxk + sk * dyk, -sk * dxk + ck * dyk
+        for f in range(6):
+            if skip:
+                break
+            ax = _FACE_AXIS[f]
+            pf = pk0 if ax == 0 else (pk1 if ax == 1 else mz)
+            if not _FACE_SIGN[f] * (pf - _FACE_VALUE[f]) > 0:
+                continue
+            front = True
+            inside = True
+            for j in range(4):
+                vj = _BOX_FACES_C[f, j]
+                front = front and vc[vj, 2] >= near
+                if front:
+                    u, v = vc[vj, 3], vc[vj, 4]
+                    buf[_AU, j], buf[_AV, j] = u, v
+                    inside = inside and u >= 0.0 and u <= w and v >= 0.0 and v <= h
+            if front and inside:  # the common case: no clipping, straight to the sums
+                for j in range(4):
+                    u, v = buf[_AU, j], buf[_AV, j]
+                    fu[f, j], fv[f, j] = u, v
+                    lo_u, hi_u = min(lo_u, u), max(hi_u, u)
+                    lo_v, hi_v = min(lo_v, v), max(hi_v, v)
+                fk[f] = 4
+                any_face = True
+                a, fcu, fcv = _area_centroid(fu, fv, f, 4)
+                a = abs(a)
+                r_area += a
+                rcu += a * fcu
+                rcv += a * fcv
+                continue
+            if front:
+                k = _clip_image_rows(buf, 4, w, h, fu, fv, f)
+            else:
+                for j in range(4):
+                    vj = _BOX_FACES_C[f, j]
+                    buf[_X, j], buf[_Y, j], buf[_Z, j] = vc[vj, 0], vc[vj, 1], vc[vj, 2]
+                k = _polygon_to_image(buf, 4, near, cx, cy, fx, fy, w, h, fu, fv, f)
+            if k < 0:
+                continue
+            fk[f] = k
+            any_face = True
+            a, fcu, fcv = _area_centroid(fu, fv, f, k)
+            a = abs(a)
+            r_area += a
+            rcu += a * fcu
+            rcv += a * fcv
+            for j in range(k):
+                lo_u, hi_u = min(lo_u, fu[f, j]), max(hi_u, fu[f, j])
+                lo_v, hi_v = min(lo_v, fv[f, j]), max(hi_v, fv[f, j])
+        if r_area != 0.0:
+            rcu, rcv = rcu / r_area, rcv / r_area
+        else:
+            rcu = rcv = 0.0
+        if not any_face:
+            lo_u = lo_v = hi_u = hi_v = 0.0
+        r_vis = r_area >= thr
+        if r_vis and ball_ok and b2 < robot_depth:
+            # Hidden when every in-image silhouette vertex is inside the nearer ball's ellipse.
+            c0, c1 = ex, ey  # = cos, sin of the major axis' angle (to rounding)
+            ax0, ax1 = ba + 1.0, bb + 1.0
+            covered = True
+            for f in range(6):
+                for j in range(fk[f]):
+                    du, dv = fu[f, j] - bcu, fv[f, j] - bcv
+                    if ((du * c0 + dv * c1) / ax0) ** 2 + ((dv * c0 - du * c1) / ax1) ** 2 > 1.0:
+                        covered = False
+                        break
+                if not covered:
+                    break
+            if covered:
+                r_vis = False
+        if r_vis:
+            robot[n, 0] = r_area / img_area
+            robot[n, 1], robot[n, 2] = (rcu - hw) / hw, (rcv - hh) / hh
+            robot[n, 3], robot[n, 4] = (hi_u - lo_u) / w, (hi_v - lo_v) / h
+        else:
+            for j in range(5):
+                robot[n, j] = 0.0
+
+        # Goal: the mouth clipped to the image, its area, centroid and diagonal extremes.
+        front = True
+        for j in range(4):
+            g0, g1, g2 = _cam_frame(_GOAL_W[j, 0], _GOAL_W[j, 1], _GOAL_W[j, 2],
+                                    camx, camy, mz, c, s, cp, sp)
+            buf[_X, j], buf[_Y, j], buf[_Z, j] = g0, g1, g2
+            front = front and g2 >= near
+            if front:  # _to_pixels
+                buf[_AU, j], buf[_AV, j] = cx + fx * g0 / g2, cy + fy * g1 / g2
+        if front:
+            k = _clip_image_rows(buf, 4, w, h, gu, gv, 0)
+        else:
+            k = _polygon_to_image(buf, 4, near, cx, cy, fx, fy, w, h, gu, gv, 0)
+        g_area = gcu = gcv = 0.0
+        if k >= 0:
+            g_area, gcu, gcv = _area_centroid(gu, gv, 0, k)
+            g_area = abs(g_area)
+        g_vis = g_area >= thr
+        if g_vis:
+            goal[n, 0] = g_area / img_area
+            goal[n, 1], goal[n, 2] = (gcu - hw) / hw, (gcv - hh) / hh
+            best_s_lo, best_t_hi, best_s_hi, best_t_lo = np.inf, -np.inf, -np.inf, np.inf
+            i_tl = i_tr = i_br = i_bl = 0
+            for j in range(k):
+                gx, gy = (gu[0, j] - hw) / hw, (gv[0, j] - hh) / hh
+                gu[0, j], gv[0, j] = gx, gy
+                sj, tj = gx + gy, gx - gy
+                if sj < best_s_lo:
+                    best_s_lo, i_tl = sj, j
+                if tj > best_t_hi:
+                    best_t_hi, i_tr = tj, j
+                if sj > best_s_hi:
+                    best_s_hi, i_br = sj, j
+                if tj < best_t_lo:
+                    best_t_lo, i_bl = tj, j
+            for slot, j in enumerate((i_tl, i_tr, i_br, i_bl)):
+                goal[n, 3 + 2 * slot], goal[n, 4 + 2 * slot] = gu[0, j], gv[0, j]
+        else:
+            for j in range(11):
+                goal[n, j] = 0.0
+
+        # Ball: visible if the ellipse centre is in the image and not behind the keeper.
+        b_vis = ball_ok and (bcu >= 0) and (bcu <= w) and (bcv >= 0) and (bcv <= h)
+        if b_vis and r_vis and b2 > robot_depth:
+            for f in range(6):
+                k = fk[f]
+                if k < 0:
+                    continue
+                pos = neg = True  # all edge cross products >= -1e-9 / <= 1e-9
+                for j in range(k):
+                    jn = j + 1 if j + 1 < k else 0
+                    cr = ((fu[f, jn] - fu[f, j]) * (bcv - fv[f, j])
+                          - (fv[f, jn] - fv[f, j]) * (bcu - fu[f, j]))
+                    pos = pos and cr >= -1e-9
+                    neg = neg and cr <= 1e-9
+                if pos or neg:
+                    b_vis = False
+                    break
+        if b_vis:
+            ball[n, 0] = np.pi * ba * bb / img_area
+            ball[n, 1], ball[n, 2] = (bcu - hw) / hw, (bcv - hh) / hh
+            ball[n, 3] = np.sqrt(ba * bb) / w
+        else:
+            for j in range(4):
+                ball[n, j] = 0.0
+        vis[n, 0], vis[n, 1], vis[n, 2] = b_vis, g_vis, r_vis
+
+
+def _camera_params(camera: CameraModel) -> np.ndarray:
+    w, h = float(camera.width), float(camera.height)
+    return np.array([camera.cx, camera.cy, camera.fx, camera.fy, w, h, camera.mount_x_m,
+                     camera.mount_y_m, camera.mount_z_m, math.cos(camera.pitch_rad),
+                     math.sin(camera.pitch_rad), camera.near_m, MIN_AREA_FRAC * (w * h),
+                     BALL_RADIUS_M])
 
 
 def project_features(camera: CameraModel, learner_x, learner_y, learner_yaw, ball_x, ball_y,
                      keeper_x, keeper_y, keeper_yaw, *, return_visible: bool = False):
     """Ground-truth features of N scenes (layout, normalisation and rules: module docstring).
+
+    Compiled with numba (one loop over scenes; the first call of a fresh install compiles it
+    in a few seconds and caches it next to this file, later processes load it in well under a
+    second).
 
     Args:
         camera: the learner's camera model (its resolution matters only for the visibility
@@ -230,78 +622,24 @@ def project_features(camera: CameraModel, learner_x, learner_y, learner_yaw, bal
         learner_x, learner_y, learner_yaw: learner pose(s), m and rad (world frame).
         ball_x, ball_y: ball centre(s) on the ground, m.
         keeper_x, keeper_y, keeper_yaw: keeper pose(s), m and rad.
+            All eight broadcast to one shape, flattened to N scenes.
         return_visible: also return a (N, 3) bool array (ball, goal, robot visible).
 
     Returns:
         ``(ball (N, 4), goal (N, 11), robot (N, 5))`` float arrays, all-zero rows for objects
         not in view; plus the visibility array when ``return_visible``.
     """
-    o = project_outlines(camera, learner_x, learner_y, learner_yaw, ball_x, ball_y,
-                         keeper_x, keeper_y, keeper_yaw)
-    w, h = float(camera.width), float(camera.height)
-    img_area = w * h
-    n = o["ball_ok"].shape[0]
-
-    # Robot: sum of the clipped facing faces.
-    faces, f_empty = clip_to_image(o["robot_faces"], w, h)
-    fok = o["robot_faces_ok"] & ~f_empty
-    f_area, f_c = polygon_area_centroid(faces)
-    f_area = np.where(fok, np.abs(f_area), 0.0)
-    r_area = f_area.sum(axis=1)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        r_c = np.nan_to_num((f_area[..., None] * f_c).sum(axis=1) / r_area[:, None])
-    used = np.broadcast_to(fok[..., None], faces.shape[:3])
-    lo = np.stack([np.where(used, faces[..., k], np.inf).reshape(n, -1).min(axis=1)
-                   for k in (0, 1)], axis=1)  # per coordinate: much faster than axis=(1, 2)
-    hi = np.stack([np.where(used, faces[..., k], -np.inf).reshape(n, -1).max(axis=1)
-                   for k in (0, 1)], axis=1)
-    lo, hi = np.where(np.isfinite(lo), lo, 0.0), np.where(np.isfinite(hi), hi, 0.0)
-    r_vis = r_area >= MIN_AREA_FRAC * img_area
-    # A keeper whose whole in-image silhouette lies inside the nearer ball's ellipse is hidden.
-    cand = np.nonzero(r_vis & o["ball_ok"] & (o["ball_depth"] < o["robot_depth"]))[0]
-    if cand.size:
-        ang = o["ball_angle"][cand]
-        e = np.stack([np.cos(ang), np.sin(ang)], axis=-1)[:, None, None, :]
-        d = faces[cand] - o["ball_center"][cand][:, None, None, :]
-        ax = o["ball_axes"][cand] + 1.0  # within a pixel of the outline counts as covered
-        q = ((d * e).sum(-1) / ax[:, 0, None, None]) ** 2 + (
-            (d[..., 1] * e[..., 0] - d[..., 0] * e[..., 1]) / ax[:, 1, None, None]) ** 2
-        covered = np.all((q <= 1.0) | ~fok[cand][..., None], axis=(1, 2))
-        r_vis[cand[covered]] = False
-    robot = np.concatenate([(r_area / img_area)[:, None], _normalise_xy(camera, r_c),
-                            ((hi[:, 0] - lo[:, 0]) / w)[:, None],
-                            ((hi[:, 1] - lo[:, 1]) / h)[:, None]], axis=1)
-    robot[~r_vis] = 0.0
-
-    # Goal: the clipped mouth polygon and its diagonal-extreme vertices.
-    gp, g_empty = clip_to_image(o["goal_poly"], w, h)
-    g_area, g_c = polygon_area_centroid(gp)
-    g_area = np.where(o["goal_ok"] & ~g_empty, np.abs(g_area), 0.0)
-    g_vis = g_area >= MIN_AREA_FRAC * img_area
-    gx = _normalise_xy(camera, gp)
-    s, t = gx[..., 0] + gx[..., 1], gx[..., 0] - gx[..., 1]
-    picks = [np.argmin(s, axis=1), np.argmax(t, axis=1), np.argmax(s, axis=1),
-             np.argmin(t, axis=1)]
-    rows = np.arange(n)
-    corners = np.concatenate([gx[rows, k] for k in picks], axis=1)
-    goal = np.concatenate([(g_area / img_area)[:, None], _normalise_xy(camera, g_c), corners],
-                          axis=1)
-    goal[~g_vis] = 0.0
-
-    # Ball: whole ellipse; visible if its centre is in the image and not behind the keeper.
-    bc, (ba, bb) = o["ball_center"], o["ball_axes"].T
-    inside = (bc[:, 0] >= 0) & (bc[:, 0] <= w) & (bc[:, 1] >= 0) & (bc[:, 1] <= h)
-    behind = o["ball_depth"] > o["robot_depth"]
-    hidden = np.zeros(n, dtype=bool)
-    cand = np.nonzero(behind & r_vis & inside & o["ball_ok"])[0]  # only these can be hidden
-    if cand.size:
-        hidden[cand] = np.any(fok[cand] & _point_in_convex(bc[cand, None, :], faces[cand]),
-                              axis=1)
-    b_vis = o["ball_ok"] & inside & ~hidden
-    ball = np.stack([np.pi * ba * bb / img_area, *_normalise_xy(camera, bc).T,
-                     np.sqrt(ba * bb) / w], axis=1)
-    ball[~b_vis] = 0.0
-
+    args = (learner_x, learner_y, learner_yaw, ball_x, ball_y, keeper_x, keeper_y, keeper_yaw)
+    n = getattr(learner_x, "shape", None)
+    if not (n is not None and len(n) == 1 and all(
+            type(a) is np.ndarray and a.shape == n for a in args)):
+        args = tuple(a.reshape(-1) for a in np.broadcast_arrays(*(np.asarray(a, dtype=float)
+                                                                   for a in args)))
+    args = tuple(np.ascontiguousarray(a, dtype=np.float64) for a in args)
+    n = args[0].shape[0]
+    ball, goal, robot = np.empty((n, 4)), np.empty((n, 11)), np.empty((n, 5))
+    vis = np.empty((n, 3), dtype=np.bool_)
+    _features_kernel(*args, _camera_params(camera), ball, goal, robot, vis)
     if return_visible:
-        return ball, goal, robot, np.stack([b_vis, g_vis, r_vis], axis=1)
+        return ball, goal, robot, vis
     return ball, goal, robot
