@@ -56,9 +56,14 @@ def _pct(x) -> str:
     return "n/a" if x is None or not math.isfinite(x) else f"{100 * x:.1f} %"
 
 
-def _ci(values) -> str:
+def _ci(values, rate: bool = True) -> str:
+    """Mean [95 % CI] in percent; a rate's interval is clipped to [0, 100] %."""
     m, lo, hi = mean_ci(values)
-    return "n/a" if not math.isfinite(m) else f"{100 * m:.1f} % [{100 * lo:.1f}, {100 * hi:.1f}]"
+    if not math.isfinite(m):
+        return "n/a"
+    if rate:
+        lo, hi = max(lo, 0.0), min(hi, 1.0)
+    return f"{100 * m:.1f} % [{100 * lo:.1f}, {100 * hi:.1f}]"
 
 
 def _trials(values) -> str:
@@ -271,7 +276,7 @@ def c6(groups) -> Claim:
             coll.append(float(r.collision[m].mean()))
             diffs.append(succ[-1] - coll[-1])
     nums = [("window per seed (trials)", ", ".join(wins) or "none"), ("success", _ci(succ)),
-            ("collision", _ci(coll)), ("success - collision", _ci(diffs))]
+            ("collision", _ci(coll)), ("success - collision", _ci(diffs, rate=False))]
     if not diffs:
         return Claim("C6", text, "not", rule, nums, "not testable: no bins in the window")
     m, lo_ci, _ = mean_ci(diffs)

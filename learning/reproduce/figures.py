@@ -43,7 +43,8 @@ def _x(runs: list[Run]) -> np.ndarray:
 
 def _band(ax, x, curves, color, label) -> None:
     m, lo, hi = mean_band([100 * np.asarray(c) for c in curves])
-    ax.fill_between(x, lo, hi, color=color, alpha=0.2, linewidth=0)
+    ax.fill_between(x, np.clip(lo, 0, 100), np.clip(hi, 0, 100), color=color, alpha=0.2,
+                    linewidth=0)
     ax.plot(x, m, color=color, linewidth=1.4, label=label)
 
 

@@ -56,17 +56,21 @@ FULL_EXPLORATION = {"n_trials": 300, "steps": 150}  #: identification data per s
 QUICK_EXPLORATION = {"n_trials": 120, "steps": 120}
 
 
-def scheduler_settings(trials: int) -> dict:
-    """Scheduler window/patience for a run of ``trials`` trials.
+def scheduler_settings(trials: int, batch: int = 1) -> dict:
+    """Scheduler window/patience for a run of ``trials`` trials, ``batch`` in flight.
 
     The scheduler of :mod:`learning.curriculum` defaults to a 1,000-trial window and a
     5,000-trial patience, sized for 80,000-trial runs; shorter runs get proportionally shorter
     ones (window = trials / 20, patience = trials / 8), clamped to [100, 1000] and
-    [300, 5000], so that a run sees several speed levels.
+    [300, 5000], so that a run sees several speed levels. The scheduler is fed trials in
+    the order they *finish*, and with ``batch`` trials in flight the quickest (mostly goals)
+    finish first, so a window shorter than about two batches overstates the success rate:
+    the window is at least ``2 * batch`` (rounded up to 100).
     """
-    if trials < 1:
-        raise ValueError(f"trials must be >= 1, got {trials}")
+    if trials < 1 or batch < 1:
+        raise ValueError(f"trials and batch must be >= 1, got {trials}, {batch}")
     window = int(min(1000, max(100, round(trials / 20, -2))))
+    window = max(window, int(-(-2 * batch // 100) * 100))
     patience = int(min(5000, max(300, round(trials / 8, -2))))
     return {"window": window, "check_every": 100, "patience": patience}
 
@@ -131,8 +135,8 @@ class SweepPlan:
     trials: int
     variants: tuple[str, ...] = tuple(VARIANTS)
     exploration: dict = field(default_factory=lambda: dict(FULL_EXPLORATION))
-    batch: int = 256
-    eval_trials: int = 200
+    batch: int = 128
+    eval_trials: int = 0
     difficulty: float = FULL_DIFFICULTY
     lem: bool = True
     quick: bool = False
@@ -147,7 +151,7 @@ class SweepPlan:
                 raise ValueError(f"unknown variant {v!r}; valid: {', '.join(VARIANTS)}")
 
     def runs(self) -> list[RunSpec]:
-        sched = scheduler_settings(self.trials)
+        sched = scheduler_settings(self.trials, self.batch)
         return [RunSpec(s, v, self.trials, self.batch, self.eval_trials, self.difficulty,
                         self.lem, sched) for s in self.seeds for v in self.variants]
 
@@ -176,7 +180,7 @@ def make_plan(n_seeds: int = 5, quick: bool = False, trials: int | None = None,
         trials=int(trials or default),
         variants=tuple(variants or VARIANTS),
         exploration=dict(QUICK_EXPLORATION if quick else FULL_EXPLORATION),
-        batch=int(batch or (128 if quick else 256)),
+        batch=int(batch or 128),
         eval_trials=0,
         difficulty=(QUICK_DIFFICULTY if quick else FULL_DIFFICULTY) if difficulty is None
         else float(difficulty),

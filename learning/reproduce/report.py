@@ -73,33 +73,40 @@ def closedloop_section(records: list[dict]) -> list[str]:
             continue
         d = float(zero["pybullet"]["success"]) - float(zero["fastsim"]["success"])
         if abs(d) <= CLOSEDLOOP_TOLERANCE:
-            lines += [f"At speed 0 the pybullet success is within {CLOSEDLOOP_TOLERANCE:.0%} "
-                      f"points of the fast simulator's (difference {100 * d:+.1f} points).", ""]
+            lines += [f"At speed 0 the pybullet success is within "
+                      f"{100 * CLOSEDLOOP_TOLERANCE:.0f} points of the fast simulator's "
+                      f"(difference {100 * d:+.1f} points).", ""]
         else:
             lines += [f"**At speed 0 the pybullet success differs from the fast simulator's by "
-                      f"{100 * d:+.1f} points (more than {CLOSEDLOOP_TOLERANCE:.0%}).** What "
-                      "differs, measured in the same trials:", ""]
+                      f"{100 * d:+.1f} points (more than {100 * CLOSEDLOOP_TOLERANCE:.0f}).** "
+                      "What differs (the pybullet figures are from its own trials, the fast "
+                      "simulator's from its trials from the same start distribution):", ""]
             lines += [f"- {k}: {v}" for k, v in _differences(zero).items()] + [""]
     return lines
 
 
 def _differences(row: dict) -> dict[str, str]:
     pb, fs = row.get("pybullet", {}), row.get("fastsim", {})
-    out = {}
-    for key in ("outcomes",):
-        out["trial outcomes, pybullet vs fast sim"] = (
-            f"{pb.get(key, {})} vs {fs.get(key, {})}")
+    out = {"collision rate, pybullet vs fast sim":
+           f"{_pct(pb.get('collision'))} vs {_pct(fs.get('collision'))}"}
+    if pb.get("outcomes"):
+        out["pybullet trial outcomes"] = ", ".join(
+            f"{k} {v}" for k, v in sorted(pb["outcomes"].items()))
+        if fs.get("outcomes"):
+            out["fast-sim trial outcomes"] = ", ".join(
+                f"{k} {v}" for k, v in sorted(fs["outcomes"].items()))
     if "mean_length_s" in pb:
-        out["mean trial length"] = (f"{pb.get('mean_length_s', float('nan')):.1f} s vs "
-                                    f"{fs.get('mean_length_s', float('nan')):.1f} s")
+        out["mean pybullet trial length"] = f"{pb['mean_length_s']:.1f} s"
     fe = row.get("feature_error") or {}
     for obj, e in fe.items():
+        err = e.get("mean_abs_error")
         out[f"perception vs analytic projection, {obj}"] = (
             f"visibility disagrees in {_pct(e.get('visibility_mismatch'))} of frames; mean "
-            f"|error| of the visible features {e.get('mean_abs_error', float('nan')):.3f}")
+            f"|error| of the visible features "
+            f"{'n/a' if err is None else format(float(err), '.3f')}")
     if "state_code_mismatch" in row:
-        out["discrete state from perception != from the analytic features"] = _pct(
-            row["state_code_mismatch"])
+        out["frames whose discrete state (same estimators and quantiser) differs between "
+            "perception's and the analytic features"] = _pct(row["state_code_mismatch"])
     return out
 
 
@@ -161,7 +168,7 @@ def _sched(plan: dict) -> str:
     t = plan.get("trials")
     if not t:
         return "n/a"
-    s = scheduler_settings(int(t))
+    s = scheduler_settings(int(t), int(plan.get("batch", 1)))
     return f"{s['window']} / {s['patience']} trials (checked every {s['check_every']})"
 
 

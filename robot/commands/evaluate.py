@@ -13,7 +13,8 @@ perception features against the analytic projection of the true poses
 and how often the discrete state from perception differs from the one from the analytic
 features.
 
-The record (``OUT/eval-<policy>.json``, schema ``soccerbot.closedloop``) is what
+The record (``OUT/eval-<policy>.json`` or ``OUT/<--name>.json``, schema
+``soccerbot.closedloop``) is what
 ``soccerbot reproduce`` puts in its report when it lies in the sweep's ``closedloop/`` folder.
 Trials run in ``--workers`` processes (each its own world); the command's wall time is in the
 record, apart from the sweep's.
@@ -46,6 +47,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
     p.add_argument("--out", required=True, help="folder for the record (e.g. results/closedloop)")
+    p.add_argument("--name", default=None,
+                   help="record file name without .json (default eval-<policy name>)")
     p.set_defaults(func=run)
 
 
@@ -241,7 +244,7 @@ def run(args: argparse.Namespace) -> int:
         return 2
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    path = out / f"eval-{policy_path.stem}.json"
+    path = out / f"{args.name or 'eval-' + policy_path.stem}.json"
     path.write_text(json.dumps(record, indent=1))
     for row in record["speeds"]:
         pb, fs = row["pybullet"], row["fastsim"]

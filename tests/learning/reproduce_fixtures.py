@@ -82,7 +82,7 @@ TINY = {"n_trials": 120, "steps": 120}
 
 
 def tiny_plan(variants=("fixed-k1", "proposed")) -> SweepPlan:
-    return SweepPlan(seeds=(0,), trials=200, variants=variants, exploration=dict(TINY),
+    return SweepPlan(seeds=(0,), trials=100, variants=variants, exploration=dict(TINY),
                      batch=100, eval_trials=50, lem=False)
 
 

@@ -166,4 +166,4 @@ def test_closedloop_gap_is_reported(tmp_path):
     assert "differs from the fast simulator's by -40.0 points" in text
     rec["speeds"][0]["pybullet"]["success"] = 0.45
     (cl / "eval.json").write_text(json.dumps(rec))
-    assert "within 15% points" in render_report(tmp_path)
+    assert "within 15 points" in render_report(tmp_path)

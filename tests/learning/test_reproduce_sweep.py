@@ -20,7 +20,7 @@ def test_tiny_sweep_end_to_end_in_a_process_pool(tmp_path):
     assert summary["runs"] == 2
     check_sweep_output(tmp_path, plan)
     lines = log.getvalue().strip().splitlines()
-    assert lines and "runs 2/2" in lines[-1] and "400/400" in lines[-1]
+    assert lines and "runs 2/2" in lines[-1] and "200/200" in lines[-1]
 
 
 def test_resume_keeps_finished_runs(tmp_path):
@@ -90,3 +90,9 @@ def test_scheduler_scales_with_run_length():
     short, long = scheduler_settings(4000), scheduler_settings(80_000)
     assert short["window"] < long["window"] and short["patience"] < long["patience"]
     assert long == {"window": 1000, "check_every": 100, "patience": 5000}
+
+
+def test_scheduler_window_covers_two_batches_in_flight():
+    # trials finish quickest-first: a window shorter than ~2 batches would overstate success
+    assert scheduler_settings(1500, batch=128)["window"] == 300
+    assert scheduler_settings(1500, batch=1)["window"] == 100
