@@ -130,28 +130,10 @@ def clip_to_image(poly: np.ndarray, width: float, height: float):
     return poly, empty
 
 
-def polygon_area_centroid(poly: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Signed area (...) and centroid (..., 2) of 2-D polygons (..., M, 2) (shoelace)."""
-    x, y = poly[..., 0], poly[..., 1]
-    xn, yn = np.roll(x, -1, axis=-1), np.roll(y, -1, axis=-1)
-    cr = x * yn - xn * y
-    area = 0.5 * cr.sum(axis=-1)
-    sx = ((x + xn) * cr).sum(axis=-1) / 6.0
-    sy = ((y + yn) * cr).sum(axis=-1) / 6.0
-    with np.errstate(divide="ignore", invalid="ignore"):
-        c = np.stack([sx, sy], axis=-1) / area[..., None]
-    return area, np.nan_to_num(c)
-
-
 def _to_pixels(camera: CameraModel, pc: np.ndarray) -> np.ndarray:
     z = np.maximum(pc[..., 2], 1e-9)
     return np.stack([camera.cx + camera.fx * pc[..., 0] / z,
                      camera.cy + camera.fy * pc[..., 1] / z], axis=-1)
-
-
-def _normalise_xy(camera: CameraModel, uv: np.ndarray) -> np.ndarray:
-    half = np.array([camera.width / 2, camera.height / 2])
-    return (uv - half) / half
 
 
 # --- the three objects ----------------------------------------------------------------------
@@ -232,9 +214,6 @@ def project_outlines(camera: CameraModel, learner_x, learner_y, learner_yaw, bal
 # cross a plane. It follows project_outlines() + the former numpy project_features() operation
 # by operation (same formulas, same vertex order), so results agree with them to rounding;
 # tests/sim/test_projection.py keeps that numpy implementation as the oracle.
-_BOX_FACES_C = np.ascontiguousarray(_BOX_FACES)
-_GOAL_W = np.ascontiguousarray(_GOAL_CORNERS)
-_BOX_L = np.ascontiguousarray(_BOX_CORNERS)
 #: Face f faces a camera at keeper-frame position p when
 #: ``_FACE_SIGN[f] * (p[_FACE_AXIS[f]] - _FACE_VALUE[f]) > 0`` (p beyond the face's plane).
 _FACE_AXIS = np.array([int(np.flatnonzero(np.ptp(_BOX_CORNERS[fc], axis=0) == 0)[0])
@@ -299,7 +278,7 @@ def _clip_rows(buf, ru, rv, k, axis, lim, neg, wu, wv):
     return m, True
 
 
-@numba.njit(cache=True)
+@_jit
 def _polygon_to_image(buf, k, near, cx, cy, fx, fy, w, h, ou, ov, orow):
     """Camera-frame polygon (k vertices in rows _X, _Y, _Z of buf) -> near-plane clip ->
     pixels -> image clip, result in ou[orow, :], ov[orow, :]. Returns its vertex count, or -1
@@ -424,9 +403,9 @@ def _features_kernel(lx, ly, lyaw, bx, by, kx, ky, kyaw, p, ball, goal, robot, v
         all_front = True
         all_behind = True
         for j in range(8):
-            v0, v1, v2 = _cam_frame(kx[n] + ck * _BOX_L[j, 0] - sk * _BOX_L[j, 1],
-                                    ky[n] + sk * _BOX_L[j, 0] + ck * _BOX_L[j, 1],
-                                    _BOX_L[j, 2], camx, camy, mz, c, s, cp, sp)
+            v0, v1, v2 = _cam_frame(kx[n] + ck * _BOX_CORNERS[j, 0] - sk * _BOX_CORNERS[j, 1],
+                                    ky[n] + sk * _BOX_CORNERS[j, 0] + ck * _BOX_CORNERS[j, 1],
+                                    _BOX_CORNERS[j, 2], camx, camy, mz, c, s, cp, sp)
             vc[j, 0], vc[j, 1], vc[j, 2] = v0, v1, v2
             robot_depth += v2
             if v2 >= near:  # then _to_pixels of this vertex, done once
@@ -463,7 +442,7 @@ def _features_kernel(lx, ly, lyaw, bx, by, kx, ky, kyaw, p, ball, goal, robot, v
             front = True
             inside = True
             for j in range(4):
-                vj = _BOX_FACES_C[f, j]
+                vj = _BOX_FACES[f, j]
                 front = front and vc[vj, 2] >= near
                 if front:
                     u, v = vc[vj, 3], vc[vj, 4]
@@ -487,7 +466,7 @@ def _features_kernel(lx, ly, lyaw, bx, by, kx, ky, kyaw, p, ball, goal, robot, v
                 k = _clip_image_rows(buf, 4, w, h, fu, fv, f)
             else:
                 for j in range(4):
-                    vj = _BOX_FACES_C[f, j]
+                    vj = _BOX_FACES[f, j]
                     buf[_X, j], buf[_Y, j], buf[_Z, j] = vc[vj, 0], vc[vj, 1], vc[vj, 2]
                 k = _polygon_to_image(buf, 4, near, cx, cy, fx, fy, w, h, fu, fv, f)
             if k < 0:
@@ -535,7 +514,7 @@ def _features_kernel(lx, ly, lyaw, bx, by, kx, ky, kyaw, p, ball, goal, robot, v
         # Goal: the mouth clipped to the image, its area, centroid and diagonal extremes.
         front = True
         for j in range(4):
-            g0, g1, g2 = _cam_frame(_GOAL_W[j, 0], _GOAL_W[j, 1], _GOAL_W[j, 2],
+            g0, g1, g2 = _cam_frame(_GOAL_CORNERS[j, 0], _GOAL_CORNERS[j, 1], _GOAL_CORNERS[j, 2],
                                     camx, camy, mz, c, s, cp, sp)
             buf[_X, j], buf[_Y, j], buf[_Z, j] = g0, g1, g2
             front = front and g2 >= near

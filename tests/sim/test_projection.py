@@ -584,3 +584,21 @@ def test_inputs_broadcast_and_convert_as_before(scene_sets):
     assert len(plain) == 3 and plain[0].shape == (64, 4)
     empty = project_features(CAM, *(v[:0] for v in a), return_visible=True)
     assert [e.shape for e in empty] == [(0, 4), (0, 11), (0, 5), (0, 3)]
+
+
+def test_kernel_is_compiled_without_a_disk_cache_where_none_is_writable(monkeypatch):
+    import sim.projection as proj
+
+    calls = []
+
+    class NoCacheNumba:  # what numba does when no cache directory is writable
+        @staticmethod
+        def njit(**options):
+            calls.append(options["cache"])
+            if options["cache"]:
+                raise RuntimeError("cannot cache function 'f': no locator available for file")
+            return lambda func: func
+
+    monkeypatch.setattr(proj, "numba", NoCacheNumba)
+    compiled = proj._jit(lambda x: x + 1)
+    assert calls == [True, False] and compiled(1) == 2
