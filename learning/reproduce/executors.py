@@ -11,7 +11,9 @@ sweep gathers them the same way.
   this process (debugging).
 * :class:`RayExecutor`: each task a Ray task (``num_cpus=1``); progress travels through a
   ``ray.util.queue.Queue``. ``address=None`` starts a local Ray instance (``num_cpus``);
-  with an address, the cluster must have this project installed (or pass ``runtime_env``).
+  with an address (:func:`make_executor`), this checkout's code is shipped to the cluster as
+  the job's ``working_dir`` (:func:`code_runtime_env`), so the workers need only the
+  dependencies (numpy, scipy, ...), not the project.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ import queue as queue_mod
 import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from pathlib import Path
 
 Task = tuple[str, Callable, tuple]
 
@@ -227,6 +230,14 @@ def _drain_ray(q, on_progress) -> None:
             on_progress(*item)
 
 
+def code_runtime_env() -> dict:
+    """Ray ``runtime_env`` that ships this checkout (without the venv, results, git, logs)."""
+    root = Path(__file__).resolve().parents[2]
+    return {"working_dir": str(root),
+            "excludes": [".venv", ".git", "results", "demo-output", "*.mcap", "__pycache__",
+                         ".pytest_cache", ".ruff_cache", ".hypothesis"]}
+
+
 def make_executor(name: str, workers: int | None = None, address: str | None = None):
     """``"local"`` or ``"ray"`` by name (a clear error otherwise)."""
     if name == "local":
@@ -234,5 +245,6 @@ def make_executor(name: str, workers: int | None = None, address: str | None = N
             raise ValueError("--address is for --executor ray")
         return LocalExecutor(workers)
     if name == "ray":
-        return RayExecutor(address, num_cpus=workers or None)
+        return RayExecutor(address, num_cpus=None if address else (workers or None),
+                           runtime_env=code_runtime_env() if address else None)
     raise ValueError(f"unknown executor {name!r}; valid: local, ray")

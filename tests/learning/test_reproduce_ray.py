@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import io
+from pathlib import Path
 
 import pytest
 
@@ -34,3 +35,12 @@ def test_tiny_sweep_on_local_ray(local_ray, tmp_path):
     ex.shutdown()
     assert ray.is_initialized()
     assert len(load_runs(tmp_path)) == 2
+
+
+def test_cluster_executor_ships_this_checkout():
+    from learning.reproduce.executors import make_executor
+
+    ex = make_executor("ray", address="head:6379")
+    assert ex.address == "head:6379"
+    assert (Path(ex.runtime_env["working_dir"]) / "learning" / "reproduce").is_dir()
+    assert ".venv" in ex.runtime_env["excludes"]
