@@ -156,10 +156,15 @@ class RayExecutor:
                       "include_dashboard": False}
             if self.runtime_env:
                 kwargs["runtime_env"] = self.runtime_env
-            if self.address:
-                ray.init(address=self.address, **kwargs)
-            else:
-                ray.init(num_cpus=self.num_cpus, **kwargs)
+            try:
+                if self.address:
+                    ray.init(address=self.address, **kwargs)
+                else:
+                    ray.init(num_cpus=self.num_cpus, **kwargs)
+            except Exception as err:  # ray raises ConnectionError, RuntimeError, ValueError
+                where = f"the Ray cluster at {self.address}" if self.address else "local Ray"
+                raise SweepError(f"cannot start {where}: {err}; check --address (host:6379 "
+                                 "or ray://host:10001) and that the cluster runs") from err
             self._started = True
         return ray
 
