@@ -209,13 +209,10 @@ def project_outlines(camera: CameraModel, learner_x, learner_y, learner_yaw, bal
     return out
 
 
-# --- the compiled per-scene kernel -----------------------------------------------------------
-# One loop over scenes, small fixed scratch buffers, and clipping only of the polygons that
-# cross a plane. It follows project_outlines() + the former numpy project_features() operation
-# by operation (same formulas, same vertex order), so results agree with them to rounding;
-# tests/sim/test_projection.py keeps that numpy implementation as the oracle.
-#: Face f faces a camera at keeper-frame position p when
-#: ``_FACE_SIGN[f] * (p[_FACE_AXIS[f]] - _FACE_VALUE[f]) > 0`` (p beyond the face's plane).
+# --- the compiled per-scene kernel (see the module docstring) ----------------------------------
+#: Face f faces a camera at keeper-frame position p when ``_FACE_SIGN[f] * (p[_FACE_AXIS[f]] -
+#: _FACE_VALUE[f]) > 0``: the numpy version's normal test, except for a camera exactly in a
+#: face's plane (that face is edge-on: no area, its outline lies on the other faces').
 _FACE_AXIS = np.array([int(np.flatnonzero(np.ptp(_BOX_CORNERS[fc], axis=0) == 0)[0])
                        for fc in _BOX_FACES])
 _FACE_VALUE = np.array([_BOX_CORNERS[fc[0], a] for fc, a in zip(_BOX_FACES, _FACE_AXIS)])
@@ -363,7 +360,8 @@ def _area_centroid(us, vs, r, k):
 
 
 @_jit
-def _features_kernel(lx, ly, lyaw, bx, by, kx, ky, kyaw, p, ball, goal, robot, vis):
+def _features_kernel(lx, ly, lyaw, bx, by, kx, ky, kyaw, p, feat, vis):
+    # feat: (N, 20) rows ball 0:4, goal 4:15, robot 15:20 (the fast simulator's layout)
     cx, cy, fx, fy, w, h, mx, my, mz, cp, sp, near, thr, radius = (
         p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8], p[9], p[10], p[11], p[12], p[13])
     hw, hh, img_area = w / 2, h / 2, w * h
@@ -504,12 +502,12 @@ def _features_kernel(lx, ly, lyaw, bx, by, kx, ky, kyaw, p, ball, goal, robot, v
             if covered:
                 r_vis = False
         if r_vis:
-            robot[n, 0] = r_area / img_area
-            robot[n, 1], robot[n, 2] = (rcu - hw) / hw, (rcv - hh) / hh
-            robot[n, 3], robot[n, 4] = (hi_u - lo_u) / w, (hi_v - lo_v) / h
+            feat[n, 15] = r_area / img_area
+            feat[n, 16], feat[n, 17] = (rcu - hw) / hw, (rcv - hh) / hh
+            feat[n, 18], feat[n, 19] = (hi_u - lo_u) / w, (hi_v - lo_v) / h
         else:
             for j in range(5):
-                robot[n, j] = 0.0
+                feat[n, 15 + j] = 0.0
 
         # Goal: the mouth clipped to the image, its area, centroid and diagonal extremes.
         front = True
@@ -530,8 +528,8 @@ def _features_kernel(lx, ly, lyaw, bx, by, kx, ky, kyaw, p, ball, goal, robot, v
             g_area = abs(g_area)
         g_vis = g_area >= thr
         if g_vis:
-            goal[n, 0] = g_area / img_area
-            goal[n, 1], goal[n, 2] = (gcu - hw) / hw, (gcv - hh) / hh
+            feat[n, 4] = g_area / img_area
+            feat[n, 5], feat[n, 6] = (gcu - hw) / hw, (gcv - hh) / hh
             best_s_lo, best_t_hi, best_s_hi, best_t_lo = np.inf, -np.inf, -np.inf, np.inf
             i_tl = i_tr = i_br = i_bl = 0
             for j in range(k):
@@ -547,10 +545,10 @@ def _features_kernel(lx, ly, lyaw, bx, by, kx, ky, kyaw, p, ball, goal, robot, v
                 if tj < best_t_lo:
                     best_t_lo, i_bl = tj, j
             for slot, j in enumerate((i_tl, i_tr, i_br, i_bl)):
-                goal[n, 3 + 2 * slot], goal[n, 4 + 2 * slot] = gu[0, j], gv[0, j]
+                feat[n, 7 + 2 * slot], feat[n, 8 + 2 * slot] = gu[0, j], gv[0, j]
         else:
             for j in range(11):
-                goal[n, j] = 0.0
+                feat[n, 4 + j] = 0.0
 
         # Ball: visible if the ellipse centre is in the image and not behind the keeper.
         b_vis = ball_ok and (bcu >= 0) and (bcu <= w) and (bcv >= 0) and (bcv <= h)
@@ -570,12 +568,12 @@ def _features_kernel(lx, ly, lyaw, bx, by, kx, ky, kyaw, p, ball, goal, robot, v
                     b_vis = False
                     break
         if b_vis:
-            ball[n, 0] = np.pi * ba * bb / img_area
-            ball[n, 1], ball[n, 2] = (bcu - hw) / hw, (bcv - hh) / hh
-            ball[n, 3] = np.sqrt(ba * bb) / w
+            feat[n, 0] = np.pi * ba * bb / img_area
+            feat[n, 1], feat[n, 2] = (bcu - hw) / hw, (bcv - hh) / hh
+            feat[n, 3] = np.sqrt(ba * bb) / w
         else:
             for j in range(4):
-                ball[n, j] = 0.0
+                feat[n, j] = 0.0
         vis[n, 0], vis[n, 1], vis[n, 2] = b_vis, g_vis, r_vis
 
 
@@ -588,12 +586,11 @@ def _camera_params(camera: CameraModel) -> np.ndarray:
 
 
 def project_features(camera: CameraModel, learner_x, learner_y, learner_yaw, ball_x, ball_y,
-                     keeper_x, keeper_y, keeper_yaw, *, return_visible: bool = False):
+                     keeper_x, keeper_y, keeper_yaw, *, return_visible: bool = False,
+                     out: np.ndarray | None = None):
     """Ground-truth features of N scenes (layout, normalisation and rules: module docstring).
 
-    Compiled with numba (one loop over scenes; the first call of a fresh install compiles it
-    in a few seconds and caches it next to this file, later processes load it in well under a
-    second).
+    Compiled with numba (module docstring): the first call of a fresh install compiles it.
 
     Args:
         camera: the learner's camera model (its resolution matters only for the visibility
@@ -603,10 +600,14 @@ def project_features(camera: CameraModel, learner_x, learner_y, learner_yaw, bal
         keeper_x, keeper_y, keeper_yaw: keeper pose(s), m and rad.
             All eight broadcast to one shape, flattened to N scenes.
         return_visible: also return a (N, 3) bool array (ball, goal, robot visible).
+        out: optional C-contiguous float64 (N, 20) array to write the features into, in the
+            order ball 0:4, goal 4:15, robot 15:20 (the learner's feature vector), which
+            saves concatenating the three parts.
 
     Returns:
         ``(ball (N, 4), goal (N, 11), robot (N, 5))`` float arrays, all-zero rows for objects
-        not in view; plus the visibility array when ``return_visible``.
+        not in view (column views of one (N, 20) array: ``out`` when given); plus the
+        visibility array when ``return_visible``.
     """
     args = (learner_x, learner_y, learner_yaw, ball_x, ball_y, keeper_x, keeper_y, keeper_yaw)
     n = getattr(learner_x, "shape", None)
@@ -616,9 +617,17 @@ def project_features(camera: CameraModel, learner_x, learner_y, learner_yaw, bal
                                                                    for a in args)))
     args = tuple(np.ascontiguousarray(a, dtype=np.float64) for a in args)
     n = args[0].shape[0]
-    ball, goal, robot = np.empty((n, 4)), np.empty((n, 11)), np.empty((n, 5))
+    if out is None:
+        out = np.empty((n, 20))
+    elif not (isinstance(out, np.ndarray) and out.shape == (n, 20) and out.dtype == np.float64
+              and out.flags.c_contiguous and out.flags.writeable):
+        raise ValueError(
+            f"out must be a writeable C-contiguous float64 array of shape ({n}, 20), got "
+            f"{type(out).__name__} {getattr(out, 'shape', '')} {getattr(out, 'dtype', '')}; "
+            "allocate it with np.empty((n, 20)) or leave it out")
     vis = np.empty((n, 3), dtype=np.bool_)
-    _features_kernel(*args, _camera_params(camera), ball, goal, robot, vis)
+    _features_kernel(*args, _camera_params(camera), out, vis)
+    ball, goal, robot = out[:, 0:4], out[:, 4:15], out[:, 15:20]
     if return_visible:
         return ball, goal, robot, vis
     return ball, goal, robot

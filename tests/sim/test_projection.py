@@ -602,3 +602,21 @@ def test_kernel_is_compiled_without_a_disk_cache_where_none_is_writable(monkeypa
     monkeypatch.setattr(proj, "numba", NoCacheNumba)
     compiled = proj._jit(lambda x: x + 1)
     assert calls == [True, False] and compiled(1) == 2
+
+
+def test_features_are_written_into_a_given_out_buffer_in_vector_order(scene_sets):
+    args = [v[:500] for v in scene_sets["shooting"]]
+    ball, goal, robot = project_features(CAM, *args)
+    out = np.full((500, 20), np.nan)
+    parts = project_features(CAM, *args, out=out)
+    np.testing.assert_array_equal(out, np.concatenate([ball, goal, robot], axis=1))
+    assert all(np.shares_memory(p, out) for p in parts)
+
+
+@pytest.mark.parametrize("bad", [np.empty((10, 20)), np.empty((500, 19)),
+                                 np.empty((500, 20), np.float32), np.empty((20, 500)).T],
+                         ids=["rows", "columns", "float32", "not-contiguous"])
+def test_a_wrong_out_buffer_is_a_clear_error(bad, scene_sets):
+    args = [v[:500] for v in scene_sets["shooting"]]
+    with pytest.raises(ValueError, match=r"out must be .*\(500, 20\)"):
+        project_features(CAM, *args, out=bad)
