@@ -58,31 +58,50 @@ def test_dimension_outside_range_is_rejected(model, k):
 
 
 @pytest.fixture(scope="module")
-def short_run(model):
-    models, quantiser = model
-    cfg = TrainConfig(trials=800, batch=200, seed=3, max_speed=0.0, lem_levels=(0.0,))
-    return train(models, quantiser, cfg, eval_trials=0)
+def full_model():
+    """The model needs the full identification data: with 96 or 300 exploration trials the
+    learner does not learn (learning/EXPERIMENTS.md)."""
+    return build_model(seed=0)
 
 
-def test_short_run_records_bins_and_learns_values(short_run):
-    res = short_run
-    assert [b["trial"] for b in res.bins] == list(range(100, 900, 100))
+@pytest.fixture(scope="module")
+def learning_run(full_model):
+    """A short seeded run from the easiest starts at keeper speed 0."""
+    models, quantiser = full_model
+    cfg = TrainConfig(dim=4, trials=1000, batch=250, seed=3, max_speed=0.0, lem_levels=(0.0,))
+    return models, quantiser, train(models, quantiser, cfg, eval_trials=0)
+
+
+def test_short_run_records_bins_and_learns_values(learning_run):
+    res = learning_run[2]
+    assert [b["trial"] for b in res.bins] == list(range(100, 1100, 100))
     assert all(0 <= b["success"] <= 1 and 0 <= b["collision"] <= 1 for b in res.bins)
     assert res.changes[0]["reason"] == "start" and res.steps > 800
     assert res.policy.q.q_shoot.max() > 0        # goals were scored and credited
     assert res.policy.q.q_avoid.min() < 0        # collisions were penalised
 
 
-@pytest.mark.xfail(strict=True, reason="known: the learner does not yet beat random actions "
-                   "from the easy starts (helper F's report, issue 7)")
-def test_short_seeded_run_learns_to_score_from_easy_starts(model, short_run):
-    """Loose bound: from the easiest starts the trained policy (10 % random actions) scores
-    more often than the untrained one."""
+def test_short_seeded_run_learns_to_score_from_easy_starts(learning_run):
+    """Loose bound: from the easiest starts, at keeper speed 0, the trained policy (10 %
+    random actions) scores clearly more often than the untrained one."""
     from learning.train import evaluate
 
-    models, quantiser = model
-    trained = evaluate(short_run.policy, 200, seed=9, difficulty=0.0)["success"]
+    models, quantiser, res = learning_run
+    trained = evaluate(res.policy, 200, seed=9, difficulty=0.0, batch=200)["success"]
     fresh = LearnedPolicy(models, quantiser, ModularQ(models["ball"].order,
                                                       models["goal"].order, 1))
-    untrained = evaluate(fresh, 200, seed=9, difficulty=0.0)["success"]
-    assert trained > untrained + 0.05
+    untrained = evaluate(fresh, 200, seed=9, difficulty=0.0, batch=200)["success"]
+    assert trained > untrained + 0.1
+
+
+def test_proposed_schedule_raises_the_speed_on_a_learning_run(full_model):
+    """The proposed mode on the working learner (criterion, window and patience scaled down
+    so that the schedule acts within a short run)."""
+    models, quantiser = full_model
+    cfg = TrainConfig(mode="proposed", dim=4, trials=1000, batch=250, seed=3, max_speed=0.2,
+                      lem_levels=(0.0,), scheduler={"criterion": 0.3, "window": 200,
+                                                    "check_every": 50, "patience": 300})
+    res = train(models, quantiser, cfg, eval_trials=0)
+    raised = [c for c in res.changes if c["reason"] in ("criterion", "stuck")]
+    assert raised and raised[0]["speed"] == pytest.approx(0.1)   # steps of 0.1 vmax
+    assert max(b["speed"] for b in res.bins) > 0.0   # later trials ran with a moving keeper
