@@ -326,18 +326,27 @@ def _clip_image_rows(buf, k, w, h, ou, ov, orow):
         vmin, vmax = min(vmin, v), max(vmax, v)
     if umax < 0.0 or umin > w or vmax < 0.0 or vmin > h:
         return -1  # what the clip stage of that border finds (to rounding of earlier cuts)
-    ru, rv = _AU, _AV
     if not (umin >= 0.0 and umax <= w and vmin >= 0.0 and vmax <= h):
-        # Ping-pong between rows A and B.
-        for stage in range(4):
-            axis = stage // 2
-            lim = 0.0 if stage % 2 == 0 else (w if axis == 0 else h)
-            wu, wv = (_BU, _BV) if ru == _AU else (_AU, _AV)
-            k, cut = _clip_rows(buf, ru, rv, k, axis, lim, stage % 2 == 1, wu, wv)
-            if k < 0:
-                return -1
-            if cut:
-                ru, rv = wu, wv
+        return _clip_image_stages(buf, k, w, h, ou, ov, orow)
+    for i in range(k):
+        ou[orow, i], ov[orow, i] = buf[_AU, i], buf[_AV, i]
+    return k
+
+
+@_jit
+def _clip_image_stages(buf, k, w, h, ou, ov, orow):
+    """The four clip stages of _clip_image_rows (not inlined: rare, and it keeps the compile
+    short), ping-ponging between rows A and B of buf."""
+    ru, rv = _AU, _AV
+    for stage in range(4):
+        axis = stage // 2
+        lim = 0.0 if stage % 2 == 0 else (w if axis == 0 else h)
+        wu, wv = (_BU, _BV) if ru == _AU else (_AU, _AV)
+        k, cut = _clip_rows(buf, ru, rv, k, axis, lim, stage % 2 == 1, wu, wv)
+        if k < 0:
+            return -1
+        if cut:
+            ru, rv = wu, wv
     for i in range(k):
         ou[orow, i], ov[orow, i] = buf[ru, i], buf[rv, i]
     return k
