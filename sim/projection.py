@@ -10,7 +10,7 @@ kernel follows the numpy definition operation by operation (same formulas, same 
 order); tests/sim/test_projection.py keeps that numpy implementation as the oracle and checks
 equality (1e-9 relative, identical visibility) on 22,000 scenes with every edge case. The
 compiled code is cached on disk next to this file (or not at all where that is read-only);
-the first call on a fresh install compiles for ~5-11 s, later processes load it in ~0.4 s.
+the first call on a fresh install compiles for ~7-10 s, later processes load it in ~0.4 s.
 :func:`project_outlines` / :func:`clip_to_image` stay numpy (drawing synthetic test images).
 
 This is THE definition of the features the learner observes. Perception (``perception/``)
