@@ -59,3 +59,18 @@ def test_round_trip_through_arrays():
     m.q_shoot[3, 1] = 0.7
     m2 = ModularQ.from_arrays(m.to_arrays())
     assert m2.q_shoot[3, 1] == 0.7 and m2.keeper_dim == 1
+
+
+def test_plain_learner_acts_on_the_full_state_table_and_never_splits():
+    m = ModularQ(1, 1, 1, n_actions=3, plain=True)
+    s, k = np.array([2]), np.array([1])
+    m.q_shoot[2] = [0.0, 0.8, 0.1]
+    m.q_avoid[1] = [0.0, -0.3, 0.0]
+    comb = m.mark_conflicts(s, k)
+    assert m.relearn.all() and not m.q_comb.any()       # nothing copied in
+    m.update(s, k, np.array([2]), np.array([1.0]), np.array([-0.3]), s, k,
+             np.array([True]), alpha=0.5)
+    assert m.q_comb[comb[0], 2] == 0.5 * 0.7
+    assert np.argmax(m.action_values(s, k), -1)[0] == 2
+    back = ModularQ.from_arrays(m.to_arrays())
+    assert back.plain and np.array_equal(back.q_comb, m.q_comb)

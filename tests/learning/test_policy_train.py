@@ -105,3 +105,14 @@ def test_proposed_schedule_raises_the_speed_on_a_learning_run(full_model):
     raised = [c for c in res.changes if c["reason"] in ("criterion", "stuck")]
     assert raised and raised[0]["speed"] == pytest.approx(0.1)   # steps of 0.1 vmax
     assert max(b["speed"] for b in res.bins) > 0.0   # later trials ran with a moving keeper
+
+
+def test_lambda_return_departure_and_plain_learner_run_and_credit_goals(full_model):
+    models, quantiser = full_model
+    cfg = TrainConfig(dim=1, trials=300, batch=100, seed=4, max_speed=0.0, lem_levels=(0.0,),
+                      learner="plain", lam=0.8)
+    res = train(models, quantiser, cfg, eval_trials=0)
+    assert res.policy.q.plain and res.policy.q.q_comb.max() > 0   # goals credited
+    assert len(res.bins) == 3
+    with pytest.raises(ValueError, match="learner"):
+        train(models, quantiser, TrainConfig(trials=10, learner="other"))

@@ -79,3 +79,13 @@ def test_bad_actions_and_speed_are_rejected():
         s.step(np.array([0, 7]))
     with pytest.raises(ValueError, match="speed"):
         s.set_keeper_speed(1.5)
+
+
+def test_ball_pinned_against_a_wall_stops_the_learner_and_stays_in():
+    s = FastSim(1, seed=0)
+    s.place(0, learner=(0.0, 1.2, np.pi / 2), ball=(0.0, 1.5), keeper=(2.7, -1.6, np.pi))
+    for _ in range(40):   # drive the ball into the side wall and keep pushing
+        r = s.step(np.array([1]))
+        assert not r.ball_out[0]
+    assert abs(s.by[0]) <= 2.0 - 0.1 + 1e-9          # inside the wall
+    assert s.ly[0] + 0.2 <= s.by[0] - 0.1 + 1e-6       # bumper stopped at the ball
