@@ -16,6 +16,15 @@ Learning protocol (decisions; LEARNING-NOTES explains why each matters):
       :class:`learning.curriculum.EasyMissions` difficulty; the paper's speed schedule starts
       once the starts are at full difficulty.
     * The keeper's speed for a trial is the scheduler's speed when the trial starts.
+    * ``learner="modular"`` (the paper's, :class:`learning.modular.ModularQ`) or ``"plain"``
+      (the non-modular baseline: one table over ball x goal x keeper, summed rewards).
+    * Named departure ``lam`` (default ``None`` = the paper's one-step Q-learning): each
+      trial's decisions are kept and, when it ends, every module moves towards its offline
+      lambda-returns (:func:`learning.qlearning.lambda_returns`; ``lam = 1`` is Monte
+      Carlo), instead of the online one-step updates. Measured beside the paper's learner in
+      ``learning/EXPERIMENTS.md``.
+    * ``eval_every``: periodic frozen-policy evaluations from the full start distribution
+      (their time is not counted in ``wall_s``), in ``RunResult.evals``.
 
 Result file (JSON, one per run): the config, per-100-trial bins (success rate, collision rate
 = fraction of trials with a collision, mean keeper speed, keeper dimension, start difficulty),

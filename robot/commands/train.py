@@ -24,6 +24,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--batch", type=int, default=1024, help="trials simulated at once")
     p.add_argument("--max-speed", type=float, default=1.0, help="top of the speed schedule")
     p.add_argument("--no-lem", action="store_true", help="no easy-missions start schedule")
+    p.add_argument("--learner", choices=("modular", "plain"), default="modular",
+                   help="the paper's modular Q (default) or one plain Q over the full state")
+    p.add_argument("--lam", type=float, default=None,
+                   help="departure: offline lambda-returns with this lambda (default: the "
+                        "paper's one-step Q-learning)")
     p.add_argument("--out", required=True, help="run folder for result.json and policy.npz")
     p.set_defaults(func=run)
 
@@ -51,7 +56,8 @@ def run(args: argparse.Namespace) -> int:
             save_model(model, *build_model(seed=args.seed))
         models, quantiser = load_model(model)
         cfg = TrainConfig(mode=args.mode, dim=args.dim, trials=args.trials, seed=args.seed,
-                          batch=args.batch, max_speed=args.max_speed, lem=not args.no_lem)
+                          batch=args.batch, max_speed=args.max_speed, lem=not args.no_lem,
+                          learner=args.learner, lam=args.lam)
         result = train(models, quantiser, cfg,
                        progress=lambda row: print(_bar(row, args.trials), end="", flush=True))
     except ValueError as err:
