@@ -256,8 +256,8 @@ class FastSim:
         else:
             p = tuple(v[idx] for v in (self.lx, self.ly, self.lyaw, self.bx, self.by, self.kx,
                                        self.ky, self.kyaw))
-        ball, goal, robot = project_features(self.camera, *p)
-        out = np.concatenate([ball, goal, robot], axis=1)
+        out = np.empty((len(p[0]), FEATURE_DIM))
+        project_features(self.camera, *p, out=out)
         if idx is None:
             self._feats = out.copy()
         return out
