@@ -3,10 +3,10 @@ measured from the full start distribution. Targets (issue 7): success > 60 % wit
 trials, <= 30 s per run.
 
 ``python benchmarks/bench_learning.py [--trials N] [--learner modular|plain] [--lam L]
-[--model FOLDER] [--png PATH]``. The curve's training bins are at the easy-missions start
-difficulty of the moment (shown); the dots are frozen-policy evaluations (10 % random
-actions) from the FULL start distribution, every ``--eval-every`` trials. The PNG goes to
-``benchmarks/out/learning_curve.png`` by default.
+[--alpha A] [--model FOLDER] [--png PATH]``. The curve's training bins are at the
+easy-missions start difficulty of the moment (shown); the dots are frozen-policy evaluations
+(10 % random actions) from the FULL start distribution, every ``--eval-every`` trials. The PNG
+goes to ``benchmarks/out/learning_curve.png`` by default.
 """
 
 from __future__ import annotations
@@ -58,6 +58,7 @@ def main() -> None:
     ap.add_argument("--trials", type=int, default=80_000)
     ap.add_argument("--learner", default="modular", choices=("modular", "plain"))
     ap.add_argument("--lam", type=float, default=None)
+    ap.add_argument("--alpha", type=float, default=None, help="learning rate (default 0.05)")
     ap.add_argument("--dim", type=int, default=4)
     ap.add_argument("--batch", type=int, default=1024)
     ap.add_argument("--seed", type=int, default=0)
@@ -76,7 +77,8 @@ def main() -> None:
           f"({time.perf_counter() - t0:.1f} s)")
     cfg = TrainConfig(trials=args.trials, max_speed=0.0, dim=args.dim, learner=args.learner,
                       lam=args.lam, batch=args.batch, seed=args.seed,
-                      eval_every=args.eval_every)
+                      eval_every=args.eval_every,
+                      **({} if args.alpha is None else {"alpha": args.alpha}))
     acc = []
 
     def progress(row):
@@ -95,8 +97,9 @@ def main() -> None:
     print(f"run: {args.trials} trials, {res.steps} steps, {res.wall_s:.1f} s training "
           f"({res.steps / res.wall_s:,.0f} steps/s); target <= 30 s for 80,000")
     print(f"final evaluation (full starts, 10 % random): {res.evaluation}")
-    title = (f"{args.learner} Q, lam={args.lam}, dim {args.dim}, keeper speed 0, seed "
-             f"{args.seed}: final {100 * res.evaluation['success']:.1f}% from full starts")
+    title = (f"{args.learner} Q, lam={args.lam}, alpha={cfg.alpha}, dim {args.dim}, keeper "
+             f"speed 0, seed {args.seed}: final {100 * res.evaluation['success']:.1f}% "
+             "from full starts")
     plot(res, Path(args.png), title)
     print(f"curve: {args.png}")
 
