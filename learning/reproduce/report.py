@@ -49,17 +49,25 @@ def closedloop_section(records: list[dict]) -> list[str]:
         return lines + ["No closed-loop record yet: run `soccerbot evaluate --policy "
                         "OUT/policies/proposed-s0.npz --trials 200 --speeds 0,0.2,0.4 "
                         "--out OUT/closedloop` and regenerate the report.", ""]
-    for rec in records:
-        lines += [f"Policy `{rec.get('policy')}`: rendered camera "
-                  f"{rec.get('settings', {}).get('resolution', '?')}, perception "
+    groups: dict[str, list[dict]] = {}
+    for rec in records:  # one table per policy, whatever files its speeds were run in
+        groups.setdefault(str(rec.get("policy")), []).append(rec)
+    for policy, recs in groups.items():
+        res = sorted({str(r.get("settings", {}).get("resolution", "?")) for r in recs})
+        trials = sorted({str(r.get("trials_per_speed")) for r in recs})
+        wall = sum(float(r.get("wall_s", float("nan"))) for r in recs)
+        files = ", ".join(f"`{Path(r['_path']).name}`" for r in recs)
+        lines += [f"Policy `{policy}`: rendered camera {', '.join(res)}, perception "
                   "(`perception.extract_features`), CVA estimators and the greedy modular policy "
-                  f"(`learning.controller.LearnedController`), {rec.get('trials_per_speed')} "
-                  f"trials per speed; its own wall time {rec.get('wall_s', float('nan')):.0f} s "
-                  f"(file `{Path(rec['_path']).name}`).", "",
+                  f"(`learning.controller.LearnedController`), {', '.join(trials)} trials per "
+                  f"speed; its own wall time {wall:.0f} s (files {files}). Fast-simulator rates: "
+                  "the same policy, greedy, the same start difficulty.", "",
                   "| keeper speed (vmax) | pybullet success | fast-sim success | pybullet "
                   "collision | fast-sim collision | pybullet outcomes |", "|---" * 6 + "|"]
+        rows = sorted((row for r in recs for row in r.get("speeds", [])),
+                      key=lambda row: float(row["speed"]))
         zero = None
-        for row in rec.get("speeds", []):
+        for row in rows:
             pb, fs = row.get("pybullet", {}), row.get("fastsim", {})
             outcomes = ", ".join(f"{k} {v}" for k, v in sorted(pb.get("outcomes", {}).items()))
             lines.append(f"| {row['speed']:.1f} | {_pct(pb.get('success'))} | "
@@ -79,8 +87,9 @@ def closedloop_section(records: list[dict]) -> list[str]:
         else:
             lines += [f"**At speed 0 the pybullet success differs from the fast simulator's by "
                       f"{100 * d:+.1f} points (more than {100 * CLOSEDLOOP_TOLERANCE:.0f}).** "
-                      "What differs (the pybullet figures are from its own trials, the fast "
-                      "simulator's from its trials from the same start distribution):", ""]
+                      "What differs at speed 0 (the pybullet figures are from its own trials, "
+                      "the fast simulator's from its trials from the same start distribution):",
+                      ""]
             lines += [f"- {k}: {v}" for k, v in _differences(zero).items()] + [""]
     return lines
 
