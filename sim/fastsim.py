@@ -10,8 +10,12 @@ the robot will see.
 Physics, per sub-step of ``CONTROL_PERIOD_S / substeps`` (decisions, documented because the
 pybullet world has to agree with them):
 
-* Learner: the action's body twist is integrated exactly (constant-twist arc), as in
-  :func:`sim.kinematics.integrate_pose`. Keeper: crab mode at its fixed heading with the
+* Learner: a per-trial steering state ``(n, 4)`` slews toward the action's module steering
+  angles (:func:`sim.kinematics.action_to_modules`) at ``STEER_RATE_RPS`` (as the pybullet
+  world's steering joints do); the body twist is :func:`sim.kinematics.modules_to_twist` of
+  the action's module speeds and the steering averaged over the sub-step (exact for the
+  linear slew), integrated as a constant-twist arc (:func:`sim.kinematics.integrate_pose`).
+  A new trial starts with the wheels straight. Keeper: crab mode at its fixed heading with the
   velocity of :func:`sim.keeper.keeper_velocity`.
 * Robots are clamped inside the walls (their chassis box's extent along x and y); the goal
   mouth is a wall for robots (their chassis is taller than the goal's opening is wide open to
@@ -23,13 +27,16 @@ pybullet world has to agree with them):
 * Ball-robot: the ball (a disc of ``BALL_RADIUS_M``) against each chassis rectangle. The ball is
   pushed out along the contact normal, and its velocity relative to the contact point loses its
   approaching normal part (restitution ``BUMPER_RESTITUTION`` for the learner,
-  ``KEEPER_RESTITUTION`` for the keeper) and a fraction ``BUMPER_GRIP`` of its tangential part.
+  ``KEEPER_RESTITUTION`` for the keeper) and a fraction ``BUMPER_GRIP`` of its tangential part
+  (0: the pybullet chassis-ball friction is low, and a gripping bumper sent the ball off
+  sideways on turning pushes: -34 degrees against pybullet's -9).
   The learner's front face is a flat bumper: a ball touching it is pushed straight ahead,
   along the robot's heading, which is what makes dribbling and shooting learnable (see
   LEARNING-NOTES).
 * A ball pinned between the learner and a wall stops the learner (it is moved back out of the
   ball), so the bumper cannot squeeze the ball through the wall.
-* Ball: rolls with a constant deceleration ``BALL_ROLL_DECEL_MPS2``; bounces off the walls and
+* Ball: rolls with a constant deceleration ``BALL_ROLL_DECEL_MPS2`` (measured in the pybullet
+  world, whose rolling friction and damping it stands for); bounces off the walls and
   the goal posts with restitution ``WALL_RESTITUTION``; the goal mouth is open to it.
 * Events after each control period, as :mod:`sim.rules`: goal, ball out, timeout end a trial
   (the trial then stays frozen until it is reset); a collision does not.
@@ -51,10 +58,11 @@ from sim.field import (
     HALF_WIDTH_M,
     ROBOT_LENGTH_M,
     ROBOT_WIDTH_M,
+    STEER_RATE_RPS,
     TRIAL_TIMEOUT_S,
 )
 from sim.keeper import keeper_velocity
-from sim.kinematics import NUM_ACTIONS, twist_of_action
+from sim.kinematics import ACTION_PHI, ACTION_V, NUM_ACTIONS, action_to_modules, modules_to_twist
 from sim.rules import (
     CONTACT_MARGIN_M,
     EVENT_BALL_OUT,
@@ -68,10 +76,10 @@ from sim.rules import (
 )
 
 SUBSTEPS = 2  #: physics sub-steps per control period
-BALL_ROLL_DECEL_MPS2 = 0.4  #: rolling resistance of the ball
+BALL_ROLL_DECEL_MPS2 = 0.2  #: rolling deceleration of the ball, m/s^2
 WALL_RESTITUTION = 0.5
 BUMPER_RESTITUTION = 0.1  #: learner's bumper: a push, not a kick
-BUMPER_GRIP = 0.5  #: fraction of the tangential slip the bumper removes per contact
+BUMPER_GRIP = 0.0  #: fraction of the tangential slip the bumper removes per contact
 KEEPER_RESTITUTION = 0.3
 TIMEOUT_STEPS = int(round(TRIAL_TIMEOUT_S / CONTROL_PERIOD_S))
 FEATURE_DIM = 20
@@ -111,15 +119,8 @@ class StepResult:
         return [nm for nm, f in zip(names, flags) if f[i]]
 
 
-def _action_table(dt: float):
-    """Per-action body-frame displacement and heading change over ``dt`` (exact arc)."""
-    vx, _, om = twist_of_action(np.arange(NUM_ACTIONS))
-    dth = om * dt
-    small = np.abs(dth) < 1e-9
-    safe = np.where(small, 1.0, dth)
-    sa = np.where(small, 1.0, np.sin(safe) / safe)
-    ca = np.where(small, 0.0, (1 - np.cos(safe)) / safe)
-    return vx * sa * dt, vx * ca * dt, dth, vx, om
+#: Per-action module targets, each ``(NUM_ACTIONS, 4)``: rim speed (m/s), steering (rad).
+_MOD_SPEED, _MOD_STEER = action_to_modules(ACTION_V, ACTION_PHI)
 
 
 class FastSim:
@@ -157,8 +158,8 @@ class FastSim:
         self.difficulty = float(difficulty)
         self.rng = np.random.default_rng(seed)
         self._dt = CONTROL_PERIOD_S / self.substeps
-        self._dxb, self._dyb, self._dth, self._vx, self._om = _action_table(self._dt)
         z = np.zeros(self.n)
+        self.steer = np.zeros((self.n, 4))  #: learner's module steering angles, rad
         self.lx, self.ly, self.lyaw = z.copy(), z.copy(), z.copy()
         self.bx, self.by, self.bvx, self.bvy = z.copy(), z.copy(), z.copy(), z.copy()
         self.kx, self.ky, self.kyaw = z.copy(), z.copy(), z.copy()
@@ -216,6 +217,7 @@ class FastSim:
             self.bvx[idx], self.bvy[idx] = 0.0, 0.0
             self.kx[idx], self.ky[idx], self.kyaw[idx] = (starts.keeper_x, starts.keeper_y,
                                                           starts.keeper_yaw)
+            self.steer[idx] = 0.0
             self.steps[idx] = 0
             self.done[idx] = False
             self.in_contact[idx] = False
@@ -297,11 +299,25 @@ class FastSim:
     def _substep(self, a, live) -> np.ndarray:
         """One physics sub-step; returns where the robots would have overlapped."""
         dt = self._dt
+        # Steering slews toward the action's angles; twist from the sub-step's mean steering.
+        rdt = STEER_RATE_RPS * dt
+        move = np.clip(_MOD_STEER[a] - self.steer, -rdt, rdt)
+        move[~live] = 0.0
+        end = self.steer + move
+        mean = end - move * np.abs(move) / (2 * rdt)
+        self.steer = end
+        vx, vy, om = modules_to_twist(_MOD_SPEED[a], mean)
+        om = np.where(live, om, 0.0)
+        dth = om * dt
+        small = np.abs(dth) < 1e-9
+        safe = np.where(small, 1.0, dth)
+        sa = np.where(small, 1.0 - dth ** 2 / 6, np.sin(safe) / safe)
+        ca = np.where(small, dth / 2, (1 - np.cos(safe)) / safe)
+        dxb, dyb = (vx * sa - vy * ca) * dt, (vx * ca + vy * sa) * dt
         c, s = np.cos(self.lyaw), np.sin(self.lyaw)
-        dxb, dyb = self._dxb[a], self._dyb[a]
         nlx = np.where(live, self.lx + c * dxb - s * dyb, self.lx)
         nly = np.where(live, self.ly + s * dxb + c * dyb, self.ly)
-        nlyaw = np.where(live, self.lyaw + self._dth[a], self.lyaw)
+        nlyaw = self.lyaw + dth
         nlyaw = np.where(nlyaw > np.pi, nlyaw - 2 * np.pi,
                          np.where(nlyaw <= -np.pi, nlyaw + 2 * np.pi, nlyaw))
         nlx, nly = _clamp_box(nlx, nly, nlyaw)
@@ -321,7 +337,7 @@ class FastSim:
             kvx[blk] = kvy[blk] = 0.0
         # Learner's actual velocity over the sub-step (after clamping and blocking).
         lvx, lvy = (nlx - self.lx) / dt, (nly - self.ly) / dt
-        lom = np.where(overlap | ~live, 0.0, self._om[a])
+        lom = np.where(overlap, 0.0, om)
         self.lx, self.ly, self.lyaw = nlx, nly, nlyaw
         self.kx, self.ky = nkx, nky
         self._ball_motion(live, dt)

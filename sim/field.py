@@ -42,6 +42,7 @@ WHEEL_WIDTH_M = 0.03
 VMAX_MPS = 0.5  #: top speed of both robots; the keeper runs at speed_fraction * VMAX_MPS
 MAX_STEER_RAD = math.radians(30.0)  #: the learner's steering angle for phi = +-1
 MODULE_STEER_LIMIT_RAD = math.pi / 2  #: what a steering joint can reach (keeper crabs)
+STEER_RATE_RPS = 6.0  #: steering motor rate limit (both simulators slew the modules at it)
 #: Wheel-module positions in the robot frame (x forward, y left), MODULE_NAMES order.
 MODULE_POSITIONS_M: tuple[tuple[float, float], ...] = (
     (+WHEELBASE_M / 2, +TRACK_M / 2),

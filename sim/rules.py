@@ -71,10 +71,45 @@ def sample_starts(rng: np.random.Generator, n: int, difficulty: float = 1.0) -> 
     degrees, the keeper on its guard line anywhere along the goal mouth. Smaller
     ``difficulty`` (Learning from Easy Missions) puts the ball nearer the goal and the learner
     behind it, aligned with the goal.
+
+    Clipping the learner to the field can put it onto the ball or the keeper near a wall
+    (about 1 % of draws); such rows fail :func:`start_is_clear` and are drawn again from the
+    same generator, so the result stays a function of the generator's state.
     """
     if not 0.0 <= difficulty <= 1.0:
         raise ValueError(f"difficulty must be in [0, 1], got {difficulty}")
-    d = float(difficulty)
+    s = _draw_starts(rng, int(n), float(difficulty))
+    bad = np.flatnonzero(~start_is_clear(s))
+    for _ in range(_MAX_REDRAWS):
+        if not len(bad):
+            return s
+        r = _draw_starts(rng, len(bad), float(difficulty))
+        for f in Starts.__dataclass_fields__:
+            getattr(s, f)[bad] = getattr(r, f)
+        bad = bad[~start_is_clear(r)]
+    raise RuntimeError(f"no clear start found for {len(bad)} rows after {_MAX_REDRAWS} "
+                       f"redraws (difficulty {difficulty}); the start region is blocked")
+
+
+_MAX_REDRAWS = 100  #: redraw rounds before giving up (a clear start is ~99 % likely per draw)
+
+
+def start_is_clear(s: Starts) -> np.ndarray:
+    """Bool ``(n,)``: the ball is more than :data:`CONTACT_MARGIN_M` from the learner's chassis
+    and the two robots' chassis do not touch (the two simulators resolve a start
+    interpenetration differently: pybullet ejects the ball at metres per second)."""
+    dx, dy = s.ball_x - s.learner_x, s.ball_y - s.learner_y
+    c, sn = np.cos(s.learner_yaw), np.sin(s.learner_yaw)
+    bx, by = c * dx + sn * dy, -sn * dx + c * dy
+    hl, hw = ROBOT_LENGTH_M / 2, ROBOT_WIDTH_M / 2
+    gap = np.hypot(bx - np.clip(bx, -hl, hl), by - np.clip(by, -hw, hw)) - BALL_RADIUS_M
+    robots = boxes_touch(s.learner_x, s.learner_y, s.learner_yaw, s.keeper_x, s.keeper_y,
+                         s.keeper_yaw)
+    return (gap > CONTACT_MARGIN_M) & ~robots
+
+
+def _draw_starts(rng: np.random.Generator, n: int, d: float) -> Starts:
+    """One unchecked draw of :func:`sample_starts`."""
     # Ball: x from near the goal (easy) to the whole central region (hard).
     ball_x = rng.uniform(GOAL_LINE_X_M - 1.0 - 3.0 * d, GOAL_LINE_X_M - 0.9, n)
     ball_y = rng.uniform(-1.0, 1.0, n) * (0.3 + 1.2 * d)

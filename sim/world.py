@@ -66,6 +66,7 @@ from sim.field import (
     HALF_WIDTH_M,
     MODULE_STEER_LIMIT_RAD,
     PHYSICS_STEP_S,
+    STEER_RATE_RPS,
     TRIAL_TIMEOUT_S,
     WALL_HEIGHT_M,
     WALL_THICKNESS_M,
@@ -78,7 +79,6 @@ from sim.urdf import CHASSIS_CENTRE_Z_M, URDF_MODULE_NAMES, URDF_PATH
 
 # --- drive motors ----------------------------------------------------------------------------
 STEER_FORCE_NM = 5.0  #: steering motor torque limit
-STEER_RATE_RPS = 6.0  #: steering motor rate limit
 WHEEL_FORCE_NM = 2.0  #: wheel motor torque limit
 # --- contact materials (bullet multiplies the two bodies' friction coefficients) ---------------
 GROUND_FRICTION = 0.8

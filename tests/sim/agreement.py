@@ -34,9 +34,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from sim.fastsim import FastSim
-from sim.field import BALL_RADIUS_M, CONTROL_PERIOD_S, ROBOT_LENGTH_M, ROBOT_WIDTH_M
+from sim.field import CONTROL_PERIOD_S
 from sim.kinematics import ACTION_BY_NAME, ACTIONS, NUM_ACTIONS, action_to_modules
-from sim.rules import CONTACT_MARGIN_M, Starts, boxes_touch, sample_starts
+from sim.rules import Starts, sample_starts, start_is_clear  # noqa: F401 (re-exported)
 
 POSE_HORIZON_STEPS = int(round(1.0 / CONTROL_PERIOD_S))  #: poses compared over 1 s
 MIN_STEPS, MAX_STEPS = 10, 30  #: rollout length, control periods (1-3 s)
@@ -68,33 +68,11 @@ class Rollouts:
         return len(self.steps)
 
 
-def start_is_clear(s: Starts) -> np.ndarray:
-    """Bool ``(n,)``: the ball is clear of the learner's chassis and the robots do not touch.
-
-    ``sample_starts`` clips the learner's position to the field after placing it relative to
-    the ball, which can put the learner onto the ball (or onto the keeper) near a wall; the
-    two simulators resolve such an interpenetration differently (pybullet ejects the ball at
-    metres per second), so these starts are redrawn here.
-    """
-    dx, dy = s.ball_x - s.learner_x, s.ball_y - s.learner_y
-    c, sn = np.cos(s.learner_yaw), np.sin(s.learner_yaw)
-    bx, by = c * dx + sn * dy, -sn * dx + c * dy
-    hl, hw = ROBOT_LENGTH_M / 2, ROBOT_WIDTH_M / 2
-    gap = np.hypot(bx - np.clip(bx, -hl, hl), by - np.clip(by, -hw, hw)) - BALL_RADIUS_M
-    robots = boxes_touch(s.learner_x, s.learner_y, s.learner_yaw, s.keeper_x, s.keeper_y,
-                         s.keeper_yaw)
-    return (gap > CONTACT_MARGIN_M) & ~robots
-
-
 def make_rollouts(rng: np.random.Generator, n: int) -> Rollouts:
     """``n`` seeded random rollouts (see the module docstring for the distribution)."""
     rows = []
     for d in rng.choice(DIFFICULTIES, n):
-        while True:
-            row = sample_starts(rng, 1, difficulty=float(d))
-            if start_is_clear(row)[0]:
-                break
-        rows.append(row)
+        rows.append(sample_starts(rng, 1, difficulty=float(d)))
     starts = Starts(*(np.concatenate([getattr(r, f) for r in rows])
                       for f in Starts.__dataclass_fields__))
     keeper_speed = rng.choice(KEEPER_SPEEDS, n)
@@ -222,11 +200,12 @@ def event_table(a: Trace, b: Trace) -> dict[str, tuple[int, int, int]]:
     return out
 
 
-#: Stated pose tolerances over 1 s of a random rollout (m, rad): the fast simulator steers
-#: instantly while the pybullet world's steering joints slew at ``STEER_RATE_RPS`` (a full
-#: left-right swing lags the heading by up to ~0.34 rad), and the two resolve contacts
-#: (robot-robot blocking, ball pushes) differently.
-POSE_TOLERANCE = {"learner": 0.08, "learner_yaw": 0.40, "keeper": 0.10, "ball": 0.25}
+#: Stated pose tolerances over 1 s of a random rollout (m, rad). Both simulators slew the
+#: steering at ``STEER_RATE_RPS``; what is left is how they resolve contacts (robot-robot
+#: blocking, ball pushes and bounces), which makes the tail: over 1,000 rollouts (seed 0)
+#: 96-97 % of the rollouts are within these bounds for every quantity (p90 errors: learner
+#: 7 mm, heading 0.023 rad, keeper 0.04 m, ball 0.10 m).
+POSE_TOLERANCE = {"learner": 0.05, "learner_yaw": 0.10, "keeper": 0.08, "ball": 0.20}
 
 
 def within_tolerance(err: Errors) -> dict[str, float]:

@@ -2,8 +2,10 @@ import numpy as np
 import pytest
 
 from sim.fastsim import TIMEOUT_STEPS, FastSim
+from sim.field import CONTROL_PERIOD_S, STEER_RATE_RPS
+from sim.kinematics import ACTION_BY_NAME, ACTION_PHI, ACTION_V, action_to_modules, twist_of_action
 from sim.projection import project_features
-from sim.rules import sample_starts
+from sim.rules import sample_starts, start_is_clear
 
 
 def test_forward_push_carries_ball_straight_ahead_into_goal():
@@ -89,3 +91,29 @@ def test_ball_pinned_against_a_wall_stops_the_learner_and_stays_in():
         assert not r.ball_out[0]
     assert abs(s.by[0]) <= 2.0 - 0.1 + 1e-9          # inside the wall
     assert s.ly[0] + 0.2 <= s.by[0] - 0.1 + 1e-6       # bumper stopped at the ball
+
+
+def test_steering_slews_at_the_rate_limit_then_turns_at_the_full_rate():
+    s = FastSim(1, seed=0)
+    s.place(0, learner=(-1.0, 0.0, 0.0), ball=(-2.5, 1.5), keeper=(2.7, 1.6, np.pi))
+    left = np.array([ACTION_BY_NAME["forward_left"].index])
+    yaw = [s.lyaw[0]]
+    for _ in range(6):
+        s.step(left)
+        yaw.append(s.lyaw[0])
+    rate = np.diff(yaw) / CONTROL_PERIOD_S
+    full = twist_of_action(left)[2][0]
+    target = action_to_modules(ACTION_V[left], ACTION_PHI[left])[1][0]
+    settle_s = np.abs(target).max() / STEER_RATE_RPS   # the inner wheels turn furthest
+    assert CONTROL_PERIOD_S < settle_s < 2 * CONTROL_PERIOD_S
+    # First period: the wheels start straight and turn for part of it: a slower turn.
+    assert 0.2 * full < rate[0] < 0.9 * full
+    assert np.allclose(rate[2:], full, rtol=1e-6)   # settled: the kinematic turn rate
+    assert np.allclose(s.steer[0], target)   # modules at the action's angles
+
+
+def test_sample_starts_redraws_starts_on_the_ball_and_stays_seeded():
+    a = sample_starts(np.random.default_rng(11), 5000, difficulty=1.0)
+    b = sample_starts(np.random.default_rng(11), 5000, difficulty=1.0)
+    assert start_is_clear(a).all()
+    assert all(np.array_equal(getattr(a, f), getattr(b, f)) for f in a.__dataclass_fields__)

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from sim.fastsim import FastSim
-from sim.field import MAX_STEER_RAD, VMAX_MPS, WHEELBASE_M
+from sim.field import MAX_STEER_RAD, STEER_RATE_RPS, VMAX_MPS, WHEELBASE_M
 from sim.keeper import GUARD_X_MAX_M, KEEPER_YAW_RAD
 from sim.kinematics import ACTION_BY_NAME
 from sim.projection import project_features
@@ -59,18 +59,16 @@ def test_straight_push_agrees_within_centimetres(worlds):
     assert w.poses[0, -1, 6] > -0.68 + 0.4   # and it really was pushed
 
 
-def test_held_turn_differs_only_by_the_steering_slew(worlds):
-    from sim.world import STEER_RATE_RPS
-
+def test_held_turn_agrees_with_steering_slewed_in_both(worlds):
     w, f = both(worlds, scene((-1.0, 0.0, 0.0), (-2.5, 1.5), FAR_KEEPER, [FORWARD_LEFT] * 10))
     e = ag.pose_errors(w, f)
-    # The world's steering reaches MAX_STEER_RAD after MAX_STEER_RAD / STEER_RATE_RPS; on
-    # average it lags by half of that, at the full turn rate.
+    # Were the fast simulator to steer instantly, its heading would lead by about the turn
+    # rate times half the slew time; both slew at STEER_RATE_RPS, so they agree far closer.
     omega = VMAX_MPS * np.tan(MAX_STEER_RAD) / (WHEELBASE_M / 2)
     lag_rad = omega * MAX_STEER_RAD / STEER_RATE_RPS / 2
-    assert e.learner_yaw[0] < lag_rad + 0.02
-    # That heading lag on the 0.26 m turning circle, plus the straighter path while steering.
-    assert e.learner[0] < 0.05
+    assert e.learner_yaw[0] < min(0.03, lag_rad / 3)
+    assert e.learner[0] < 0.015
+    assert abs(w.poses[0, -1, 2]) > 1.0   # and it really turned
 
 
 def test_keeper_chase_agrees(worlds):
@@ -92,15 +90,15 @@ def test_head_on_collision_is_one_event_in_both(worlds):
 def test_random_rollouts_poses_within_stated_tolerance(random_traces):
     _, w, f = random_traces
     frac = ag.within_tolerance(ag.pose_errors(w, f))
-    # Benchmark (1,000 rollouts): >= 0.9 for every quantity; 30 rollouts get a looser bound.
-    assert all(v >= 0.8 for v in frac.values()), frac
+    # Benchmark (1,000 rollouts): >= 0.95 for every quantity; 30 rollouts get a looser bound.
+    assert all(v >= 0.85 for v in frac.values()), frac
 
 
 def test_random_rollouts_have_the_same_events(random_traces):
     _, w, f = random_traces
     agree = ag.event_agreement(w, f)
     # Benchmark target 95 % over 1,000 rollouts; 30 rollouts get a looser bound.
-    assert agree.mean() >= 0.8, ag.event_table(w, f)
+    assert agree.mean() >= 0.85, ag.event_table(w, f)
     assert any(w.events) and any(f.events)   # the rollouts do produce events to compare
 
 
