@@ -15,8 +15,12 @@ pybullet world has to agree with them):
   world's steering joints do); the body twist is :func:`sim.kinematics.modules_to_twist` of
   the action's module speeds and the steering averaged over the sub-step (exact for the
   linear slew), integrated as a constant-twist arc (:func:`sim.kinematics.integrate_pose`).
-  A new trial starts with the wheels straight. Keeper: crab mode at its fixed heading with the
-  velocity of :func:`sim.keeper.keeper_velocity`.
+  A new trial starts with the wheels straight.
+* Keeper: crab mode at its fixed heading, toward the velocity of
+  :func:`sim.keeper.keeper_velocity`; its four modules share one steering angle, which also
+  slews at ``STEER_RATE_RPS`` toward the velocity's direction (folded into +-90 degrees with
+  the wheel speed's sign flipped; held while the keeper stands), and the keeper moves along
+  the wheels' current direction, as in the pybullet world.
 * Robots are clamped inside the walls (their chassis box's extent along x and y); the goal
   mouth is a wall for robots (their chassis is taller than the goal's opening is wide open to
   them only in pybullet if it fits; here it never does).
@@ -160,6 +164,8 @@ class FastSim:
         self._dt = CONTROL_PERIOD_S / self.substeps
         z = np.zeros(self.n)
         self.steer = np.zeros((self.n, 4))  #: learner's module steering angles, rad
+        self.keeper_steer = z.copy()  #: keeper's (common) module steering angle, rad
+        self._keeper_target = z.copy()  #: the keeper's last commanded steering angle, rad
         self.lx, self.ly, self.lyaw = z.copy(), z.copy(), z.copy()
         self.bx, self.by, self.bvx, self.bvy = z.copy(), z.copy(), z.copy(), z.copy()
         self.kx, self.ky, self.kyaw = z.copy(), z.copy(), z.copy()
@@ -218,6 +224,8 @@ class FastSim:
             self.kx[idx], self.ky[idx], self.kyaw[idx] = (starts.keeper_x, starts.keeper_y,
                                                           starts.keeper_yaw)
             self.steer[idx] = 0.0
+            self.keeper_steer[idx] = 0.0
+            self._keeper_target[idx] = 0.0
             self.steps[idx] = 0
             self.done[idx] = False
             self.in_contact[idx] = False
@@ -321,9 +329,7 @@ class FastSim:
         nlyaw = np.where(nlyaw > np.pi, nlyaw - 2 * np.pi,
                          np.where(nlyaw <= -np.pi, nlyaw + 2 * np.pi, nlyaw))
         nlx, nly = _clamp_box(nlx, nly, nlyaw)
-        moving = live & (self.keeper_speed > 0)
-        kvx, kvy = keeper_velocity(self.kx, self.ky, self.bx, self.by, self.keeper_speed)
-        kvx, kvy = np.where(moving, kvx, 0.0), np.where(moving, kvy, 0.0)
+        kvx, kvy = self._keeper_motion(live, rdt)
         nkx, nky = _clamp_box(self.kx + kvx * dt, self.ky + kvy * dt, self.kyaw)
         overlap = np.zeros(self.n, dtype=bool)
         near = np.flatnonzero(np.hypot(nkx - nlx, nky - nly) < _BOX_REACH_M)
@@ -348,6 +354,25 @@ class FastSim:
         self._ball_walls()
         self._unpin_learner()
         return overlap
+
+    def _keeper_motion(self, live, rdt):
+        """The keeper's world velocity over the sub-step (its steering slewed), ``(n,)`` x 2."""
+        moving = live & (self.keeper_speed > 0)
+        kvx, kvy = keeper_velocity(self.kx, self.ky, self.bx, self.by, self.keeper_speed)
+        c, s = np.cos(self.kyaw), np.sin(self.kyaw)
+        vx, vy = c * kvx + s * kvy, -s * kvx + c * kvy  # body frame
+        speed = np.where(moving, np.hypot(vx, vy), 0.0)
+        ang = np.arctan2(vy, vx)
+        flip = np.abs(ang) > np.pi / 2 + 1e-12
+        ang = np.where(flip, ang - np.sign(ang) * np.pi, ang)
+        speed = np.where(flip, -speed, speed)
+        self._keeper_target = np.where(speed != 0, ang, self._keeper_target)
+        move = np.where(live, np.clip(self._keeper_target - self.keeper_steer, -rdt, rdt), 0.0)
+        end = self.keeper_steer + move
+        mean = end - move * np.abs(move) / (2 * rdt)
+        self.keeper_steer = end
+        vx, vy = speed * np.cos(mean), speed * np.sin(mean)
+        return c * vx - s * vy, s * vx + c * vy
 
     def _unpin_learner(self) -> None:
         """A ball the walls pushed back into the learner's chassis is pinned between them:

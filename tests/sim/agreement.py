@@ -203,8 +203,8 @@ def event_table(a: Trace, b: Trace) -> dict[str, tuple[int, int, int]]:
 #: Stated pose tolerances over 1 s of a random rollout (m, rad). Both simulators slew the
 #: steering at ``STEER_RATE_RPS``; what is left is how they resolve contacts (robot-robot
 #: blocking, ball pushes and bounces), which makes the tail: over 1,000 rollouts (seed 0)
-#: 96-97 % of the rollouts are within these bounds for every quantity (p90 errors: learner
-#: 7 mm, heading 0.023 rad, keeper 0.04 m, ball 0.10 m).
+#: 96-98 % of the rollouts are within these bounds for every quantity (p90 errors: learner
+#: 7 mm, heading 0.023 rad, keeper 0.016 m, ball 0.09 m).
 POSE_TOLERANCE = {"learner": 0.05, "learner_yaw": 0.10, "keeper": 0.08, "ball": 0.20}
 
 

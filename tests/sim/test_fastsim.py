@@ -117,3 +117,19 @@ def test_sample_starts_redraws_starts_on_the_ball_and_stays_seeded():
     b = sample_starts(np.random.default_rng(11), 5000, difficulty=1.0)
     assert start_is_clear(a).all()
     assert all(np.array_equal(getattr(a, f), getattr(b, f)) for f in a.__dataclass_fields__)
+
+
+def test_keeper_wheels_slew_before_it_chases_sideways():
+    s = FastSim(1, keeper_speed=1.0, seed=0)
+    s.place(0, learner=(-2.0, -1.0, 0.0), ball=(2.2, 0.9), keeper=(2.4, -0.5, np.pi))
+    k0 = s.poses()["keeper"][0, :2].copy()
+    s.step(np.array([0]))
+    first = s.poses()["keeper"][0, 1] - k0[1]
+    assert abs(s.keeper_steer[0]) <= STEER_RATE_RPS * CONTROL_PERIOD_S + 1e-12
+    for _ in range(3):
+        k1 = s.poses()["keeper"][0, :2].copy()
+        s.step(np.array([0]))
+    last = s.poses()["keeper"][0, 1] - k1[1]
+    # Wheels turning from straight (along the keeper's -x heading) toward the ball's side:
+    # the first period's sideways motion is shorter than a settled period's.
+    assert 0 < first < 0.8 * last
