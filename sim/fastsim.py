@@ -138,6 +138,9 @@ class FastSim:
         camera: the learner's camera model.
         substeps: physics sub-steps per control period.
         difficulty: default start difficulty for :func:`sim.rules.sample_starts`.
+        physics: ``"numba"`` (default: :func:`sim.fastsim_kernel.physics_step`, one compiled
+            loop over trials) or ``"numpy"`` (the batched-array implementation in this
+            class, kept as the kernel's oracle; several times slower).
 
     Typical use::
 
@@ -151,17 +154,24 @@ class FastSim:
 
     def __init__(self, n: int, keeper_speed=0.0, seed: int = 0,
                  camera: CameraModel = DEFAULT_CAMERA, substeps: int = SUBSTEPS,
-                 difficulty: float = 1.0) -> None:
+                 difficulty: float = 1.0, physics: str = "numba") -> None:
         if int(n) < 1:
             raise ValueError(f"batch size n must be >= 1, got {n}")
         if int(substeps) < 1:
             raise ValueError(f"substeps must be >= 1, got {substeps}")
+        if physics not in ("numba", "numpy"):
+            raise ValueError(f"physics must be 'numba' or 'numpy', got {physics!r}")
         self.n = int(n)
+        self.physics = physics
         self.camera = camera
         self.substeps = int(substeps)
         self.difficulty = float(difficulty)
         self.rng = np.random.default_rng(seed)
         self._dt = CONTROL_PERIOD_S / self.substeps
+        self._params = np.array([self._dt, STEER_RATE_RPS * self._dt, BALL_ROLL_DECEL_MPS2,
+                                 WALL_RESTITUTION, BUMPER_RESTITUTION, BUMPER_GRIP,
+                                 KEEPER_RESTITUTION])
+        self._arcs: np.ndarray | None = None  #: numba kernel's settled-steering arcs
         z = np.zeros(self.n)
         self.steer = np.zeros((self.n, 4))  #: learner's module steering angles, rad
         self.keeper_steer = z.copy()  #: keeper's (common) module steering angle, rad
@@ -280,10 +290,7 @@ class FastSim:
         if a.dtype.kind not in "iu" or a.min() < 0 or a.max() >= NUM_ACTIONS:
             raise ValueError(f"actions must be integers in 0..{NUM_ACTIONS - 1}")
         live = ~self.done
-        overlap = np.zeros(self.n, dtype=bool)
-        for _ in range(self.substeps):
-            overlap |= self._substep(a, live)
-        touch = overlap.copy()
+        touch = self._physics(a, live)
         near = np.flatnonzero(np.hypot(self.kx - self.lx, self.ky - self.ly) < _BOX_REACH_M)
         if len(near):
             touch[near] |= boxes_touch(self.lx[near], self.ly[near], self.lyaw[near],
@@ -304,6 +311,25 @@ class FastSim:
                           self.steps.copy())
 
     # --- physics ---------------------------------------------------------------------------
+    def _physics(self, a, live) -> np.ndarray:
+        """All sub-steps of one control period; returns where the robots would have
+        overlapped (bool ``(n,)``, a new array)."""
+        if self.physics == "numpy":
+            overlap = np.zeros(self.n, dtype=bool)
+            for _ in range(self.substeps):
+                overlap |= self._substep(a, live)
+            return overlap
+        from sim.fastsim_kernel import physics_step, settled_arcs
+
+        if self._arcs is None:
+            self._arcs = settled_arcs(_MOD_SPEED, _MOD_STEER, self._dt)
+        overlap = np.empty(self.n, dtype=bool)
+        physics_step(a.astype(np.int64, copy=False), live, self.substeps, self._params,
+                     _MOD_SPEED, _MOD_STEER, self._arcs, self.keeper_speed, self.lx, self.ly,
+                     self.lyaw, self.steer, self.kx, self.ky, self.kyaw, self.keeper_steer,
+                     self._keeper_target, self.bx, self.by, self.bvx, self.bvy, overlap)
+        return overlap
+
     def _substep(self, a, live) -> np.ndarray:
         """One physics sub-step; returns where the robots would have overlapped."""
         dt = self._dt

@@ -133,3 +133,31 @@ def test_keeper_wheels_slew_before_it_chases_sideways():
     # Wheels turning from straight (along the keeper's -x heading) toward the ball's side:
     # the first period's sideways motion is shorter than a settled period's.
     assert 0 < first < 0.8 * last
+
+
+@pytest.mark.parametrize("difficulty", [0.0, 1.0])
+def test_numba_physics_equals_the_numpy_oracle(difficulty):
+    n = 1500
+    ks = np.random.default_rng(4).choice([0.0, 0.5, 1.0], n)
+    sims = [FastSim(n, keeper_speed=ks, seed=8, difficulty=difficulty, physics=p)
+            for p in ("numba", "numpy")]
+    rng = np.random.default_rng(8)
+    seen = {"goal": 0, "collision": 0, "done": 0}
+    for _ in range(40):
+        # Mostly pushes (goals, keeper contacts, wall bounces), some random actions.
+        act = np.where(rng.random(n) < 0.7, rng.choice([1, 2, 3], n), rng.integers(0, 7, n))
+        ra, rb = (s.step(act) for s in sims)
+        pa, pb = (s.poses() for s in sims)
+        for k in pa:
+            np.testing.assert_allclose(pa[k], pb[k], rtol=0, atol=1e-9, err_msg=k)
+        np.testing.assert_allclose(sims[0].steer, sims[1].steer, rtol=0, atol=1e-12)
+        for f in ("goal", "ball_out", "timeout", "collision", "done"):
+            assert np.array_equal(getattr(ra, f), getattr(rb, f)), f
+        seen["goal"] += ra.goal.sum()
+        seen["collision"] += ra.collision.sum()
+    assert seen["collision"] > 0 and (difficulty > 0 or seen["goal"] > 0), seen
+
+
+def test_unknown_physics_backend_is_rejected():
+    with pytest.raises(ValueError, match="physics"):
+        FastSim(2, physics="cuda")

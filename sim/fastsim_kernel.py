@@ -1,0 +1,310 @@
+"""The fast simulator's physics as one numba-compiled loop over trials.
+
+:func:`physics_step` advances every live trial by ``substeps`` physics sub-steps in one call:
+trials are independent, so each one runs all its sub-steps in registers instead of numpy
+making ~100 full-batch temporaries per sub-step. It follows the numpy implementation in
+:class:`sim.fastsim.FastSim` (``physics="numpy"``, kept as the oracle) operation by operation,
+in the same order and with the same formulas; ``tests/sim/test_fastsim.py`` checks that the
+two agree to 1e-9 over random batches with contacts of every kind. Trials that are not live
+are not touched at all (frozen until reset).
+
+Compiled with ``cache=True`` (next to this file, or without a disk cache where none is
+writable, as :mod:`sim.projection`): the first call on a fresh install compiles for a few
+seconds.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from sim.field import (
+    BALL_RADIUS_M,
+    GOAL_HALF_WIDTH_M,
+    GOAL_LINE_X_M,
+    HALF_LENGTH_M,
+    HALF_WIDTH_M,
+    MODULE_POSITIONS_M,
+    ROBOT_LENGTH_M,
+    ROBOT_WIDTH_M,
+    VMAX_MPS,
+)
+from sim.keeper import GUARD_X_MAX_M, GUARD_X_MIN_M, GUARD_Y_MAX_M, KEEPER_GAIN_PER_S
+from sim.rules import CONTACT_MARGIN_M
+
+_HL, _HW, _R = ROBOT_LENGTH_M / 2, ROBOT_WIDTH_M / 2, BALL_RADIUS_M
+_REACH2 = (math.hypot(_HL, _HW) + _R) ** 2  #: ball-centre distance^2 beyond which no contact
+_BOX_REACH_M = 2 * math.hypot(_HL, _HW) + CONTACT_MARGIN_M
+_POS = np.asarray(MODULE_POSITIONS_M, dtype=float)
+_POS_NORM = float(_POS[:, 0] @ _POS[:, 0] + _POS[:, 1] @ _POS[:, 1])
+
+#: Layout of the ``params`` vector of :func:`physics_step`.
+PARAM_NAMES = ("dt", "steer_step", "roll_decel", "wall_restitution", "bumper_restitution",
+               "bumper_grip", "keeper_restitution")
+
+
+def _jit(func):
+    """``numba.njit(cache=True)``, or without the on-disk cache where none is writable."""
+    try:
+        return numba.njit(cache=True, fastmath=False, nogil=True)(func)
+    except RuntimeError:  # numba: "cannot cache function ...: no locator available"
+        return numba.njit(cache=False, fastmath=False, nogil=True)(func)
+
+
+@numba.njit(inline="always")
+def _clip(x, lo, hi):
+    return min(max(x, lo), hi)
+
+
+@numba.njit(inline="always")
+def _slew(cur, target, rdt):
+    """Steering after a sub-step and its mean over the sub-step (linear slew at the limit)."""
+    mv = target - cur
+    if abs(mv) <= rdt:
+        end = target  # exactly, so that a settled module is recognised
+    else:
+        mv = math.copysign(rdt, mv)
+        end = cur + mv
+    return end, end - mv * abs(mv) / (2 * rdt)
+
+
+@numba.njit(inline="always")
+def _clamp_box(x, y, c, s):
+    """Clamp a chassis centre (heading cosine, sine ``c, s``) so the box stays in the walls."""
+    c, s = abs(c), abs(s)
+    ex, ey = _HL * c + _HW * s, _HL * s + _HW * c
+    return (_clip(x, -HALF_LENGTH_M + ex, HALF_LENGTH_M - ex),
+            _clip(y, -HALF_WIDTH_M + ey, HALF_WIDTH_M - ey))
+
+
+@numba.njit(inline="always")
+def _sat_radius(ca, sa, ux, uy):
+    return _HL * abs(ca * ux + sa * uy) + _HW * abs(-sa * ux + ca * uy)
+
+
+@numba.njit(inline="always")
+def _boxes_overlap(ax, ay, ca, sa, bx, by, cb, sb):
+    """Separating-axis test of two chassis rectangles (margin 0), as sim.rules.boxes_touch;
+    headings given by cosine and sine."""
+    dx, dy = bx - ax, by - ay
+    for k in range(4):
+        if k == 0:
+            ux, uy = ca, sa
+        elif k == 1:
+            ux, uy = -sa, ca
+        elif k == 2:
+            ux, uy = cb, sb
+        else:
+            ux, uy = -sb, cb
+        if abs(dx * ux + dy * uy) > _sat_radius(ca, sa, ux, uy) + _sat_radius(cb, sb, ux, uy):
+            return False
+    return True
+
+
+@numba.njit(inline="always")
+def _ball_box(bx, by, bvx, bvy, rx, ry, c, s, rvx, rvy, rom, restitution, grip):
+    """Ball against a chassis rectangle (heading cosine, sine ``c, s``) moving with
+    ``(rvx, rvy, rom)``; returns the ball."""
+    dx, dy = bx - rx, by - ry
+    if dx * dx + dy * dy >= _REACH2:
+        return bx, by, bvx, bvy
+    lx, ly = c * dx + s * dy, -s * dx + c * dy
+    qx, qy = _clip(lx, -_HL, _HL), _clip(ly, -_HW, _HW)
+    ex, ey = lx - qx, ly - qy
+    d = math.hypot(ex, ey)
+    if not d < _R:
+        return bx, by, bvx, bvy
+    if d < 1e-9:  # centre inside the box: leave through the nearest face (first minimum)
+        pens = (_HL - lx, _HL + lx, _HW - ly, _HW + ly)
+        face, best = 0, pens[0]
+        for k in range(1, 4):
+            if pens[k] < best:
+                face, best = k, pens[k]
+        if face < 2:
+            fx, fy = (1.0 if face == 0 else -1.0), 0.0
+            qx, qy = fx * _HL, ly
+        else:
+            fx, fy = 0.0, (1.0 if face == 2 else -1.0)
+            qx, qy = lx, fy * _HW
+        ex, ey, d = fx, fy, 1.0
+    nbx, nby = ex / d, ey / d
+    nx, ny = c * nbx - s * nby, s * nbx + c * nby
+    qwx, qwy = c * qx - s * qy, s * qx + c * qy
+    bx, by = rx + qwx + nx * _R, ry + qwy + ny * _R
+    vcx, vcy = rvx - rom * qwy, rvy + rom * qwx
+    relx, rely = bvx - vcx, bvy - vcy
+    vn = relx * nx + rely * ny
+    tx, ty = relx - vn * nx, rely - vn * ny
+    keep = 1.0
+    if vn < 0:
+        vn, keep = -restitution * vn, 1.0 - grip
+    return bx, by, vcx + vn * nx + keep * tx, vcy + vn * ny + keep * ty
+
+
+@numba.njit(inline="always")
+def _ball_walls(bx, by, bvx, bvy, e):
+    lo_x, hi_x, hi_y = -HALF_LENGTH_M + _R, HALF_LENGTH_M - _R, HALF_WIDTH_M - _R
+    if bx < lo_x:
+        bx, bvx = 2 * lo_x - bx, -e * bvx
+    if bx > hi_x and abs(by) >= GOAL_HALF_WIDTH_M and bx < GOAL_LINE_X_M:
+        bx, bvx = 2 * hi_x - bx, -e * abs(bvx)
+    if by > hi_y:
+        by, bvy = 2 * hi_y - by, -e * bvy
+    if -by > hi_y:
+        by, bvy = -2 * hi_y - by, -e * bvy
+    for k in range(2):
+        py = GOAL_HALF_WIDTH_M if k == 0 else -GOAL_HALF_WIDTH_M
+        dx, dy = bx - GOAL_LINE_X_M, by - py
+        d = math.hypot(dx, dy)
+        if d < _R:
+            nx, ny = dx / max(d, 1e-9), dy / max(d, 1e-9)
+            bx, by = GOAL_LINE_X_M + nx * _R, py + ny * _R
+            vn = bvx * nx + bvy * ny
+            if vn < 0:
+                dv = -(1 + e) * vn
+                bvx, bvy = bvx + dv * nx, bvy + dv * ny
+    return bx, by, bvx, bvy
+
+
+@numba.njit(inline="always")
+def _arc(vx, vy, om, dt):
+    """Body displacement and heading change of a constant twist over ``dt`` (exact arc)."""
+    dth = om * dt
+    if abs(dth) < 1e-9:
+        sa, ca = 1.0 - dth * dth / 6, dth / 2
+    else:
+        sa, ca = math.sin(dth) / dth, (1 - math.cos(dth)) / dth
+    return (vx * sa - vy * ca) * dt, (vx * ca + vy * sa) * dt, dth
+
+
+@_jit
+def settled_arcs(mod_speed, mod_steer, dt):
+    """Per action, ``(NUM_ACTIONS, 3)``: the sub-step arc with the steering at its targets
+    (same arithmetic as :func:`physics_step`'s slewing branch)."""
+    out = np.empty((mod_speed.shape[0], 3))
+    for a in range(mod_speed.shape[0]):
+        wsx = wsy = wom = 0.0
+        for m in range(4):
+            wx = mod_speed[a, m] * math.cos(mod_steer[a, m])
+            wy = mod_speed[a, m] * math.sin(mod_steer[a, m])
+            wsx += wx
+            wsy += wy
+            wom += wy * _POS[m, 0] - wx * _POS[m, 1]
+        out[a, 0], out[a, 1], out[a, 2] = _arc(wsx / 4, wsy / 4, wom / _POS_NORM, dt)
+    return out
+
+
+@_jit
+def physics_step(actions, live, substeps, params, mod_speed, mod_steer, arc, keeper_speed,
+                 lx, ly, lyaw, steer, kx, ky, kyaw, ksteer, ktarget, bx, by, bvx, bvy,
+                 overlap):
+    """Advance the live trials by ``substeps`` sub-steps, in place.
+
+    Args:
+        actions: ``(n,)`` int action indices; live: ``(n,)`` bool.
+        substeps: sub-steps per call; params: ``(7,)`` float, :data:`PARAM_NAMES` order.
+        mod_speed, mod_steer: ``(NUM_ACTIONS, 4)`` module targets per action (m/s, rad).
+        arc: ``(NUM_ACTIONS, 3)``: body displacement x, y (m) and heading change (rad) over
+            one sub-step with the steering settled at the action's angles (the common case;
+            computed by :func:`settled_arcs`).
+        keeper_speed: ``(n,)`` keeper speed fraction.
+        lx, ly, lyaw, steer (n, 4), kx, ky, kyaw, ksteer, ktarget, bx, by, bvx, bvy: the
+            state, ``(n,)`` float64 each but ``steer``; updated in place.
+        overlap: ``(n,)`` bool out: the robots' boxes would have overlapped in a sub-step.
+    """
+    dt, rdt, decel, wall_e, bump_e, grip, keep_e = (params[0], params[1], params[2],
+                                                    params[3], params[4], params[5],
+                                                    params[6])
+    for i in range(lx.shape[0]):
+        overlap[i] = False
+        if not live[i]:
+            continue
+        a = actions[i]
+        kc, ks = math.cos(kyaw[i]), math.sin(kyaw[i])
+        vmax = _clip(keeper_speed[i], 0.0, 1.0) * VMAX_MPS
+        c, s = math.cos(lyaw[i]), math.sin(lyaw[i])
+        for _ in range(substeps):
+            # Learner: slewed steering -> least-squares twist -> constant-twist arc.
+            settled = True
+            for m in range(4):
+                if steer[i, m] != mod_steer[a, m]:
+                    settled = False
+            if settled:
+                dxb, dyb, dth = arc[a, 0], arc[a, 1], arc[a, 2]
+            else:
+                wsx = wsy = wom = 0.0
+                for m in range(4):
+                    end, mean = _slew(steer[i, m], mod_steer[a, m], rdt)
+                    steer[i, m] = end
+                    wx = mod_speed[a, m] * math.cos(mean)
+                    wy = mod_speed[a, m] * math.sin(mean)
+                    wsx += wx
+                    wsy += wy
+                    wom += wy * _POS[m, 0] - wx * _POS[m, 1]
+                dxb, dyb, dth = _arc(wsx / 4, wsy / 4, wom / _POS_NORM, dt)
+            om = dth / dt
+            nyaw = lyaw[i] + dth
+            if nyaw > math.pi:
+                nyaw -= 2 * math.pi
+            elif nyaw <= -math.pi:
+                nyaw += 2 * math.pi
+            nc, ns = (math.cos(nyaw), math.sin(nyaw)) if dth != 0 else (c, s)
+            nlx, nly = _clamp_box(lx[i] + c * dxb - s * dyb, ly[i] + s * dxb + c * dyb, nc, ns)
+            # Keeper: crab toward the clamped ball, along its slewed wheels.
+            kvx = kvy = 0.0
+            if vmax > 0:
+                tx = _clip(bx[i], GUARD_X_MIN_M, GUARD_X_MAX_M)
+                ty = _clip(by[i], -GUARD_Y_MAX_M, GUARD_Y_MAX_M)
+                kvx, kvy = KEEPER_GAIN_PER_S * (tx - kx[i]), KEEPER_GAIN_PER_S * (ty - ky[i])
+                norm = math.hypot(kvx, kvy)
+                if norm > vmax:
+                    sc = vmax / max(norm, 1e-12)
+                    kvx, kvy = kvx * sc, kvy * sc
+                bvx_k, bvy_k = kc * kvx + ks * kvy, -ks * kvx + kc * kvy
+                speed = math.hypot(bvx_k, bvy_k)
+                ang = math.atan2(bvy_k, bvx_k)
+                if abs(ang) > math.pi / 2 + 1e-12:
+                    ang -= math.copysign(math.pi, ang)
+                    speed = -speed
+                if speed != 0:
+                    ktarget[i] = ang
+                end, mean = _slew(ksteer[i], ktarget[i], rdt)
+                ksteer[i] = end
+                vx, vy = speed * math.cos(mean), speed * math.sin(mean)
+                kvx, kvy = kc * vx - ks * vy, ks * vx + kc * vy
+            else:  # standing: the wheels still turn to the last commanded angle
+                ksteer[i] = _slew(ksteer[i], ktarget[i], rdt)[0]
+            nkx, nky = _clamp_box(kx[i] + kvx * dt, ky[i] + kvy * dt, kc, ks)
+            # Robots block each other.
+            lom = om
+            if (math.hypot(nkx - nlx, nky - nly) < _BOX_REACH_M
+                    and _boxes_overlap(nlx, nly, nc, ns, nkx, nky, kc, ks)):
+                overlap[i] = True
+                nlx, nly, nyaw, nc, ns = lx[i], ly[i], lyaw[i], c, s
+                nkx, nky = kx[i], ky[i]
+                kvx = kvy = lom = 0.0
+            lvx, lvy = (nlx - lx[i]) / dt, (nly - ly[i]) / dt
+            lx[i], ly[i], lyaw[i], kx[i], ky[i] = nlx, nly, nyaw, nkx, nky
+            # Ball: roll, then the two chassis, the walls and posts.
+            x, y, u, v = bx[i], by[i], bvx[i], bvy[i]
+            sp = math.hypot(u, v)
+            sc = max(sp - decel * dt, 0.0) / max(sp, 1e-12) if sp > 1e-12 else 0.0
+            u, v = u * sc, v * sc
+            x, y = x + u * dt, y + v * dt
+            x, y, u, v = _ball_box(x, y, u, v, nlx, nly, nc, ns, lvx, lvy, lom, bump_e, grip)
+            x, y, u, v = _ball_box(x, y, u, v, nkx, nky, kc, ks, kvx, kvy, 0.0, keep_e, 0.0)
+            x, y, u, v = _ball_walls(x, y, u, v, wall_e)
+            bx[i], by[i], bvx[i], bvy[i] = x, y, u, v
+            # A ball the walls pushed back into the learner stops it (moved back out).
+            dx, dy = x - nlx, y - nly
+            if dx * dx + dy * dy < _REACH2:
+                px, py = nc * dx + ns * dy, -ns * dx + nc * dy
+                ex, ey = px - _clip(px, -_HL, _HL), py - _clip(py, -_HW, _HW)
+                d = math.hypot(ex, ey)
+                if _R - 1e-9 > d > 1e-9:
+                    push = (_R - d) / d
+                    lx[i] = nlx - (nc * ex - ns * ey) * push
+                    ly[i] = nly - (ns * ex + nc * ey) * push
+            c, s = nc, ns
