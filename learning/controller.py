@@ -3,9 +3,12 @@
 Inside: the policy's state pipeline (per-object CVA estimators -> lost flags -> quantiser,
 :class:`learning.policy.StateCoder` with batch 1) and its modular Q tables, acting greedily.
 It holds an action as training did: a new decision is taken when the discrete state changes
-or after the policy's ``hold_cap`` control periods. Call :meth:`LearnedController.act` once
-per control period (``sim.field.CONTROL_PERIOD_S``); ``stamp_ns`` is used only to reject
-time going backwards (a sign of a replayed or restarted stream without :meth:`reset`).
+or after the policy's ``hold_cap`` control periods; with the policy's ``escape`` departure
+(:func:`learning.qlearning.escape_values`) a hold-cap decision in an unchanged state does
+not re-choose the held action, as in training and :func:`learning.train.evaluate`. Call
+:meth:`LearnedController.act` once per control period (``sim.field.CONTROL_PERIOD_S``);
+``stamp_ns`` is used only to reject time going backwards (a sign of a replayed or restarted
+stream without :meth:`reset`).
 """
 
 from __future__ import annotations
@@ -15,17 +18,20 @@ from pathlib import Path
 import numpy as np
 
 from learning.policy import LearnedPolicy, action_codes
-from learning.qlearning import greedy
+from learning.qlearning import escape_values, greedy
 
 
 class LearnedController:
     """Greedy modular-Q controller over one stream of feature vectors."""
 
-    def __init__(self, policy: LearnedPolicy, epsilon: float = 0.0, seed: int = 0) -> None:
+    def __init__(self, policy: LearnedPolicy, epsilon: float = 0.0, seed: int = 0,
+                 escape: bool | None = None) -> None:
         if not 0.0 <= epsilon <= 1.0:
             raise ValueError(f"epsilon must be in [0, 1], got {epsilon}")
         self.policy = policy
         self.epsilon = float(epsilon)
+        #: hold-cap escape (:func:`learning.qlearning.escape_values`); default: as trained
+        self.escape = bool(policy.meta.get("escape", False)) if escape is None else bool(escape)
         self._rng = np.random.default_rng(seed)
         self._coder = policy.coder(1)
         self.reset()
@@ -69,6 +75,8 @@ class LearnedController:
         self._hold += 1
         if comb != self._held or self._hold >= self.policy.hold_cap or self._held < 0:
             values = q.action_values(shoot, k)
+            if self.escape and comb == self._held:
+                values = escape_values(values, [self._action], [True])
             if self.epsilon and self._rng.random() < self.epsilon:
                 self._action = int(self._rng.integers(0, values.shape[-1]))
             else:

@@ -113,3 +113,25 @@ def epsilon_greedy(q_rows: np.ndarray, rng: np.random.Generator,
     act = greedy(q_rows, rng)
     rand = rng.random(act.shape) < epsilon
     return np.where(rand, rng.integers(0, q_rows.shape[-1], act.shape), act)
+
+
+def escape_values(values: np.ndarray, held_action, stuck) -> np.ndarray:
+    """Action values with the held action ruled out where ``stuck`` (the ``escape``
+    departure of :mod:`learning.train`).
+
+    A decision forced by the hold cap while the discrete state has not changed means the held
+    action left the state as it was for ``hold_cap`` control periods; re-choosing it (what a
+    frozen greedy table does) keeps the robot in that self-loop for the rest of the trial.
+
+    Args:
+        values: ``(B, A)`` action values.
+        held_action: ``(B,)`` the action held until now.
+        stuck: ``(B,)`` bool, True where the state did not change over the hold.
+
+    Returns:
+        ``(B, A)`` copy, ``-inf`` at the held action of stuck rows.
+    """
+    out = np.array(values, float)
+    rows = np.flatnonzero(stuck)
+    out[rows, np.asarray(held_action, np.int64)[rows]] = -np.inf
+    return out

@@ -24,7 +24,16 @@ Learning protocol (decisions; LEARNING-NOTES explains why each matters):
       Carlo), instead of the online one-step updates. Measured beside the paper's learner in
       ``learning/EXPERIMENTS.md``.
     * ``eval_every``: periodic frozen-policy evaluations from the full start distribution
-      (their time is not counted in ``wall_s``), in ``RunResult.evals``.
+      (their time is not counted in ``wall_s``), in ``RunResult.evals``; with ``keep_best``
+      the policy returned is the best-evaluated of those snapshots (its trial and score in
+      ``policy.meta["kept_snapshot"]``), not the last table. Why: on these aliased states the
+      greedy table never settles (each update demotes the action just tried and failed), so
+      the frozen last table scores well below the training rate and swings between
+      snapshots (``learning/EXPERIMENTS.md`` section 8).
+    * Named departure ``escape``: a decision forced by the hold cap in an unchanged state
+      does not re-choose the held action (:func:`learning.qlearning.escape_values`); stored
+      in the policy's meta and applied by :func:`evaluate` and
+      :class:`learning.controller.LearnedController`.
 
 Result file (JSON, one per run): the config, per-100-trial bins (success rate, collision rate
 = fraction of trials with a collision, mean keeper speed, keeper dimension, start difficulty),
@@ -33,6 +42,7 @@ every change of speed/dimension/difficulty, and the final evaluation.
 
 from __future__ import annotations
 
+import copy
 import json
 import time
 from dataclasses import asdict, dataclass, field
@@ -50,6 +60,7 @@ from learning.qlearning import (
     REWARD_COLLISION,
     REWARD_GOAL,
     epsilon_greedy,
+    escape_values,
 )
 from learning.quantiser import Quantiser
 from sim.fastsim import FastSim
@@ -176,6 +187,8 @@ class TrainConfig:
     lam: float | None = None  #: departure: offline lambda-returns at trial end (1 = Monte Carlo)
     eval_every: int = 0  #: every so many finished trials, evaluate the frozen policy ...
     eval_trials: int = 500  #: ... on this many trials from the full start distribution
+    keep_best: bool = False  #: with eval_every: the policy kept is the best-evaluated snapshot
+    escape: bool = False  #: departure: hold-cap re-decision, same state, skips the held action
 
 
 @dataclass
@@ -328,7 +341,10 @@ def run_trials(policy: LearnedPolicy, sim: FastSim, coder: StateCoder, n_trials:
             d = np.flatnonzero(decide)
             if learn:
                 q.mark_conflicts(shoot[d], k[d])
-            act[d] = epsilon_greedy(q.action_values(shoot[d], k[d]), rng, cfg.epsilon)
+            values = q.action_values(shoot[d], k[d])
+            if cfg.escape:
+                values = escape_values(values, act[d], has_prev[d] & (comb[d] == held[d]))
+            act[d] = epsilon_greedy(values, rng, cfg.epsilon)
             prev_s[d], prev_k[d], held[d] = shoot[d], k[d], comb[d]
             hold[d] = 0
             r_goal[d] = r_coll[d] = 0.0
@@ -399,7 +415,7 @@ def train(models: dict, quantiser: Quantiser, cfg: TrainConfig, progress=None,
     q = ModularQ(models["ball"].order, models["goal"].order, cfg.dim,
                  plain=cfg.learner == "plain")
     policy = LearnedPolicy(models, quantiser, q, cfg.hold_cap,
-                           {"mode": cfg.mode, "seed": cfg.seed})
+                           {"mode": cfg.mode, "seed": cfg.seed, "escape": cfg.escape})
     sched = ComplexityScheduler(cfg.mode, cfg.dim, models["keeper"].order, cfg.speed,
                                 max_speed=cfg.max_speed, **cfg.scheduler)
     lem = EasyMissions(tuple(cfg.lem_levels)) if cfg.lem else None
@@ -407,6 +423,7 @@ def train(models: dict, quantiser: Quantiser, cfg: TrainConfig, progress=None,
     evals: list[dict] = []
     n_done = [0]
     eval_wall = [0.0]
+    best: list = [-1.0, None]  #: (success, ModularQ) of the best periodic evaluation
 
     def on_trial(serial, success, collided, speed):
         n_done[0] += 1
@@ -415,6 +432,8 @@ def train(models: dict, quantiser: Quantiser, cfg: TrainConfig, progress=None,
             ev = evaluate(policy, cfg.eval_trials, speed=sched.speed,
                           seed=cfg.seed + 1000 + n_done[0], epsilon=cfg.epsilon)
             evals.append({"trial": n_done[0], **ev})
+            if cfg.keep_best and ev["success"] > best[0]:
+                best[0], best[1] = ev["success"], copy.deepcopy(q)
             eval_wall[0] += time.perf_counter() - te
         rows = bins.add(serial, success, collided, speed, q.keeper_dim,
                         lem.difficulty if lem else 1.0)
@@ -438,6 +457,11 @@ def train(models: dict, quantiser: Quantiser, cfg: TrainConfig, progress=None,
                        speed=lambda: sched.speed)
     wall = time.perf_counter() - t0 - eval_wall[0]  # training only
     policy.meta.update({"speed": sched.speed, "trials": cfg.trials})
+    if cfg.keep_best and best[1] is not None:
+        policy.q = best[1]
+        policy.meta["kept_snapshot"] = {"trial": next(e["trial"] for e in evals
+                                                      if e["success"] == best[0]),
+                                        "success": best[0]}
     evaluation = evaluate(policy, eval_trials, speed=sched.speed, seed=cfg.seed + 1,
                           epsilon=cfg.epsilon) if eval_trials else {}
     return RunResult(asdict(cfg), bins.rows, [asdict(c) for c in sched.changes],
@@ -445,9 +469,16 @@ def train(models: dict, quantiser: Quantiser, cfg: TrainConfig, progress=None,
 
 
 def evaluate(policy: LearnedPolicy, n_trials: int, speed: float = 0.0, seed: int = 0,
-             epsilon: float = EPSILON, batch: int = 1024, difficulty: float = 1.0) -> dict:
-    """Frozen-policy success and collision rates from the given start distribution."""
-    cfg = TrainConfig(epsilon=epsilon, hold_cap=policy.hold_cap)
+             epsilon: float = EPSILON, batch: int = 1024, difficulty: float = 1.0,
+             escape: bool | None = None) -> dict:
+    """Frozen-policy success and collision rates from the given start distribution.
+
+    ``escape`` (default: the policy's ``meta["escape"]``, False if absent) applies the
+    hold-cap escape of :func:`learning.qlearning.escape_values` when acting.
+    """
+    if escape is None:
+        escape = bool(policy.meta.get("escape", False))
+    cfg = TrainConfig(epsilon=epsilon, hold_cap=policy.hold_cap, escape=escape)
     rng = np.random.default_rng(seed)
     outcomes = []
     batch = min(batch, n_trials)
@@ -458,7 +489,8 @@ def evaluate(policy: LearnedPolicy, n_trials: int, speed: float = 0.0, seed: int
                speed=lambda: speed)
     arr = np.array(outcomes, float)
     return {"trials": n_trials, "speed": speed, "epsilon": epsilon, "difficulty": difficulty,
-            "success": float(arr[:, 0].mean()), "collision": float(arr[:, 1].mean())}
+            "escape": escape, "success": float(arr[:, 0].mean()),
+            "collision": float(arr[:, 1].mean())}
 
 
 # --- model folder ------------------------------------------------------------------------------
