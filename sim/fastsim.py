@@ -44,6 +44,13 @@ pybullet world has to agree with them):
   the goal posts with restitution ``WALL_RESTITUTION``; the goal mouth is open to it.
 * Events after each control period, as :mod:`sim.rules`: goal, ball out, timeout end a trial
   (the trial then stays frozen until it is reset); a collision does not.
+
+Implementation: the sub-step physics runs in :func:`sim.fastsim_kernel.physics_step`, one
+numba-compiled loop over trials (numba, because the batched numpy version, ``physics="numpy"``,
+peaked at ~1.1 M trial-steps/s for the physics alone at batch 8192 after the steering slew was
+added, against ~6.8 M for the kernel; with the camera features the step then runs at ~2 M
+trial-steps/s, benchmarks/bench_fastsim.py). The numpy version stays as the oracle: a test
+checks that the two agree to 1e-9.
 """
 
 from __future__ import annotations
