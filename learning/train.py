@@ -33,7 +33,9 @@ Learning protocol (decisions; LEARNING-NOTES explains why each matters):
     * Named departure ``escape``: a decision forced by the hold cap in an unchanged state
       does not re-choose the held action (:func:`learning.qlearning.escape_values`); stored
       in the policy's meta and applied by :func:`evaluate` and
-      :class:`learning.controller.LearnedController`.
+      :class:`learning.controller.LearnedController`. ``eval_escape`` stores it for the
+      frozen policy only (training acts without it): measured, escape helps frozen tables
+      and did not help while learning (``learning/EXPERIMENTS.md`` section 8).
 
 Result file (JSON, one per run): the config, per-100-trial bins (success rate, collision rate
 = fraction of trials with a collision, mean keeper speed, keeper dimension, start difficulty),
@@ -189,6 +191,7 @@ class TrainConfig:
     eval_trials: int = 500  #: ... on this many trials from the full start distribution
     keep_best: bool = False  #: with eval_every: the policy kept is the best-evaluated snapshot
     escape: bool = False  #: departure: hold-cap re-decision, same state, skips the held action
+    eval_escape: bool = False  #: the policy acts with ``escape`` when frozen (not in training)
 
 
 @dataclass
@@ -415,7 +418,8 @@ def train(models: dict, quantiser: Quantiser, cfg: TrainConfig, progress=None,
     q = ModularQ(models["ball"].order, models["goal"].order, cfg.dim,
                  plain=cfg.learner == "plain")
     policy = LearnedPolicy(models, quantiser, q, cfg.hold_cap,
-                           {"mode": cfg.mode, "seed": cfg.seed, "escape": cfg.escape})
+                           {"mode": cfg.mode, "seed": cfg.seed,
+                            "escape": bool(cfg.escape or cfg.eval_escape)})
     sched = ComplexityScheduler(cfg.mode, cfg.dim, models["keeper"].order, cfg.speed,
                                 max_speed=cfg.max_speed, **cfg.scheduler)
     lem = EasyMissions(tuple(cfg.lem_levels)) if cfg.lem else None

@@ -56,3 +56,12 @@ def test_keep_best_keeps_the_best_evaluated_snapshot(model):
     # the kept table scores again what it scored when it was evaluated (same trials)
     again = evaluate(res.policy, cfg.eval_trials, seed=cfg.seed + 1000 + kept["trial"])
     assert again["success"] == kept["success"]
+
+
+def test_eval_escape_is_stored_for_the_frozen_policy_only(model):
+    models, quantiser = model
+    cfg = TrainConfig(trials=40, batch=20, dim=1, max_speed=0.0, lem_levels=(0.0,),
+                      eval_escape=True)
+    res = train(models, quantiser, cfg, eval_trials=0)
+    assert res.policy.meta["escape"] and LearnedController(res.policy).escape
+    assert not res.config["escape"]
