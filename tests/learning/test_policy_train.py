@@ -81,16 +81,36 @@ def test_short_run_records_bins_and_learns_values(learning_run):
     assert res.policy.q.q_avoid.min() < 0        # collisions were penalised
 
 
-def test_short_seeded_run_learns_to_score_from_easy_starts(learning_run):
-    """Loose bound: from the easiest starts, at keeper speed 0, the trained policy (10 %
-    random actions) scores clearly more often than the untrained one."""
+def _learns_from_easy_starts(models, quantiser, res):
     from learning.train import evaluate
 
-    models, quantiser, res = learning_run
     trained = evaluate(res.policy, 200, seed=9, difficulty=0.0, batch=200)["success"]
     fresh = LearnedPolicy(models, quantiser, ModularQ(models["ball"].order,
                                                       models["goal"].order, 1))
     untrained = evaluate(fresh, 200, seed=9, difficulty=0.0, batch=200)["success"]
+    return trained, untrained
+
+
+@pytest.mark.xfail(strict=True, reason="since the fastsim physics change fda914f (bumper grip "
+                   "0, rolling ball, steering slew) the paper's one-step learner unlearns from "
+                   "the easy starts (21 -> 3 % over 1,000 trials, frozen 2 % vs 34.5 % for the "
+                   "untrained table); learning/EXPERIMENTS.md section 8. Strict: an XPASS "
+                   "means it learns again - remove this mark.")
+def test_short_seeded_run_learns_to_score_from_easy_starts(learning_run):
+    """Loose bound: from the easiest starts, at keeper speed 0, the trained policy (10 %
+    random actions) scores clearly more often than the untrained one."""
+    trained, untrained = _learns_from_easy_starts(*learning_run)
+    assert trained > untrained + 0.1
+
+
+def test_short_seeded_lambda_run_learns_to_score_from_easy_starts(full_model):
+    """The same loose bound for the lambda-return departure (0.8, alpha 0.02), which still
+    learns from the easy starts on the current physics."""
+    models, quantiser = full_model
+    cfg = TrainConfig(dim=4, trials=1000, batch=250, seed=3, max_speed=0.0, lem_levels=(0.0,),
+                      lam=0.8, alpha=0.02)
+    res = train(models, quantiser, cfg, eval_trials=0)
+    trained, untrained = _learns_from_easy_starts(models, quantiser, res)
     assert trained > untrained + 0.1
 
 
