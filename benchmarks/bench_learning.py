@@ -3,7 +3,7 @@ measured from the full start distribution. Targets (issue 7): success > 60 % wit
 trials, <= 30 s per run.
 
 ``python benchmarks/bench_learning.py [--trials N] [--learner modular|plain] [--lam L]
-[--alpha A] [--model FOLDER] [--png PATH]``. The curve's training bins are at the
+[--alpha A] [--escape] [--model FOLDER] [--png PATH]``. The curve's training bins are at the
 easy-missions start difficulty of the moment (shown); the dots are frozen-policy evaluations
 (10 % random actions) from the FULL start distribution, every ``--eval-every`` trials. The PNG
 goes to ``benchmarks/out/learning_curve.png`` by default.
@@ -63,6 +63,8 @@ def main() -> None:
     ap.add_argument("--batch", type=int, default=1024)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--eval-every", type=int, default=10_000)
+    ap.add_argument("--escape", action="store_true",
+                    help="evaluate the frozen policy with the hold-cap escape (eval_escape)")
     ap.add_argument("--model", default=None, help="model folder (built and saved if missing)")
     ap.add_argument("--png", default="benchmarks/out/learning_curve.png")
     args = ap.parse_args()
@@ -77,7 +79,7 @@ def main() -> None:
           f"({time.perf_counter() - t0:.1f} s)")
     cfg = TrainConfig(trials=args.trials, max_speed=0.0, dim=args.dim, learner=args.learner,
                       lam=args.lam, batch=args.batch, seed=args.seed,
-                      eval_every=args.eval_every,
+                      eval_every=args.eval_every, eval_escape=args.escape,
                       **({} if args.alpha is None else {"alpha": args.alpha}))
     acc = []
 
@@ -97,7 +99,8 @@ def main() -> None:
     print(f"run: {args.trials} trials, {res.steps} steps, {res.wall_s:.1f} s training "
           f"({res.steps / res.wall_s:,.0f} steps/s); target <= 30 s for 80,000")
     print(f"final evaluation (full starts, 10 % random): {res.evaluation}")
-    title = (f"{args.learner} Q, lam={args.lam}, alpha={cfg.alpha}, dim {args.dim}, keeper "
+    title = (f"{args.learner} Q, lam={args.lam}, alpha={cfg.alpha}, escape={args.escape}, "
+             f"dim {args.dim}, keeper "
              f"speed 0, seed {args.seed}: final {100 * res.evaluation['success']:.1f}% "
              "from full starts")
     plot(res, Path(args.png), title)
