@@ -8,10 +8,13 @@ The paper's pipeline in one command, sized to finish in a few minutes on a 2-cor
    and the quantiser thresholds -> ``OUT/model/``.
 3. **Train** a short run of the proposed schedule (start at keeper dimension 1, 50 %
    criterion, add an axis when stuck, Q-values carried over) -> ``OUT/train/result.json`` and
-   ``OUT/train/policy.npz``.
+   ``OUT/train/policy.npz``. Starts are the easiest ones (``--difficulty 0``), as in the
+   reproduction sweep: from the full start distribution the paper's learner scores only about
+   10 % after 80,000 trials (``learning/EXPERIMENTS.md``).
 4. **Run** the learned policy in the sim-in-the-loop control loop of ``configs/sim-can.toml``:
    pybullet world, rendered camera, real perception, the CVA estimator, the CAN drive talking to
-   simulated motor-controller nodes on a virtual bus, recording on -> ``OUT/demo.mcap``.
+   simulated motor-controller nodes on a virtual bus, recording on -> ``OUT/demo.mcap``; the
+   keeper stands still (speed 0) and the starts are those of training.
 
 It prints the success and collision rates of training and of the closed loop, the loop's
 timing figures, and where the model, the plots and the MCAP log are.
@@ -34,12 +37,16 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", default="demo-output", help="folder for the results")
     p.add_argument("--train-trials", type=int, default=20_000,
                    help="trials of the proposed-schedule training run")
-    p.add_argument("--loop-trials", type=int, default=6,
+    p.add_argument("--loop-trials", type=int, default=10,
                    help="closed-loop trials of the learned policy in pybullet")
     p.add_argument("--loop-rate", type=float, default=10.0,
                    help="control-loop rate of the closed-loop run, Hz (default 10: the policy "
                         "decides every 0.1 s anyway, and each cycle renders a 320x240 frame with "
                         "pybullet's TinyRenderer, ~25 ms; configs/sim-can.toml itself says 30)")
+    p.add_argument("--difficulty", type=float, default=0.0,
+                   help="start difficulty of training and of the closed loop (0 = the easiest "
+                        "starts, the reproduction's default; 1 = the full start distribution, "
+                        "from which the learner scores ~10 %% after 80,000 trials)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--config", default=str(CONFIG),
                    help="robot config of the closed-loop run (default configs/sim-can.toml)")
@@ -51,7 +58,8 @@ def _say(msg: str) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from learning.train import TrainConfig, build_model, save_model, train
+    from learning.reproduce.plan import lem_levels, scheduler_settings
+    from learning.train import TrainConfig, build_model, evaluate, save_model, train
     from robot.commands.run import apply_overrides, run_config
     from robot.config import load_config
     from robot.timing import format_summary
@@ -82,13 +90,18 @@ def run(args: argparse.Namespace) -> int:
                  f"collision {row['collision']:.0%}, speed {row['speed']:.1f}, "
                  f"dim {row['dim']}")
 
-    cfg = TrainConfig(mode="proposed", dim=1, trials=args.train_trials, seed=args.seed)
-    result = train(models, quantiser, cfg, progress=progress)
+    batch = 256
+    cfg = TrainConfig(mode="proposed", dim=1, trials=args.train_trials, seed=args.seed,
+                      batch=batch, lem_levels=lem_levels(args.difficulty),
+                      scheduler=scheduler_settings(args.train_trials, batch))
+    result = train(models, quantiser, cfg, progress=progress, eval_trials=0)
+    ev = evaluate(result.policy, 2000, speed=0.0, seed=args.seed + 1,
+                  difficulty=args.difficulty)
     result.save(out / "train")
     policy_path = out / "train" / "policy.npz"
     times["train_s"] = time.perf_counter() - t0
-    ev = result.evaluation
-    _say(f"    fast simulator, frozen policy at speed {ev.get('speed', 0):.1f}: success "
+    _say(f"    keeper speed reached {result.changes[-1]['speed']:.1f} vmax, dimension "
+         f"{result.changes[-1]['dim']}; fast simulator, frozen policy at speed 0: success "
          f"{ev.get('success', float('nan')):.0%}, collision {ev.get('collision', float('nan')):.0%}"
          f" ({times['train_s']:.0f} s)")
 
@@ -99,7 +112,8 @@ def run(args: argparse.Namespace) -> int:
     robot_cfg = apply_overrides(load_config(args.config), record=str(mcap),
                                 trials=args.loop_trials, controller=str(policy_path))
     robot_cfg = dataclasses.replace(
-        robot_cfg, loop=dataclasses.replace(robot_cfg.loop, rate_hz=args.loop_rate))
+        robot_cfg, loop=dataclasses.replace(robot_cfg.loop, rate_hz=args.loop_rate),
+        sim=dataclasses.replace(robot_cfg.sim, difficulty=args.difficulty, keeper_speed=0.0))
     loop_result = run_config(robot_cfg, log=lambda line: _say("    " + line))
     times["loop_s"] = time.perf_counter() - t0
     times["total_s"] = time.perf_counter() - t_start
