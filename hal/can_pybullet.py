@@ -28,16 +28,17 @@ pybullet is only imported by :mod:`sim.world`, when the caller creates the world
 from __future__ import annotations
 
 import dataclasses
-import math
 
 import numpy as np
 
 from hal.can_drive import TWO_PI, CanDrive, CanDriveConfig
 from hal.can_sim_node import SimAxisConfig, SimMotorControllers, default_nodes
+from hal.pybullet_backends import SimClock
 
 
-class CanPybulletClock:
-    """Lock-step clock that ticks the simulated CAN nodes and steps the world.
+class CanPybulletClock(SimClock):
+    """Lock-step clock that ticks the simulated CAN nodes and steps the world (a
+    :class:`~hal.pybullet_backends.SimClock` whose every physics step also runs the nodes).
 
     Args:
         world: a :class:`sim.world.PybulletWorld` (not closed by this class).
@@ -48,7 +49,7 @@ class CanPybulletClock:
 
     def __init__(self, world, config: CanDriveConfig, node_config: SimAxisConfig | None = None,
                  robot: str = "learner") -> None:
-        self.world = world
+        super().__init__(world)
         self.robot = robot
         self.config = config
         self.nodes = SimMotorControllers(
@@ -61,15 +62,8 @@ class CanPybulletClock:
         self._steer = [self.nodes.node(n) for n in config.steer_node_ids]
         self._k_v = config.drive_gear_ratio / (TWO_PI * config.wheel_radius_m)
         self._k_s = config.steer_gear_ratio / TWO_PI
-        self.events: list[tuple[int, str]] = []
         self._measure(0.0)
         self.nodes.tick(self.world.time_ns / 1e9)
-
-    def time_ns(self) -> int:
-        return int(self.world.time_ns)
-
-    now_ns = time_ns
-    monotonic_ns = time_ns
 
     def _measure(self, dt: float) -> None:
         speed, steer = self.world.module_states(self.robot)
@@ -102,14 +96,6 @@ class CanPybulletClock:
             names.extend(self.step_once())
         return names
 
-    def sleep(self, seconds: float) -> list[str]:
-        if not (seconds >= 0 and math.isfinite(seconds)):
-            raise ValueError(f"sleep() needs a finite, non-negative duration, got {seconds}")
-        return self.sleep_until(self.world.time_ns + round(seconds * 1e9))
-
-    def drain_events(self) -> list[tuple[int, str]]:
-        out, self.events = self.events, []
-        return out
 
     def close(self) -> None:
         """Close the nodes' bus (the world belongs to its creator)."""

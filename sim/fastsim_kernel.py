@@ -32,6 +32,7 @@ from sim.field import (
     VMAX_MPS,
 )
 from sim.keeper import GUARD_X_MAX_M, GUARD_X_MIN_M, GUARD_Y_MAX_M, KEEPER_GAIN_PER_S
+from sim.numba_jit import jit
 from sim.rules import CONTACT_MARGIN_M
 
 _HL, _HW, _R = ROBOT_LENGTH_M / 2, ROBOT_WIDTH_M / 2, BALL_RADIUS_M
@@ -45,12 +46,7 @@ PARAM_NAMES = ("dt", "steer_step", "roll_decel", "wall_restitution", "bumper_res
                "bumper_grip", "keeper_restitution")
 
 
-def _jit(func):
-    """``numba.njit(cache=True)``, or without the on-disk cache where none is writable."""
-    try:
-        return numba.njit(cache=True, fastmath=False, nogil=True)(func)
-    except RuntimeError:  # numba: "cannot cache function ...: no locator available"
-        return numba.njit(cache=False, fastmath=False, nogil=True)(func)
+_jit = jit
 
 
 @numba.njit(inline="always")

@@ -68,6 +68,7 @@ import numpy as np
 
 from sim.camera import CameraModel
 from sim.field import BALL_RADIUS_M, goal_mouth_corners, robot_box_corners
+from sim.numba_jit import jit
 
 FEATURE_SIZES = {"ball": 4, "goal": 11, "robot": 5}
 BALL_FIELDS = ("area", "x", "y", "radius")
@@ -220,12 +221,7 @@ _FACE_SIGN = np.sign(_FACE_VALUE - _BOX_CORNERS.mean(axis=0)[_FACE_AXIS])
 _MAXV = 16  # vertices of a clipped polygon: 4 + 1 (near plane) + 4 (image borders) <= 9
 
 
-def _jit(func):
-    """``numba.njit(cache=True)``, or without the on-disk cache where none is writable."""
-    try:
-        return numba.njit(cache=True, fastmath=False, nogil=True)(func)
-    except RuntimeError:  # numba: "cannot cache function ...: no locator available"
-        return numba.njit(cache=False, fastmath=False, nogil=True)(func)
+_jit = jit
 
 
 @numba.njit(inline="always")

@@ -587,7 +587,7 @@ def test_inputs_broadcast_and_convert_as_before(scene_sets):
 
 
 def test_kernel_is_compiled_without_a_disk_cache_where_none_is_writable(monkeypatch):
-    import sim.projection as proj
+    import sim.numba_jit as numba_jit
 
     calls = []
 
@@ -599,8 +599,8 @@ def test_kernel_is_compiled_without_a_disk_cache_where_none_is_writable(monkeypa
                 raise RuntimeError("cannot cache function 'f': no locator available for file")
             return lambda func: func
 
-    monkeypatch.setattr(proj, "numba", NoCacheNumba)
-    compiled = proj._jit(lambda x: x + 1)
+    monkeypatch.setattr(numba_jit, "numba", NoCacheNumba)
+    compiled = numba_jit.jit(lambda x: x + 1)
     assert calls == [True, False] and compiled(1) == 2
 
 
