@@ -15,8 +15,9 @@ variant            mode        dim  what it is
 =================  ==========  ===  ======================================================
 
 Sizes (decisions): the paper's x axis runs to 80,000 trials; on a 2-core machine the full
-sweep (5 seeds x 6 runs) has about one core-minute per run, so the default run is
-:data:`FULL_TRIALS` trials, and the scheduler's window and patience are scaled with the run
+sweep (5 seeds x 6 runs) should take about 5 minutes, about 20 core-seconds per run, so the
+default run is :data:`FULL_TRIALS` trials (measured: 208 s for the whole sweep with the numba
+fast simulator), and the scheduler's window and patience are scaled with the run
 length by :func:`scheduler_settings` (the paper gives the criteria, not the window). ``--trials``
 restores the paper's length on a bigger machine or a Ray cluster.
 
@@ -45,7 +46,7 @@ VARIANTS: dict[str, dict] = {
 }
 FIXED_VARIANTS = ("fixed-k1", "fixed-k2", "fixed-k3", "fixed-k4")
 
-FULL_TRIALS = 1500  #: trials per run of the full sweep (see the module docstring)
+FULL_TRIALS = 10_000  #: trials per run of the full sweep (see the module docstring)
 QUICK_TRIALS = 300  #: trials per run of ``--quick``
 QUICK_SEEDS = 2  #: ``--quick`` runs at most this many seeds
 FULL_DIFFICULTY = 0.0  #: start difficulty of the sweep (module docstring)

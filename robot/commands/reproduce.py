@@ -23,7 +23,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="a small sweep for a first look (~1 min: at most 2 seeds, 300 trials "
                         "per run)")
     p.add_argument("--trials", type=int, default=None,
-                   help="training trials per run (default: 1,500; --quick 300; paper 80,000)")
+                   help="training trials per run (default: 10,000; --quick 300; paper 80,000)")
     p.add_argument("--difficulty", type=float, default=None,
                    help="start difficulty of the runs, 0..1 (default 0, the easiest starts; "
                         "1 = the full start distribution)")
