@@ -9,7 +9,10 @@ the child places its bodies there and renders into shared memory, and the caller
 pipe (without the GIL). Only the poses are mirrored (wheel steering angles are not), which is
 all the camera sees of any consequence. Frames are stamped with ``clock_ns()`` when the
 render completes. Used by ``soccerbot run`` on the wall clock with a pybullet camera
-(``[loop] capture = "thread"`` or ``"triggered"``) and by ``benchmarks/bench_loop.py``.
+(``[loop] capture = "thread"`` or ``"triggered"``) and by ``benchmarks/bench_loop.py --in-process``.
+
+:class:`SharedFrameCamera` is the parent side that this camera and the simulator process's
+camera (:class:`robot.sim_process.SimProcessCamera`) share.
 """
 
 from __future__ import annotations
@@ -48,7 +51,52 @@ def _serve(conn, shm_name: str, world_config, width: int, height: int) -> None:
         shm.close()
 
 
-class ProcessCamera(LifecycleBase):
+class SharedFrameCamera(LifecycleBase):
+    """The parent side of a camera rendered in another process (shared memory + a pipe).
+
+    ``read()`` sends :meth:`_request` down the pipe, waits for the reply without holding the
+    GIL (``Connection.poll``), then copies the image out of the shared memory, which the other
+    process writes only between a request and its reply (so there is no torn frame).
+    Subclasses start or attach to the other process in ``_configure`` (setting ``_conn`` and
+    ``_shm``) and say what to send (:meth:`_request`) and how to stamp (:meth:`_stamp`).
+
+    Args:
+        width, height: image size.
+        timeout_s: longest wait for one frame.
+    """
+
+    def __init__(self, width: int, height: int, timeout_s: float = 5.0) -> None:
+        super().__init__()
+        self.width, self.height = int(width), int(height)
+        self._timeout = timeout_s
+        self._conn = self._shm = None
+        self._seq = -1
+
+    def _request(self):
+        raise NotImplementedError
+
+    def _stamp(self, reply) -> int:
+        raise NotImplementedError
+
+    def _gone(self) -> str:
+        """What to say when the other process is gone (the pipe is closed)."""
+        return "the render process is gone"
+
+    def read(self) -> Frame:
+        self._require_configured("read")
+        try:
+            self._conn.send(self._request())
+            if not self._conn.poll(self._timeout):
+                raise DeviceTimeoutError(f"{type(self).__name__}: no frame in {self._timeout} s")
+            reply = self._conn.recv()
+        except (EOFError, OSError) as err:
+            raise DeviceNotConnectedError(self._gone()) from err
+        image = np.ndarray((self.height, self.width, 3), np.uint8, buffer=self._shm.buf).copy()
+        self._seq += 1
+        return Frame(image, self._stamp(reply), self._seq)
+
+
+class ProcessCamera(SharedFrameCamera):
     """The learner's camera on ``world``, rendered in a child process (module docstring).
 
     Args:
@@ -59,11 +107,10 @@ class ProcessCamera(LifecycleBase):
     """
 
     def __init__(self, world, width: int, height: int, clock_ns, timeout_s: float = 5.0) -> None:
-        super().__init__()
-        self.world, self.width, self.height = world, int(width), int(height)
-        self._clock_ns, self._timeout = clock_ns, timeout_s
-        self._proc = self._conn = self._shm = None
-        self._seq = -1
+        super().__init__(width, height, timeout_s)
+        self.world = world
+        self._clock_ns = clock_ns
+        self._proc = None
 
     def _configure(self) -> None:
         ctx = mp.get_context("spawn")
@@ -76,15 +123,11 @@ class ProcessCamera(LifecycleBase):
             self._close()
             raise DeviceNotConnectedError("the render process did not start")
 
-    def read(self) -> Frame:
-        self._require_configured("read")
-        self._conn.send(self.world.poses())
-        if not self._conn.poll(self._timeout):
-            raise DeviceTimeoutError(f"the render process gave no frame in {self._timeout} s")
-        self._conn.recv()
-        image = np.ndarray((self.height, self.width, 3), np.uint8, buffer=self._shm.buf).copy()
-        self._seq += 1
-        return Frame(image, self._clock_ns(), self._seq)
+    def _request(self):
+        return self.world.poses()
+
+    def _stamp(self, reply) -> int:
+        return self._clock_ns()
 
     def _close(self) -> None:
         if self._conn is not None:
