@@ -10,7 +10,9 @@ Layout (see ``configs/*.toml``)::
     [camera]     backend = "pybullet" | "opencv" | "fake" | "replay", then its config keys
     [controller] kind = "scripted" | "learned", policy = PATH (learned), scripted gains
     [telemetry]  robot.telemetry.TelemetryConfig
-    [sim]        sim.world.WorldConfig (only with clock = "sim" or a pybullet backend)
+    [sim]        sim.world.WorldConfig (only with clock = "sim" or a pybullet backend), and
+                 process = true | false: on the wall clock, the world, its simulated CAN nodes
+                 and the camera run in a child process (robot.sim_process), as on the robot
 
 Unknown tables and keys are rejected, values type-checked and validated by each dataclass;
 every error is a :class:`hal.errors.ConfigError` whose message names the key. Relative paths
@@ -114,6 +116,8 @@ class RobotConfig:
     sim: Any  # sim.world.WorldConfig or None
     source: str = ""
     raw: dict = field(default_factory=dict, repr=False)
+    #: ``[sim] process``: the world in a child process (robot.sim_process.SimProcess)
+    sim_process: bool = False
 
     @property
     def needs_world(self) -> bool:
@@ -198,10 +202,33 @@ def config_from_dict(data: dict, base_dir: str | Path = ".", source: str = "") -
         except ModuleNotFoundError as err:
             raise ConfigError(f"this config needs the simulator ({err.name} is missing); "
                               "install the 'sim' extra: pip install 'soccerbot[sim]'") from err
-        sim = config_from_mapping(WorldConfig, data.get("sim", {}), where="sim")
+        table = data.get("sim", {})
+        table = dict(table) if isinstance(table, dict) else table
+        process = table.pop("process", False) if isinstance(table, dict) else False
+        sim = config_from_mapping(WorldConfig, table, where="sim")
+        _check_process(process, cfg)
+        cfg = dataclasses.replace(cfg, sim_process=process)
     elif run.clock == "wall" and "sim" in data:
         raise ConfigError("[sim] is set but nothing uses the simulator; remove it")
     return dataclasses.replace(cfg, sim=sim)
+
+
+def _check_process(process, cfg: RobotConfig) -> None:
+    """``[sim] process``: a bool, and only where the loop can reach a world elsewhere."""
+    if not isinstance(process, bool):
+        raise ConfigError(f"sim.process must be true or false, got {process!r}")
+    if not process:
+        return
+    if cfg.run.clock != "wall":
+        raise ConfigError("sim.process = true needs [run] clock = \"wall\" (the child steps "
+                          "the world in real time; lock-step runs step it in this process)")
+    if cfg.drive.backend != "can_pybullet":
+        raise ConfigError(f"sim.process = true needs [drive] backend = \"can_pybullet\" (the "
+                          f"loop reaches the simulated motor controllers over CAN), got "
+                          f"{cfg.drive.backend!r}")
+    if cfg.camera.backend != "pybullet":
+        raise ConfigError(f"sim.process = true needs [camera] backend = \"pybullet\" (the "
+                          f"child renders the world), got {cfg.camera.backend!r}")
 
 
 def load_config(path: str | Path) -> RobotConfig:

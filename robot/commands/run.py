@@ -6,6 +6,10 @@
 With ``[run] clock = "sim"`` it runs trials in lock-step with the pybullet world and prints
 the success and collision rates; with ``clock = "wall"`` it runs on the wall clock until
 SIGINT/SIGTERM (or ``--duration``). Either way it prints the loop's timing figures.
+With ``clock = "wall"`` and ``[sim] process = true`` the world, its simulated CAN nodes and
+the camera run in a child process (:mod:`robot.sim_process`) and this process holds only
+what it holds on the robot: the loop, the CAN drive, the capture thread, the recorder and the
+telemetry link.
 
 Signals: SIGINT/SIGTERM end the loop within one cycle; then the motors are stopped, the
 drive deactivated and closed, the recording finished, and the program exits with 0.
@@ -166,6 +170,7 @@ def run_config(cfg, log=None, on_loop=None) -> RunResult:
         log: where progress lines go.
         on_loop: called with the :class:`robot.loop.ControlLoop` before it runs (tests).
     """
+    from hal.errors import HalError
     from robot.loop import ControlLoop, apply_realtime
     from robot.safety import SafetyMonitor
     from robot.timing import RealTimeSimClock, RestampedCamera, WallClock
@@ -175,38 +180,45 @@ def run_config(cfg, log=None, on_loop=None) -> RunResult:
             print(line, flush=True)
     result = RunResult(record=cfg.run.record)
     controller = build_controller(cfg)
-    world = clock = drive = camera = recorder = link = can_clock = None
+    world = clock = drive = camera = recorder = link = can_clock = sim = None
     loop = None
     previous = {}
     previous_switch = None
     try:
-        if cfg.needs_world:
-            from sim.world import PybulletWorld
-
-            world = PybulletWorld(cfg.sim)
-        if cfg.drive.backend == "can_pybullet":
-            drive, clock, can_clock = _can_sim(cfg, world)
-        elif cfg.run.clock == "sim":
-            from hal.pybullet_backends import SimClock
-
-            clock = SimClock(world)
-        elif world is not None:
-            clock = RealTimeSimClock(world)
+        if cfg.sim_process:
+            drive, camera, clock, sim = _sim_process(cfg, log)
+            world = sim  # reset() between trials
         else:
-            clock = WallClock()
-        if drive is None:
-            drive = _create(cfg.drive, "drive", world)
+            if cfg.needs_world:
+                from sim.world import PybulletWorld
+
+                world = PybulletWorld(cfg.sim)
+            if cfg.drive.backend == "can_pybullet":
+                drive, clock, can_clock = _can_sim(cfg, world)
+            elif cfg.run.clock == "sim":
+                from hal.pybullet_backends import SimClock
+
+                clock = SimClock(world)
+            elif world is not None:
+                clock = RealTimeSimClock(world)
+            else:
+                clock = WallClock()
+            if drive is None:
+                drive = _create(cfg.drive, "drive", world)
         drive = _open(drive, f"drive ({cfg.drive.backend})")
-        if world is not None and cfg.run.clock == "wall" and cfg.camera.backend == "pybullet":
-            from robot.render_process import ProcessCamera
+        if camera is None:
+            if world is not None and cfg.run.clock == "wall" and cfg.camera.backend == "pybullet":
+                from robot.render_process import ProcessCamera
 
-            c = cfg.camera.config
-            camera = ProcessCamera(world, c.width, c.height, clock.now_ns)
+                c = cfg.camera.config
+                camera = ProcessCamera(world, c.width, c.height, clock.now_ns)
+            else:
+                camera = _create(cfg.camera, "camera", world)
+            camera = _open(camera, f"camera ({cfg.camera.backend})")
+            if world is not None and cfg.run.clock == "wall" and cfg.camera.backend != "pybullet":
+                camera = RestampedCamera(camera, clock.now_ns)
         else:
-            camera = _create(cfg.camera, "camera", world)
-        camera = _open(camera, f"camera ({cfg.camera.backend})")
-        if world is not None and cfg.run.clock == "wall" and cfg.camera.backend != "pybullet":
-            camera = RestampedCamera(camera, clock.now_ns)
+            camera = _open(camera, f"camera ({cfg.camera.backend})")
         if cfg.run.record:
             from logs import Recorder
 
@@ -215,6 +227,9 @@ def run_config(cfg, log=None, on_loop=None) -> RunResult:
         safety = SafetyMonitor(cfg.safety)
         loop = ControlLoop(drive, camera, controller, clock, cfg.loop, safety,
                            recorder=recorder, events=_events_of(clock))
+        if sim is not None:
+            sim.on_exit(lambda why, loop=loop: (log(f"FAULT: {why}; stopping the motors"),
+                                                loop.request_stop(why)))
         if cfg.telemetry.enabled:
             from robot.telemetry import MavlinkLink
 
@@ -240,11 +255,19 @@ def run_config(cfg, log=None, on_loop=None) -> RunResult:
             f"(drive {cfg.drive.backend}, camera {cfg.camera.backend}, controller "
             f"{cfg.controller.kind}, capture {loop.capture_mode}, "
             f"{'armed' if safety.armed else 'disarmed'})")
-        if cfg.run.clock == "sim" or (world is not None and cfg.run.duration_s == 0):
-            _run_trials(cfg, loop, world, clock, recorder, result, log)
-        else:
-            out = loop.run(duration_s=cfg.run.duration_s or None, end_events=())
-            result.stopped_by = out["why"]
+        try:
+            if cfg.run.clock == "sim" or (world is not None and cfg.run.duration_s == 0):
+                _run_trials(cfg, loop, world, clock, recorder, result, log)
+            else:
+                out = loop.run(duration_s=cfg.run.duration_s or None, end_events=())
+                result.stopped_by = out["why"]
+        except HalError:
+            # The simulator process died under the loop (its CAN link failed mid-cycle): the
+            # drive has latched the fault; stop as for any other stop condition.
+            if sim is None or sim.alive:
+                raise
+            result.stopped_by = sim.describe_exit()
+            log(f"FAULT: {result.stopped_by}; stopping the motors")
     finally:
         if loop is not None:
             loop.shutdown()
@@ -259,7 +282,10 @@ def run_config(cfg, log=None, on_loop=None) -> RunResult:
             stats = recorder.finish()
             log(f"recording finished: {cfg.run.record} ({stats.written} messages, "
                 f"{stats.dropped} dropped)")
-        if world is not None:
+        if sim is not None:
+            _log_sim_stats(sim, log)
+            sim.close()
+        elif world is not None:
             world.close()
         _restore_signals(previous)
         if previous_switch is not None:
@@ -267,6 +293,38 @@ def run_config(cfg, log=None, on_loop=None) -> RunResult:
     if loop is not None:
         result.summary = loop.summary()
     return result
+
+
+def _sim_process(cfg, log):
+    """The world in a child process: the CAN drive, the camera and the clock that reach it."""
+    from hal.can_drive import CanDrive
+    from robot.sim_process import SimProcess
+
+    c = cfg.camera.config
+    sim = SimProcess(cfg.sim, cfg.drive.config, c.width, c.height)
+    try:
+        sim.start()
+        log(f"simulator process {sim.pid}: pybullet world, simulated CAN nodes and camera; "
+            f"CAN through the python-can remote hub {sim.url}")
+        return CanDrive(sim.drive_config()), sim.camera(), sim.clock(), sim
+    except BaseException:
+        sim.close()
+        raise
+
+
+def _log_sim_stats(sim, log) -> None:
+    from hal.errors import HalError
+
+    if not sim.alive:
+        return
+    try:
+        st = sim.stats()
+    except (HalError, ValueError):
+        return
+    mean = st["render_total_ms"] / st["frames"] if st["frames"] else float("nan")
+    log(f"simulator process: {st['sim_time_s']:.1f} s simulated, {st['frames']} frames "
+        f"(render mean {mean:.1f} / max {st['render_max_ms']:.1f} ms), largest catch-up "
+        f"{st['max_burst_steps']} physics steps, {st['dropped_s']:.3f} s of wall time dropped")
 
 
 def _events_of(clock):
@@ -281,7 +339,16 @@ def _events_of(clock):
 
 
 def _run_trials(cfg, loop, world, clock, recorder, result: RunResult, log) -> None:
+    from robot.timing import is_lockstep
+
+    lockstep = is_lockstep(clock)
     offset = 0
+
+    def stamp() -> int:
+        # Lock-step: the world's clock restarts every trial, so stamps get an offset; the
+        # wall clock never restarts.
+        return offset + world.time_ns if lockstep else clock.now_ns()
+
     for i in range(cfg.run.trials):
         if loop.stop_requested:
             break
@@ -290,8 +357,7 @@ def _run_trials(cfg, loop, world, clock, recorder, result: RunResult, log) -> No
         loop.stamp_offset_ns = offset
         if recorder is not None:
             recorder.write("/trial/event", {"event": "start", "trial": i,
-                                            "keeper_speed": cfg.sim.keeper_speed},
-                           offset + world.time_ns)
+                                            "keeper_speed": cfg.sim.keeper_speed}, stamp())
         out = loop.run(duration_s=cfg.run.duration_s or None)
         names = out["events"]
         outcome = out["why"] if out["why"] in ("goal", "timeout", "ball_out") else "abort"
@@ -301,8 +367,9 @@ def _run_trials(cfg, loop, world, clock, recorder, result: RunResult, log) -> No
         result.collisions += "collision" in names
         if recorder is not None:
             recorder.write("/trial/event", {"event": "end", "trial": i, "detail": outcome},
-                           offset + world.time_ns)
-        offset += world.time_ns + 1_000_000
+                           stamp())
+        if lockstep:
+            offset += world.time_ns + 1_000_000
         log(f"trial {i + 1}/{cfg.run.trials}: {outcome}"
             f"{' (collision)' if 'collision' in names else ''}")
     result.stopped_by = loop._stop_why or "trials done"
