@@ -202,3 +202,12 @@ def test_sim_process_is_off_by_default():
     del data["sim"]["process"]
     assert not config_from_dict(data).sim_process
     assert np.isfinite(config_from_dict(data).sim.physics_step_s)
+
+
+def test_wall_clock_trials_reset_the_world_in_the_child_and_keep_the_nodes_alive():
+    data = _process_config(duration_s=0.0, trials=2)
+    data["sim"]["trial_timeout_s"] = 1.0
+    result = run_config(config_from_dict(data), log=lambda line: None)
+    # the second trial needs the nodes' heartbeats across the reset (else: node lost)
+    assert result.outcomes == ["timeout", "timeout"]
+    assert result.stopped_by == "trials done"
