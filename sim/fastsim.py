@@ -21,14 +21,27 @@ pybullet world has to agree with them):
   slews at ``STEER_RATE_RPS`` toward the velocity's direction (folded into +-90 degrees with
   the wheel speed's sign flipped; held while the keeper stands), and the keeper moves along
   the wheels' current direction, as in the pybullet world.
-* Robots are clamped inside the walls (their chassis box's extent along x and y); the goal
+* Learner's ball pocket (``pocket=True``, the default; :data:`sim.rules.POCKET_GUIDES`): two
+  guides ``POCKET_GUIDE_LENGTH_M`` long, ``POCKET_GUIDE_THICKNESS_M`` thick, forward of the
+  bumper at the chassis' front corners (inner width 0.26 m for the 0.20 m ball); the keeper
+  has none. They are part of the learner's body everywhere: the wall clamp uses the
+  footprint chassis + guides (in pybullet the guides hit the walls), they block the keeper
+  as the chassis does, the collision test includes them
+  (:func:`sim.rules.learner_touches_keeper`: head-on the guides meet the keeper first), a
+  ball pinned between a guide and a wall stops the learner as at the bumper, and the ball
+  meets them like the chassis (restitution ``BUMPER_RESTITUTION``, no grip). They keep a
+  ball in front of the bumper through about 0.5 rad of a full-lock turn (a flat bumper
+  loses it sideways at once); a turn held much longer throws it out of the 0.1 m deep
+  pocket in both simulators. ``pocket=False`` is the flat-bumper world, unchanged.
+* Robots are clamped inside the walls (their footprint's extent along x and y); the goal
   mouth is a wall for robots (their chassis is taller than the goal's opening is wide open to
   them only in pybullet if it fits; here it never does).
 * Robot-robot: when a sub-step would make the chassis boxes overlap, both robots keep their
   previous poses (they block each other). The contact flag is "overlapped during the step or
   touching within ``CONTACT_MARGIN_M`` at its end"; the collision *event* is raised on entering
   contact only (once per contact).
-* Ball-robot: the ball (a disc of ``BALL_RADIUS_M``) against each chassis rectangle. The ball is
+* Ball-robot: the ball (a disc of ``BALL_RADIUS_M``) against each robot rectangle (the
+  learner's chassis, then its guides, then the keeper's chassis). The ball is
   pushed out along the contact normal, and its velocity relative to the contact point loses its
   approaching normal part (restitution ``BUMPER_RESTITUTION`` for the learner,
   ``KEEPER_RESTITUTION`` for the keeper) and a fraction ``BUMPER_GRIP`` of its tangential part
@@ -36,7 +49,9 @@ pybullet world has to agree with them):
   sideways on turning pushes: -34 degrees against pybullet's -9).
   The learner's front face is a flat bumper: a ball touching it is pushed straight ahead,
   along the robot's heading, which is what makes dribbling and shooting learnable (see
-  LEARNING-NOTES).
+  LEARNING-NOTES). A ball penetrating by less than 1e-9 m is not in contact, so that a ball
+  left exactly touching is not decided by rounding (which differs between the kernel and
+  the numpy oracle).
 * A ball pinned between the learner and a wall stops the learner (it is moved back out of the
   ball), so the bumper cannot squeeze the ball through the wall.
 * Ball: rolls with a constant deceleration ``BALL_ROLL_DECEL_MPS2`` (measured in the pybullet
@@ -67,6 +82,7 @@ from sim.field import (
     GOAL_LINE_X_M,
     HALF_LENGTH_M,
     HALF_WIDTH_M,
+    POCKET_GUIDE_LENGTH_M,
     ROBOT_LENGTH_M,
     ROBOT_WIDTH_M,
     STEER_RATE_RPS,
@@ -75,14 +91,18 @@ from sim.field import (
 from sim.keeper import keeper_velocity
 from sim.kinematics import ACTION_PHI, ACTION_V, NUM_ACTIONS, action_to_modules, modules_to_twist
 from sim.rules import (
+    CHASSIS_RECT,
     CONTACT_MARGIN_M,
     EVENT_BALL_OUT,
     EVENT_GOAL,
     EVENT_NONE,
     EVENT_TIMEOUT,
+    POCKET_GUIDES,
     Starts,
     ball_event,
     boxes_touch,
+    learner_touches_keeper,
+    rects_touch,
     sample_starts,
 )
 
@@ -99,6 +119,9 @@ _HL, _HW = ROBOT_LENGTH_M / 2, ROBOT_WIDTH_M / 2
 _R = BALL_RADIUS_M
 #: centre distance beyond which two chassis boxes cannot touch
 _BOX_REACH_M = 2 * np.hypot(_HL, _HW) + CONTACT_MARGIN_M
+#: learner-keeper centre distance beyond which a pocket guide cannot touch the keeper's box
+_POCKET_REACH_M = (np.hypot(_HL + POCKET_GUIDE_LENGTH_M, _HW) + np.hypot(_HL, _HW)
+                   + CONTACT_MARGIN_M)
 
 
 @dataclass(frozen=True, slots=True)
@@ -148,6 +171,9 @@ class FastSim:
         physics: ``"numba"`` (default: :func:`sim.fastsim_kernel.physics_step`, one compiled
             loop over trials) or ``"numpy"`` (the batched-array implementation in this
             class, kept as the kernel's oracle; several times slower).
+        pocket: the learner has its ball-pocket guides (default); ``False``: the flat bumper
+            alone (the world before the pocket, for comparisons;
+            ``WorldConfig.learner_pocket`` is the pybullet world's switch).
 
     Typical use::
 
@@ -161,7 +187,7 @@ class FastSim:
 
     def __init__(self, n: int, keeper_speed=0.0, seed: int = 0,
                  camera: CameraModel = DEFAULT_CAMERA, substeps: int = SUBSTEPS,
-                 difficulty: float = 1.0, physics: str = "numba") -> None:
+                 difficulty: float = 1.0, physics: str = "numba", pocket: bool = True) -> None:
         if int(n) < 1:
             raise ValueError(f"batch size n must be >= 1, got {n}")
         if int(substeps) < 1:
@@ -170,6 +196,10 @@ class FastSim:
             raise ValueError(f"physics must be 'numba' or 'numpy', got {physics!r}")
         self.n = int(n)
         self.physics = physics
+        self.pocket = bool(pocket)
+        #: the learner's rectangles (chassis, then the guides), CHASSIS_RECT layout
+        self._learner_rects = (CHASSIS_RECT, *POCKET_GUIDES) if self.pocket else (CHASSIS_RECT,)
+        self._fwd = POCKET_GUIDE_LENGTH_M if self.pocket else 0.0
         self.camera = camera
         self.substeps = int(substeps)
         self.difficulty = float(difficulty)
@@ -177,7 +207,7 @@ class FastSim:
         self._dt = CONTROL_PERIOD_S / self.substeps
         self._params = np.array([self._dt, STEER_RATE_RPS * self._dt, BALL_ROLL_DECEL_MPS2,
                                  WALL_RESTITUTION, BUMPER_RESTITUTION, BUMPER_GRIP,
-                                 KEEPER_RESTITUTION])
+                                 KEEPER_RESTITUTION, float(self.pocket)])
         self._arcs: np.ndarray | None = None  #: numba kernel's settled-steering arcs
         z = np.zeros(self.n)
         self.steer = np.zeros((self.n, 4))  #: learner's module steering angles, rad
@@ -298,10 +328,12 @@ class FastSim:
             raise ValueError(f"actions must be integers in 0..{NUM_ACTIONS - 1}")
         live = ~self.done
         touch = self._physics(a, live)
-        near = np.flatnonzero(np.hypot(self.kx - self.lx, self.ky - self.ly) < _BOX_REACH_M)
+        reach = _POCKET_REACH_M if self.pocket else _BOX_REACH_M
+        near = np.flatnonzero(np.hypot(self.kx - self.lx, self.ky - self.ly) < reach)
         if len(near):
-            touch[near] |= boxes_touch(self.lx[near], self.ly[near], self.lyaw[near],
-                                       self.kx[near], self.ky[near], self.kyaw[near])
+            touch[near] |= learner_touches_keeper(self.lx[near], self.ly[near],
+                                                  self.lyaw[near], self.kx[near],
+                                                  self.ky[near], self.kyaw[near], self.pocket)
         touch &= live
         collision = touch & ~self.in_contact
         self.in_contact = touch
@@ -361,16 +393,24 @@ class FastSim:
         nlyaw = self.lyaw + dth
         nlyaw = np.where(nlyaw > np.pi, nlyaw - 2 * np.pi,
                          np.where(nlyaw <= -np.pi, nlyaw + 2 * np.pi, nlyaw))
-        nlx, nly = _clamp_box(nlx, nly, nlyaw)
+        nlx, nly = _clamp_box(nlx, nly, nlyaw, self._fwd)
         kvx, kvy = self._keeper_motion(live, rdt)
         nkx, nky = _clamp_box(self.kx + kvx * dt, self.ky + kvy * dt, self.kyaw)
         overlap = np.zeros(self.n, dtype=bool)
-        near = np.flatnonzero(np.hypot(nkx - nlx, nky - nly) < _BOX_REACH_M)
+        dist = np.hypot(nkx - nlx, nky - nly)
+        near = np.flatnonzero(dist < _BOX_REACH_M)
         if len(near):
             hit = boxes_touch(nlx[near], nly[near], nlyaw[near], nkx[near], nky[near],
                               self.kyaw[near], margin=0.0)
-            blk = near[hit]
-            overlap[blk] = True
+            overlap[near[hit]] = True
+        near = np.flatnonzero((dist < _POCKET_REACH_M) & ~overlap) if self.pocket else []
+        for rect in self._learner_rects[1:]:  # the guides block (and make contact) too
+            if len(near):
+                overlap[near] |= rects_touch(nlx[near], nly[near], nlyaw[near], rect,
+                                             nkx[near], nky[near], self.kyaw[near],
+                                             CHASSIS_RECT)
+        if overlap.any():
+            blk = np.flatnonzero(overlap)
             nlx[blk], nly[blk], nlyaw[blk] = self.lx[blk], self.ly[blk], self.lyaw[blk]
             nkx[blk], nky[blk] = self.kx[blk], self.ky[blk]
             kvx[blk] = kvy[blk] = 0.0
@@ -380,10 +420,11 @@ class FastSim:
         self.lx, self.ly, self.lyaw = nlx, nly, nlyaw
         self.kx, self.ky = nkx, nky
         self._ball_motion(live, dt)
-        self._ball_box(self.lx, self.ly, self.lyaw, lvx, lvy, lom, BUMPER_RESTITUTION,
-                       BUMPER_GRIP)
+        for k, rect in enumerate(self._learner_rects):  # chassis (bumper), then the guides
+            self._ball_box(self.lx, self.ly, self.lyaw, lvx, lvy, lom, BUMPER_RESTITUTION,
+                           BUMPER_GRIP if k == 0 else 0.0, rect)
         self._ball_box(self.kx, self.ky, self.kyaw, kvx, kvy, np.zeros(self.n),
-                       KEEPER_RESTITUTION, 0.0)
+                       KEEPER_RESTITUTION, 0.0, CHASSIS_RECT)
         self._ball_walls()
         self._unpin_learner()
         return overlap
@@ -408,25 +449,29 @@ class FastSim:
         return c * vx - s * vy, s * vx + c * vy
 
     def _unpin_learner(self) -> None:
-        """A ball the walls pushed back into the learner's chassis is pinned between them:
-        the learner gives way (moved back out of the ball along the contact normal), as a
-        pinned ball stops the robot in the pybullet world. Without this the bumper squeezed
-        the ball through the wall (a spurious "ball out")."""
-        dx, dy = self.bx - self.lx, self.by - self.ly
-        near = np.flatnonzero(dx * dx + dy * dy < (np.hypot(_HL, _HW) + _R) ** 2)
-        if not len(near):
-            return
-        c, s = np.cos(self.lyaw[near]), np.sin(self.lyaw[near])
-        lx, ly = c * dx[near] + s * dy[near], -s * dx[near] + c * dy[near]
-        ex, ey = lx - np.clip(lx, -_HL, _HL), ly - np.clip(ly, -_HW, _HW)
-        d = np.hypot(ex, ey)
-        hit = (d < _R - 1e-9) & (d > 1e-9)
-        if not hit.any():
-            return
-        i, c, s, ex, ey, d = near[hit], c[hit], s[hit], ex[hit], ey[hit], d[hit]
-        push = (_R - d) / d  # body-frame push of the ball, applied to the learner reversed
-        self.lx[i] -= (c * ex - s * ey) * push
-        self.ly[i] -= (s * ex + c * ey) * push
+        """A ball the walls pushed back into the learner's chassis (or a pocket guide) is
+        pinned between them: the learner gives way (moved back out of the ball along the
+        contact normal; chassis first, then each guide), as a pinned ball stops the robot in
+        the pybullet world. Without this the bumper squeezed the ball through the wall (a
+        spurious "ball out")."""
+        c_all, s_all = np.cos(self.lyaw), np.sin(self.lyaw)
+        for ox, oy, hl, hw in self._learner_rects:
+            dx = self.bx - (self.lx + c_all * ox - s_all * oy)
+            dy = self.by - (self.ly + s_all * ox + c_all * oy)
+            near = np.flatnonzero(dx * dx + dy * dy < (np.hypot(hl, hw) + _R) ** 2)
+            if not len(near):
+                continue
+            c, s = c_all[near], s_all[near]
+            lx, ly = c * dx[near] + s * dy[near], -s * dx[near] + c * dy[near]
+            ex, ey = lx - np.clip(lx, -hl, hl), ly - np.clip(ly, -hw, hw)
+            d = np.hypot(ex, ey)
+            hit = (d < _R - 1e-9) & (d > 1e-9)
+            if not hit.any():
+                continue
+            i, c, s, ex, ey, d = near[hit], c[hit], s[hit], ex[hit], ey[hit], d[hit]
+            push = (_R - d) / d  # body-frame push of the ball, applied to the learner reversed
+            self.lx[i] -= (c * ex - s * ey) * push
+            self.ly[i] -= (s * ex + c * ey) * push
 
     def _ball_motion(self, live, dt) -> None:
         sp = np.hypot(self.bvx, self.bvy)
@@ -438,19 +483,24 @@ class FastSim:
         self.bx += self.bvx * dt
         self.by += self.bvy * dt
 
-    def _ball_box(self, rx, ry, ryaw, rvx, rvy, rom, restitution, grip) -> None:
-        """Ball against a chassis rectangle moving with ``(rvx, rvy, rom)`` (world frame)."""
-        dx, dy = self.bx - rx, self.by - ry
-        near = np.flatnonzero(dx * dx + dy * dy < (np.hypot(_HL, _HW) + _R) ** 2)
+    def _ball_box(self, rx, ry, ryaw, rvx, rvy, rom, restitution, grip, rect) -> None:
+        """Ball against a rectangle fixed to a robot (``rect``: centre x, y, half length,
+        width in its frame, as :data:`sim.rules.CHASSIS_RECT`) moving with the robot's rigid
+        twist ``(rvx, rvy, rom)`` (world frame)."""
+        ox, oy, hl, hw = rect
+        c_all, s_all = np.cos(ryaw), np.sin(ryaw)
+        dx = self.bx - (rx + c_all * ox - s_all * oy)
+        dy = self.by - (ry + s_all * ox + c_all * oy)
+        near = np.flatnonzero(dx * dx + dy * dy < (np.hypot(hl, hw) + _R) ** 2)
         if not len(near):
             return
-        c, s = np.cos(ryaw[near]), np.sin(ryaw[near])
+        c, s = c_all[near], s_all[near]
         dxn, dyn = dx[near], dy[near]
         lx, ly = c * dxn + s * dyn, -s * dxn + c * dyn
-        qx, qy = np.clip(lx, -_HL, _HL), np.clip(ly, -_HW, _HW)
+        qx, qy = np.clip(lx, -hl, hl), np.clip(ly, -hw, hw)
         ex, ey = lx - qx, ly - qy
         d = np.hypot(ex, ey)
-        hit = d < _R
+        hit = d < _R - 1e-9  # as the kernel's _TOUCH_TOL_M: exact touching is no contact
         if not hit.any():
             return
         sel = np.flatnonzero(hit)
@@ -458,17 +508,18 @@ class FastSim:
         c, s, lx, ly, qx, qy, ex, ey, d = (v[sel] for v in (c, s, lx, ly, qx, qy, ex, ey, d))
         inside = d < 1e-9
         if inside.any():  # centre inside the box: leave through the nearest face
-            pen = np.stack([_HL - lx, _HL + lx, _HW - ly, _HW + ly], -1)
+            pen = np.stack([hl - lx, hl + lx, hw - ly, hw + ly], -1)
             face = np.argmin(pen, -1)
             fx = np.array([1.0, -1.0, 0.0, 0.0])[face]
             fy = np.array([0.0, 0.0, 1.0, -1.0])[face]
-            qx = np.where(inside, np.where(fx != 0, fx * _HL, lx), qx)
-            qy = np.where(inside, np.where(fy != 0, fy * _HW, ly), qy)
+            qx = np.where(inside, np.where(fx != 0, fx * hl, lx), qx)
+            qy = np.where(inside, np.where(fy != 0, fy * hw, ly), qy)
             ex, ey, d = np.where(inside, fx, ex), np.where(inside, fy, ey), np.where(inside, 1, d)
         nbx, nby = ex / d, ey / d
         # World normal, new ball position r from the contact point q.
         nx, ny = c * nbx - s * nby, s * nbx + c * nby
-        qwx, qwy = c * qx - s * qy, s * qx + c * qy
+        px, py = ox + qx, oy + qy  # the contact point in the robot frame
+        qwx, qwy = c * px - s * py, s * px + c * py
         self.bx[i] = rx[i] + qwx + nx * _R
         self.by[i] = ry[i] + qwy + ny * _R
         vcx = rvx[i] - rom[i] * qwy
@@ -510,12 +561,16 @@ class FastSim:
                 self.bvy[m] += dv * ny
 
 
-def _clamp_box(x, y, yaw):
-    """Keep a chassis box's centre so that the box stays inside the field walls."""
-    c, s = np.abs(np.cos(yaw)), np.abs(np.sin(yaw))
-    ex, ey = _HL * c + _HW * s, _HL * s + _HW * c
-    return (np.clip(x, -HALF_LENGTH_M + ex, HALF_LENGTH_M - ex),
-            np.clip(y, -HALF_WIDTH_M + ey, HALF_WIDTH_M - ey))
+def _clamp_box(x, y, yaw, fwd: float = 0.0):
+    """Keep a robot's centre so that its footprint stays inside the field walls: the chassis
+    box, reaching ``fwd`` (m) further forward (the learner's pocket guides)."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    ac, as_ = np.abs(c), np.abs(s)
+    hl = _HL + fwd / 2
+    ex, ey = hl * ac + _HW * as_, hl * as_ + _HW * ac
+    ox, oy = c * (fwd / 2), s * (fwd / 2)  # footprint centre from the robot centre
+    return (np.clip(x, -HALF_LENGTH_M + ex - ox, HALF_LENGTH_M - ex - ox),
+            np.clip(y, -HALF_WIDTH_M + ey - oy, HALF_WIDTH_M - ey - oy))
 
 
 __all__ = ["FastSim", "StepResult", "SUBSTEPS", "TIMEOUT_STEPS", "FEATURE_DIM",

@@ -27,23 +27,31 @@ from sim.field import (
     HALF_LENGTH_M,
     HALF_WIDTH_M,
     MODULE_POSITIONS_M,
+    POCKET_GUIDE_LENGTH_M,
     ROBOT_LENGTH_M,
     ROBOT_WIDTH_M,
     VMAX_MPS,
 )
 from sim.keeper import GUARD_X_MAX_M, GUARD_X_MIN_M, GUARD_Y_MAX_M, KEEPER_GAIN_PER_S
 from sim.numba_jit import jit
-from sim.rules import CONTACT_MARGIN_M
+from sim.rules import CONTACT_MARGIN_M, POCKET_GUIDES
 
 _HL, _HW, _R = ROBOT_LENGTH_M / 2, ROBOT_WIDTH_M / 2, BALL_RADIUS_M
-_REACH2 = (math.hypot(_HL, _HW) + _R) ** 2  #: ball-centre distance^2 beyond which no contact
 _BOX_REACH_M = 2 * math.hypot(_HL, _HW) + CONTACT_MARGIN_M
+#: a ball penetrating a rectangle by less than this (m) is not in contact: a ball left exactly
+#: touching (pushed out by one contact, squeezed against another) is then not re-decided by
+#: rounding, which differs between this kernel and the numpy oracle
+_TOUCH_TOL_M = 1e-9
+_GL = POCKET_GUIDE_LENGTH_M
+_GUIDES = np.asarray(POCKET_GUIDES, dtype=float)  #: (2, 4): centre x, y, half length, width
+#: learner-keeper centre distance beyond which a guide cannot touch the keeper's box
+_POCKET_REACH_M = math.hypot(_HL + _GL, _HW) + math.hypot(_HL, _HW) + CONTACT_MARGIN_M
 _POS = np.asarray(MODULE_POSITIONS_M, dtype=float)
 _POS_NORM = float(_POS[:, 0] @ _POS[:, 0] + _POS[:, 1] @ _POS[:, 1])
 
 #: Layout of the ``params`` vector of :func:`physics_step`.
 PARAM_NAMES = ("dt", "steer_step", "roll_decel", "wall_restitution", "bumper_restitution",
-               "bumper_grip", "keeper_restitution")
+               "bumper_grip", "keeper_restitution", "pocket_guides")
 
 
 _jit = jit
@@ -67,24 +75,28 @@ def _slew(cur, target, rdt):
 
 
 @numba.njit(inline="always")
-def _clamp_box(x, y, c, s):
-    """Clamp a chassis centre (heading cosine, sine ``c, s``) so the box stays in the walls."""
-    c, s = abs(c), abs(s)
-    ex, ey = _HL * c + _HW * s, _HL * s + _HW * c
-    return (_clip(x, -HALF_LENGTH_M + ex, HALF_LENGTH_M - ex),
-            _clip(y, -HALF_WIDTH_M + ey, HALF_WIDTH_M - ey))
+def _clamp_box(x, y, c, s, fwd):
+    """Clamp a robot's centre (heading cosine, sine ``c, s``) so that its footprint stays in
+    the walls: the chassis box, reaching ``fwd`` further forward (the pocket guides; 0: none)."""
+    ac, as_ = abs(c), abs(s)
+    hl = _HL + fwd / 2
+    ex, ey = hl * ac + _HW * as_, hl * as_ + _HW * ac
+    ox, oy = c * (fwd / 2), s * (fwd / 2)  # footprint centre from the robot centre
+    return (_clip(x, -HALF_LENGTH_M + ex - ox, HALF_LENGTH_M - ex - ox),
+            _clip(y, -HALF_WIDTH_M + ey - oy, HALF_WIDTH_M - ey - oy))
 
 
 @numba.njit(inline="always")
-def _sat_radius(ca, sa, ux, uy):
-    return _HL * abs(ca * ux + sa * uy) + _HW * abs(-sa * ux + ca * uy)
+def _sat_radius(ca, sa, ux, uy, hl, hw):
+    return hl * abs(ca * ux + sa * uy) + hw * abs(-sa * ux + ca * uy)
 
 
 @numba.njit(inline="always")
-def _boxes_overlap(ax, ay, ca, sa, bx, by, cb, sb):
-    """Separating-axis test of two chassis rectangles (margin 0), as sim.rules.boxes_touch;
-    headings given by cosine and sine."""
-    dx, dy = bx - ax, by - ay
+def _rect_overlaps_box(ax, ay, ca, sa, ox, oy, hl, hw, bx, by, cb, sb):
+    """Separating-axis test (margin 0) of a rectangle fixed to robot A (centre ``(ox, oy)``,
+    half extents ``hl, hw``, A's body frame) against robot B's chassis box, as
+    sim.rules.rects_touch; headings given by cosine and sine."""
+    dx, dy = bx - (ax + ca * ox - sa * oy), by - (ay + sa * ox + ca * oy)
     for k in range(4):
         if k == 0:
             ux, uy = ca, sa
@@ -94,40 +106,47 @@ def _boxes_overlap(ax, ay, ca, sa, bx, by, cb, sb):
             ux, uy = cb, sb
         else:
             ux, uy = -sb, cb
-        if abs(dx * ux + dy * uy) > _sat_radius(ca, sa, ux, uy) + _sat_radius(cb, sb, ux, uy):
+        if abs(dx * ux + dy * uy) > (_sat_radius(ca, sa, ux, uy, hl, hw)
+                                     + _sat_radius(cb, sb, ux, uy, _HL, _HW)):
             return False
     return True
 
 
 @numba.njit(inline="always")
-def _ball_box(bx, by, bvx, bvy, rx, ry, c, s, rvx, rvy, rom, restitution, grip):
-    """Ball against a chassis rectangle (heading cosine, sine ``c, s``) moving with
-    ``(rvx, rvy, rom)``; returns the ball."""
-    dx, dy = bx - rx, by - ry
-    if dx * dx + dy * dy >= _REACH2:
+def _ball_rect(bx, by, bvx, bvy, rx, ry, c, s, ox, oy, hl, hw, rvx, rvy, rom, restitution,
+               grip):
+    """Ball against a rectangle fixed to a robot at ``(rx, ry)`` (heading cosine, sine
+    ``c, s``), centred at ``(ox, oy)`` in the robot's frame with half extents ``hl, hw``
+    (the chassis box: ``0, 0, _HL, _HW``; a pocket guide), moving with the robot's rigid
+    twist ``(rvx, rvy, rom)``; returns the ball."""
+    cx, cy = rx + c * ox - s * oy, ry + s * ox + c * oy
+    dx, dy = bx - cx, by - cy
+    reach = math.hypot(hl, hw) + _R
+    if dx * dx + dy * dy >= reach * reach:
         return bx, by, bvx, bvy
     lx, ly = c * dx + s * dy, -s * dx + c * dy
-    qx, qy = _clip(lx, -_HL, _HL), _clip(ly, -_HW, _HW)
+    qx, qy = _clip(lx, -hl, hl), _clip(ly, -hw, hw)
     ex, ey = lx - qx, ly - qy
     d = math.hypot(ex, ey)
-    if not d < _R:
+    if not d < _R - _TOUCH_TOL_M:
         return bx, by, bvx, bvy
     if d < 1e-9:  # centre inside the box: leave through the nearest face (first minimum)
-        pens = (_HL - lx, _HL + lx, _HW - ly, _HW + ly)
+        pens = (hl - lx, hl + lx, hw - ly, hw + ly)
         face, best = 0, pens[0]
         for k in range(1, 4):
             if pens[k] < best:
                 face, best = k, pens[k]
         if face < 2:
             fx, fy = (1.0 if face == 0 else -1.0), 0.0
-            qx, qy = fx * _HL, ly
+            qx, qy = fx * hl, ly
         else:
             fx, fy = 0.0, (1.0 if face == 2 else -1.0)
-            qx, qy = lx, fy * _HW
+            qx, qy = lx, fy * hw
         ex, ey, d = fx, fy, 1.0
     nbx, nby = ex / d, ey / d
     nx, ny = c * nbx - s * nby, s * nbx + c * nby
-    qwx, qwy = c * qx - s * qy, s * qx + c * qy
+    px, py = ox + qx, oy + qy  # the contact point in the robot frame
+    qwx, qwy = c * px - s * py, s * px + c * py
     bx, by = rx + qwx + nx * _R, ry + qwy + ny * _R
     vcx, vcy = rvx - rom * qwy, rvy + rom * qwx
     relx, rely = bvx - vcx, bvy - vcy
@@ -200,7 +219,8 @@ def physics_step(actions, live, substeps, params, mod_speed, mod_steer, arc, kee
 
     Args:
         actions: ``(n,)`` int action indices; live: ``(n,)`` bool.
-        substeps: sub-steps per call; params: ``(7,)`` float, :data:`PARAM_NAMES` order.
+        substeps: sub-steps per call; params: ``(8,)`` float, :data:`PARAM_NAMES` order
+            (``pocket_guides``: 1 gives the learner its pocket guides, 0 a flat bumper only).
         mod_speed, mod_steer: ``(NUM_ACTIONS, 4)`` module targets per action (m/s, rad).
         arc: ``(NUM_ACTIONS, 3)``: body displacement x, y (m) and heading change (rad) over
             one sub-step with the steering settled at the action's angles (the common case;
@@ -213,6 +233,9 @@ def physics_step(actions, live, substeps, params, mod_speed, mod_steer, arc, kee
     dt, rdt, decel, wall_e, bump_e, grip, keep_e = (params[0], params[1], params[2],
                                                     params[3], params[4], params[5],
                                                     params[6])
+    pocket = params[7] != 0
+    fwd = _GL if pocket else 0.0  # the learner's footprint reaches this far past the bumper
+    nrect = 3 if pocket else 1  # the learner's rectangles: chassis, then the guides
     for i in range(lx.shape[0]):
         overlap[i] = False
         if not live[i]:
@@ -247,7 +270,8 @@ def physics_step(actions, live, substeps, params, mod_speed, mod_steer, arc, kee
             elif nyaw <= -math.pi:
                 nyaw += 2 * math.pi
             nc, ns = (math.cos(nyaw), math.sin(nyaw)) if dth != 0 else (c, s)
-            nlx, nly = _clamp_box(lx[i] + c * dxb - s * dyb, ly[i] + s * dxb + c * dyb, nc, ns)
+            nlx, nly = _clamp_box(lx[i] + c * dxb - s * dyb, ly[i] + s * dxb + c * dyb, nc, ns,
+                                  fwd)
             # Keeper: crab toward the clamped ball, along its slewed wheels.
             kvx = kvy = 0.0
             if vmax > 0:
@@ -272,35 +296,58 @@ def physics_step(actions, live, substeps, params, mod_speed, mod_steer, arc, kee
                 kvx, kvy = kc * vx - ks * vy, ks * vx + kc * vy
             else:  # standing: the wheels still turn to the last commanded angle
                 ksteer[i] = _slew(ksteer[i], ktarget[i], rdt)[0]
-            nkx, nky = _clamp_box(kx[i] + kvx * dt, ky[i] + kvy * dt, kc, ks)
-            # Robots block each other.
+            nkx, nky = _clamp_box(kx[i] + kvx * dt, ky[i] + kvy * dt, kc, ks, 0.0)
+            # Robots block each other (the learner's chassis box or one of its guides).
             lom = om
-            if (math.hypot(nkx - nlx, nky - nly) < _BOX_REACH_M
-                    and _boxes_overlap(nlx, nly, nc, ns, nkx, nky, kc, ks)):
+            dist = math.hypot(nkx - nlx, nky - nly)
+            block = False
+            if dist < _BOX_REACH_M and _rect_overlaps_box(nlx, nly, nc, ns, 0.0, 0.0, _HL, _HW,
+                                                           nkx, nky, kc, ks):
+                block = True
+            elif pocket and dist < _POCKET_REACH_M:
+                for g in range(2):
+                    if _rect_overlaps_box(nlx, nly, nc, ns, _GUIDES[g, 0], _GUIDES[g, 1],
+                                          _GUIDES[g, 2], _GUIDES[g, 3], nkx, nky, kc, ks):
+                        block = True
+            if block:
                 overlap[i] = True
                 nlx, nly, nyaw, nc, ns = lx[i], ly[i], lyaw[i], c, s
                 nkx, nky = kx[i], ky[i]
                 kvx = kvy = lom = 0.0
             lvx, lvy = (nlx - lx[i]) / dt, (nly - ly[i]) / dt
             lx[i], ly[i], lyaw[i], kx[i], ky[i] = nlx, nly, nyaw, nkx, nky
-            # Ball: roll, then the two chassis, the walls and posts.
+            # Ball: roll, then the learner's chassis and guides, the keeper, walls and posts.
             x, y, u, v = bx[i], by[i], bvx[i], bvy[i]
             sp = math.hypot(u, v)
             sc = max(sp - decel * dt, 0.0) / max(sp, 1e-12) if sp > 1e-12 else 0.0
             u, v = u * sc, v * sc
             x, y = x + u * dt, y + v * dt
-            x, y, u, v = _ball_box(x, y, u, v, nlx, nly, nc, ns, lvx, lvy, lom, bump_e, grip)
-            x, y, u, v = _ball_box(x, y, u, v, nkx, nky, kc, ks, kvx, kvy, 0.0, keep_e, 0.0)
+            x, y, u, v = _ball_rect(x, y, u, v, nlx, nly, nc, ns, 0.0, 0.0, _HL, _HW, lvx, lvy,
+                                    lom, bump_e, grip)
+            for g in range(nrect - 1):  # the guides do not grip either
+                x, y, u, v = _ball_rect(x, y, u, v, nlx, nly, nc, ns, _GUIDES[g, 0],
+                                        _GUIDES[g, 1], _GUIDES[g, 2], _GUIDES[g, 3], lvx, lvy,
+                                        lom, bump_e, 0.0)
+            x, y, u, v = _ball_rect(x, y, u, v, nkx, nky, kc, ks, 0.0, 0.0, _HL, _HW, kvx, kvy,
+                                    0.0, keep_e, 0.0)
             x, y, u, v = _ball_walls(x, y, u, v, wall_e)
             bx[i], by[i], bvx[i], bvy[i] = x, y, u, v
-            # A ball the walls pushed back into the learner stops it (moved back out).
-            dx, dy = x - nlx, y - nly
-            if dx * dx + dy * dy < _REACH2:
-                px, py = nc * dx + ns * dy, -ns * dx + nc * dy
-                ex, ey = px - _clip(px, -_HL, _HL), py - _clip(py, -_HW, _HW)
-                d = math.hypot(ex, ey)
-                if _R - 1e-9 > d > 1e-9:
-                    push = (_R - d) / d
-                    lx[i] = nlx - (nc * ex - ns * ey) * push
-                    ly[i] = nly - (ns * ex + nc * ey) * push
+            # A ball the walls pushed back into the learner (chassis, then each guide) stops
+            # it (moved back out).
+            for k in range(nrect):
+                ox, oy, hl, hw = 0.0, 0.0, _HL, _HW
+                if k > 0:
+                    ox, oy, hl, hw = (_GUIDES[k - 1, 0], _GUIDES[k - 1, 1], _GUIDES[k - 1, 2],
+                                      _GUIDES[k - 1, 3])
+                rx, ry = lx[i], ly[i]
+                dx, dy = x - (rx + nc * ox - ns * oy), y - (ry + ns * ox + nc * oy)
+                reach = math.hypot(hl, hw) + _R
+                if dx * dx + dy * dy < reach * reach:
+                    px, py = nc * dx + ns * dy, -ns * dx + nc * dy
+                    ex, ey = px - _clip(px, -hl, hl), py - _clip(py, -hw, hw)
+                    d = math.hypot(ex, ey)
+                    if _R - 1e-9 > d > 1e-9:
+                        push = (_R - d) / d
+                        lx[i] = rx - (nc * ex - ns * ey) * push
+                        ly[i] = ry - (ns * ex + nc * ey) * push
             c, s = nc, ns

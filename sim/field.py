@@ -43,6 +43,11 @@ VMAX_MPS = 0.5  #: top speed of both robots; the keeper runs at speed_fraction *
 MAX_STEER_RAD = math.radians(30.0)  #: the learner's steering angle for phi = +-1
 MODULE_STEER_LIMIT_RAD = math.pi / 2  #: what a steering joint can reach (keeper crabs)
 STEER_RATE_RPS = 6.0  #: steering motor rate limit (both simulators slew the modules at it)
+#: The learner's ball pocket: two guides at the chassis' front corners, flush with its sides,
+#: from the front bumper face forward, with the chassis box's vertical extent (the keeper has
+#: none). Inner width ROBOT_WIDTH_M - 2 * POCKET_GUIDE_THICKNESS_M = 0.26 m for a 0.20 m ball.
+POCKET_GUIDE_LENGTH_M = 0.10  #: along the heading, forward of the bumper face
+POCKET_GUIDE_THICKNESS_M = 0.02  #: across the heading
 #: Wheel-module positions in the robot frame (x forward, y left), MODULE_NAMES order.
 MODULE_POSITIONS_M: tuple[tuple[float, float], ...] = (
     (+WHEELBASE_M / 2, +TRACK_M / 2),

@@ -8,8 +8,11 @@ Events (checked after every control period, in this order of precedence):
       the mouth.
     * ``ball_out``: the ball's centre left the field elsewhere (only by tunnelling; the walls
       keep it in).
-    * ``collision``: the robots' chassis boxes touch (within :data:`CONTACT_MARGIN_M`).
-      Counted once per contact (on entering it); it does not end the trial.
+    * ``collision``: the learner's chassis box or one of its pocket guides touches the
+      keeper's chassis box (within :data:`CONTACT_MARGIN_M`; :func:`learner_touches_keeper`).
+      The guides count: head-on they meet the keeper first, so a chassis-only test would
+      never see a head-on collision. Counted once per contact (on entering it); it does not
+      end the trial.
     * ``timeout``: :data:`~sim.field.TRIAL_TIMEOUT_S` elapsed.
 """
 
@@ -25,6 +28,8 @@ from sim.field import (
     GOAL_LINE_X_M,
     HALF_LENGTH_M,
     HALF_WIDTH_M,
+    POCKET_GUIDE_LENGTH_M,
+    POCKET_GUIDE_THICKNESS_M,
     ROBOT_LENGTH_M,
     ROBOT_WIDTH_M,
 )
@@ -36,6 +41,16 @@ CONTACT_MARGIN_M = 0.01
 #: (Up to +-135 degrees, i.e. between the ball and the goal, even a hand-written feature
 #: controller scored only 25-35 %; see learning/EXPERIMENTS.md.)
 START_BEARING_SPREAD_RAD = np.pi / 2
+#: A robot's chassis box in its body frame: ``(centre x, centre y, half length, half width)``
+#: (m). The keeper is this box alone; the learner also has :data:`POCKET_GUIDES`.
+CHASSIS_RECT = (0.0, 0.0, ROBOT_LENGTH_M / 2, ROBOT_WIDTH_M / 2)
+#: The learner's two ball-pocket guides (left, right) as :data:`CHASSIS_RECT`: from the front
+#: bumper face ``POCKET_GUIDE_LENGTH_M`` forward, ``POCKET_GUIDE_THICKNESS_M`` thick, flush with
+#: the chassis sides. They hold a ball in front of the bumper while the learner turns.
+POCKET_GUIDES = tuple(
+    (ROBOT_LENGTH_M / 2 + POCKET_GUIDE_LENGTH_M / 2,
+     side * (ROBOT_WIDTH_M / 2 - POCKET_GUIDE_THICKNESS_M / 2),
+     POCKET_GUIDE_LENGTH_M / 2, POCKET_GUIDE_THICKNESS_M / 2) for side in (1.0, -1.0))
 EVENT_NONE, EVENT_GOAL, EVENT_BALL_OUT, EVENT_TIMEOUT = 0, 1, 2, 3
 EVENT_NAMES = {EVENT_NONE: "none", EVENT_GOAL: "goal", EVENT_BALL_OUT: "ball_out",
                EVENT_TIMEOUT: "timeout"}
@@ -96,16 +111,20 @@ _MAX_REDRAWS = 100  #: redraw rounds before giving up (a clear start is ~99 % li
 
 def start_is_clear(s: Starts) -> np.ndarray:
     """Bool ``(n,)``: the ball is more than :data:`CONTACT_MARGIN_M` from the learner's chassis
-    and the two robots' chassis do not touch (the two simulators resolve a start
-    interpenetration differently: pybullet ejects the ball at metres per second)."""
+    and pocket guides, and the learner (chassis and guides) does not touch the keeper (the
+    two simulators resolve a start interpenetration differently: pybullet ejects the ball at
+    metres per second). The guides count even where a simulator runs without them, so the
+    starts do not depend on that switch."""
     dx, dy = s.ball_x - s.learner_x, s.ball_y - s.learner_y
     c, sn = np.cos(s.learner_yaw), np.sin(s.learner_yaw)
     bx, by = c * dx + sn * dy, -sn * dx + c * dy
-    hl, hw = ROBOT_LENGTH_M / 2, ROBOT_WIDTH_M / 2
-    gap = np.hypot(bx - np.clip(bx, -hl, hl), by - np.clip(by, -hw, hw)) - BALL_RADIUS_M
-    robots = boxes_touch(s.learner_x, s.learner_y, s.learner_yaw, s.keeper_x, s.keeper_y,
-                         s.keeper_yaw)
-    return (gap > CONTACT_MARGIN_M) & ~robots
+    clear = ~learner_touches_keeper(s.learner_x, s.learner_y, s.learner_yaw, s.keeper_x,
+                                    s.keeper_y, s.keeper_yaw)
+    for ox, oy, hl, hw in (CHASSIS_RECT, *POCKET_GUIDES):
+        px, py = bx - ox, by - oy
+        gap = np.hypot(px - np.clip(px, -hl, hl), py - np.clip(py, -hw, hw)) - BALL_RADIUS_M
+        clear &= gap > CONTACT_MARGIN_M
+    return clear
 
 
 def _draw_starts(rng: np.random.Generator, n: int, d: float) -> Starts:
@@ -157,3 +176,45 @@ def boxes_touch(ax, ay, ayaw, bx, by, byaw, margin: float = CONTACT_MARGIN_M):
             axes_b[1][0] * ux + axes_b[1][1] * uy)
         touching &= dist <= ra + rb
     return touching
+
+
+def rects_touch(ax, ay, ayaw, rect_a, bx, by, byaw, rect_b, margin: float = 0.0):
+    """Whether a rectangle fixed to robot A touches one fixed to robot B (separating axes,
+    arrays ok).
+
+    Args:
+        ax, ay, ayaw, bx, by, byaw: the robots' poses (m, rad), arrays of one shape or scalars.
+        rect_a, rect_b: ``(centre x, centre y, half length, half width)`` in each robot's body
+            frame (m), as :data:`CHASSIS_RECT` and :data:`POCKET_GUIDES`.
+        margin: grow both rectangles by ``margin / 2`` on every side (m).
+
+    Returns:
+        Bool array of the poses' broadcast shape. With two :data:`CHASSIS_RECT` it is
+        :func:`boxes_touch`.
+    """
+    ayaw, byaw = np.asarray(ayaw, float), np.asarray(byaw, float)
+    ca, sa, cb, sb = np.cos(ayaw), np.sin(ayaw), np.cos(byaw), np.sin(byaw)
+    (aox, aoy, ahl, ahw), (box, boy, bhl, bhw) = rect_a, rect_b
+    ahl, ahw, bhl, bhw = ahl + margin / 2, ahw + margin / 2, bhl + margin / 2, bhw + margin / 2
+    dx = (np.asarray(bx, float) + cb * box - sb * boy) - (np.asarray(ax, float) + ca * aox
+                                                          - sa * aoy)
+    dy = (np.asarray(by, float) + sb * box + cb * boy) - (np.asarray(ay, float) + sa * aox
+                                                          + ca * aoy)
+    touching = np.ones(np.broadcast(dx, dy).shape, dtype=bool)
+    for ux, uy in ((ca, sa), (-sa, ca), (cb, sb), (-sb, cb)):
+        ra = ahl * np.abs(ca * ux + sa * uy) + ahw * np.abs(-sa * ux + ca * uy)
+        rb = bhl * np.abs(cb * ux + sb * uy) + bhw * np.abs(-sb * ux + cb * uy)
+        touching &= np.abs(dx * ux + dy * uy) <= ra + rb
+    return touching
+
+
+def learner_touches_keeper(lx, ly, lyaw, kx, ky, kyaw, pocket: bool = True,
+                           margin: float = CONTACT_MARGIN_M):
+    """The collision test: the learner's chassis box (or, with ``pocket``, one of its
+    :data:`POCKET_GUIDES`) touches the keeper's chassis box within ``margin`` (arrays ok;
+    poses in m, rad). Bool array of the poses' broadcast shape."""
+    touch = boxes_touch(lx, ly, lyaw, kx, ky, kyaw, margin=margin)
+    for rect in POCKET_GUIDES if pocket else ():
+        touch = touch | rects_touch(lx, ly, lyaw, rect, kx, ky, kyaw, CHASSIS_RECT,
+                                    margin=margin)
+    return touch

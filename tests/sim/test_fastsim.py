@@ -1,11 +1,38 @@
 import numpy as np
 import pytest
 
-from sim.fastsim import TIMEOUT_STEPS, FastSim
-from sim.field import CONTROL_PERIOD_S, STEER_RATE_RPS
+from sim.fastsim import BALL_ROLL_DECEL_MPS2, BUMPER_RESTITUTION, SUBSTEPS, TIMEOUT_STEPS, FastSim
+from sim.field import (
+    BALL_RADIUS_M,
+    CONTROL_PERIOD_S,
+    POCKET_GUIDE_LENGTH_M,
+    ROBOT_LENGTH_M,
+    ROBOT_WIDTH_M,
+    STEER_RATE_RPS,
+)
 from sim.kinematics import ACTION_BY_NAME, ACTION_PHI, ACTION_V, action_to_modules, twist_of_action
 from sim.projection import project_features
-from sim.rules import sample_starts, start_is_clear
+from sim.rules import POCKET_GUIDES, sample_starts, start_is_clear
+
+HL, HW = ROBOT_LENGTH_M / 2, ROBOT_WIDTH_M / 2
+FAR_KEEPER = (2.7, -1.6, np.pi)
+
+
+def ball_in_body_frame(s, i=0):
+    """Ball centre in trial ``i``'s learner frame, (x forward, y left)."""
+    dx, dy = s.bx[i] - s.lx[i], s.by[i] - s.ly[i]
+    c, sn = np.cos(s.lyaw[i]), np.sin(s.lyaw[i])
+    return c * dx + sn * dy, -sn * dx + c * dy
+
+
+def guide_gap(s):
+    """Per trial: distance from the ball's surface to the nearer pocket guide (m)."""
+    dx, dy = s.bx - s.lx, s.by - s.ly
+    c, sn = np.cos(s.lyaw), np.sin(s.lyaw)
+    bx, by = c * dx + sn * dy, -sn * dx + c * dy
+    gaps = [np.hypot(bx - ox - np.clip(bx - ox, -hl, hl), by - oy - np.clip(by - oy, -hw, hw))
+            for ox, oy, hl, hw in POCKET_GUIDES]
+    return np.minimum(*gaps) - BALL_RADIUS_M
 
 
 def test_forward_push_carries_ball_straight_ahead_into_goal():
@@ -142,7 +169,7 @@ def test_numba_physics_equals_the_numpy_oracle(difficulty):
     sims = [FastSim(n, keeper_speed=ks, seed=8, difficulty=difficulty, physics=p)
             for p in ("numba", "numpy")]
     rng = np.random.default_rng(8)
-    seen = {"goal": 0, "collision": 0, "done": 0}
+    seen = {"goal": 0, "collision": 0, "guide": 0}
     for _ in range(40):
         # Mostly pushes (goals, keeper contacts, wall bounces), some random actions.
         act = np.where(rng.random(n) < 0.7, rng.choice([1, 2, 3], n), rng.integers(0, 7, n))
@@ -155,9 +182,69 @@ def test_numba_physics_equals_the_numpy_oracle(difficulty):
             assert np.array_equal(getattr(ra, f), getattr(rb, f)), f
         seen["goal"] += ra.goal.sum()
         seen["collision"] += ra.collision.sum()
+        seen["guide"] += (guide_gap(sims[1]) < 1e-3).sum()
     assert seen["collision"] > 0 and (difficulty > 0 or seen["goal"] > 0), seen
+    assert seen["guide"] > 100, seen   # the balls do meet the pocket guides
 
 
 def test_unknown_physics_backend_is_rejected():
     with pytest.raises(ValueError, match="physics"):
         FastSim(2, physics="cuda")
+
+
+@pytest.mark.parametrize("physics", ["numba", "numpy"])
+def test_ball_hitting_a_guide_side_bounces_off_its_face_without_grip(physics):
+    s = FastSim(1, seed=0, physics=physics)
+    x = HL + POCKET_GUIDE_LENGTH_M * 0.9   # beside the left guide, clear of the chassis corner
+    s.place(0, learner=(0.0, 0.0, 0.0), ball=(x, HW + BALL_RADIUS_M + 0.02), keeper=FAR_KEEPER)
+    s.bvy[0] = -1.0
+    s.step(np.array([ACTION_BY_NAME["stop"].index]))
+    dt = CONTROL_PERIOD_S / SUBSTEPS
+    # Sub-step 1: rolls into the guide, pushed out onto its face, normal speed * restitution;
+    # sub-step 2: rolls away.
+    vy = BUMPER_RESTITUTION * (1.0 - BALL_ROLL_DECEL_MPS2 * dt) - BALL_ROLL_DECEL_MPS2 * dt
+    assert s.bvy[0] == pytest.approx(vy, abs=1e-12)
+    assert s.by[0] == pytest.approx(HW + BALL_RADIUS_M + vy * dt, abs=1e-12)
+    assert s.bvx[0] == 0.0 and s.bx[0] == x   # the face's normal is pure +y: no grip, no spin
+
+
+def test_ball_in_front_of_the_guides_is_pushed_by_the_guide_ends():
+    s = FastSim(1, seed=0)
+    # Ball straight ahead of the left guide's front end, not of the bumper's free part.
+    s.place(0, learner=(0.0, 0.0, 0.0), ball=(HL + POCKET_GUIDE_LENGTH_M + BALL_RADIUS_M + 0.01,
+                                              POCKET_GUIDES[0][1]), keeper=FAR_KEEPER)
+    for _ in range(5):
+        s.step(np.array([ACTION_BY_NAME["forward"].index]))
+    bx, _ = ball_in_body_frame(s)
+    assert s.bx[0] > 0.3   # pushed forward
+    assert bx >= HL + POCKET_GUIDE_LENGTH_M + BALL_RADIUS_M - 1e-6   # by the guide, not the bumper
+
+
+@pytest.mark.parametrize("pocket", [True, False])
+def test_ball_in_the_pocket_stays_while_turning_and_is_lost_without_guides(pocket):
+    s = FastSim(1, seed=0, pocket=pocket)
+    s.place(0, learner=(-1.5, 0.0, 0.0), ball=(-1.5 + HL + BALL_RADIUS_M + 0.005, 0.0),
+            keeper=FAR_KEEPER)
+    for _ in range(3):   # 0.3 s of a full left turn while driving (about 0.5 rad)
+        s.step(np.array([ACTION_BY_NAME["forward_left"].index]))
+    bx, by = ball_in_body_frame(s)
+    assert s.lyaw[0] > 0.4 and s.lx[0] > -1.5 + 0.1   # it really turned and drove
+    if pocket:   # still in front of the bumper, between the guides
+        assert HL + BALL_RADIUS_M - 1e-6 <= bx < HL + BALL_RADIUS_M + 0.05 and abs(by) < 0.05
+    else:   # slid off the flat bumper to the outside of the turn
+        assert by < -HW
+    # (A full turn held much longer throws the ball out of the 0.1 m deep pocket too: the
+    # guides hold it for about 0.5 rad at the full steering angle.)
+
+
+def test_guides_stop_at_a_wall_and_block_the_keeper():
+    s = FastSim(1, seed=0)
+    s.place(0, learner=(2.0, -1.0, -np.pi / 2), ball=(-2.0, 1.0), keeper=FAR_KEEPER)
+    for _ in range(30):   # drive into the side wall
+        s.step(np.array([ACTION_BY_NAME["forward"].index]))
+    assert s.ly[0] == pytest.approx(-2.0 + HL + POCKET_GUIDE_LENGTH_M)   # guide tips at the wall
+    p = FastSim(1, seed=0, pocket=False)
+    p.place(0, learner=(2.0, -1.0, -np.pi / 2), ball=(-2.0, 1.0), keeper=FAR_KEEPER)
+    for _ in range(30):
+        p.step(np.array([ACTION_BY_NAME["forward"].index]))
+    assert p.ly[0] == pytest.approx(-2.0 + HL)   # the bumper at the wall
