@@ -26,9 +26,16 @@ Decisions (the fast simulator is checked against this world, so motion is simple
   a floor plate) is ``COLOR_GOAL``, and the plates' inner faces lie exactly on the mouth's
   edges, so seen from the field the yellow region is the mouth quad (to within
   ``GOAL_PLATE_M / 2``).
+* **Ball pocket.** The learner loads ``sim/data/learner4ws.urdf``: two guide links fixed at
+  the chassis' front corners (``WorldConfig.learner_pocket``; the keeper has none). Their
+  ball contact is the bumper's (``CHASSIS_FRICTION``, restitution 0); they are coloured
+  ``COLOR_WHEEL`` because the learner's camera sees them at the bottom corners of its frame
+  (perception ignores that colour; the features of a ball in the pocket are unchanged).
+  Contacts of a guide with the keeper's chassis are collisions, as the chassis' are.
 * **Events** are checked after every physics step, in :mod:`sim.rules` precedence: ``goal``,
-  ``ball_out`` (terminal), ``collision`` (pybullet contact points between the two robots,
-  counted once on entering a contact; the contact is kept in :attr:`PybulletWorld.collisions`),
+  ``ball_out`` (terminal), ``collision`` (pybullet contact points between the learner's
+  chassis or guides and the keeper's chassis, counted once on entering a contact; the
+  contact is kept in :attr:`PybulletWorld.collisions`),
   ``timeout`` at ``TRIAL_TIMEOUT_S`` (terminal). A terminal event is reported once;
   :attr:`PybulletWorld.done` then stays true until the next :meth:`PybulletWorld.reset`.
 * **Determinism.** :meth:`reset` rebuilds the simulation (``resetSimulation``), so a trial
@@ -75,7 +82,13 @@ from sim.field import (
 from sim.keeper import GUARD_X_MAX_M, KEEPER_YAW_RAD, keeper_velocity, world_to_body
 from sim.kinematics import modules_to_twist, twist_to_modules
 from sim.rules import EVENT_BALL_OUT, EVENT_GOAL, ball_event, sample_starts
-from sim.urdf import CHASSIS_CENTRE_Z_M, URDF_MODULE_NAMES, URDF_PATH
+from sim.urdf import (
+    CHASSIS_CENTRE_Z_M,
+    GUIDE_NAMES,
+    LEARNER_URDF_PATH,
+    URDF_MODULE_NAMES,
+    URDF_PATH,
+)
 
 # --- drive motors ----------------------------------------------------------------------------
 STEER_FORCE_NM = 5.0  #: steering motor torque limit
@@ -100,6 +113,8 @@ GOAL_PLATE_M = 0.004  #: thickness of the goal's plates
 ROBOTS = ("learner", "keeper")
 DRIVE_MODELS = ("traction", "odometry")
 _MODULE_COUNT = len(URDF_MODULE_NAMES)
+#: pybullet link indices of the learner's pocket guides (after the 2 links per module)
+_GUIDE_LINKS = tuple(2 * _MODULE_COUNT + k for k in range(len(GUIDE_NAMES)))
 
 
 class SimError(RuntimeError):
@@ -121,6 +136,8 @@ class WorldConfig:
         drive_model: ``"traction"`` (wheels move the chassis through ground friction) or
             ``"odometry"`` (frictionless wheels, the chassis gets the twist of the measured
             joint states); see the module docstring.
+        learner_pocket: the learner carries its ball-pocket guides (``sim/data/learner4ws.urdf``;
+            the fast simulator's ``FastSim(pocket=...)``); ``False``: the flat bumper alone.
     """
 
     keeper_speed: float = 0.0
@@ -130,6 +147,7 @@ class WorldConfig:
     trial_timeout_s: float = TRIAL_TIMEOUT_S
     keeper_update_steps: int = 4
     drive_model: str = "odometry"
+    learner_pocket: bool = True
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.keeper_speed <= 1.0:
@@ -230,8 +248,11 @@ class PybulletWorld:
         self._touching = False
         self._build_field()
         self._ball = self._build_ball()
-        self._bodies = {"learner": self._load_robot(COLOR_LEARNER),
-                        "keeper": self._load_robot(COLOR_KEEPER)}
+        pocket = self.config.learner_pocket
+        self._bodies = {"learner": self._load_robot(COLOR_LEARNER, pocket),
+                        "keeper": self._load_robot(COLOR_KEEPER, False)}
+        #: the learner's links that make a collision with the keeper: chassis and guides
+        self._learner_contact_links = (-1, *(_GUIDE_LINKS if pocket else ()))
         self._targets = {r: (np.zeros(_MODULE_COUNT), np.zeros(_MODULE_COUNT)) for r in ROBOTS}
         for r in ROBOTS:
             self.apply_module_command(r, np.zeros(_MODULE_COUNT), np.zeros(_MODULE_COUNT))
@@ -287,13 +308,17 @@ class PybulletWorld:
                          linearDamping=BALL_LINEAR_DAMPING, angularDamping=BALL_ANGULAR_DAMPING)
         return body
 
-    def _load_robot(self, rgb) -> int:
+    def _load_robot(self, rgb, pocket: bool) -> int:
         p = self._p
-        body = p.loadURDF(str(URDF_PATH), basePosition=(0, 0, CHASSIS_CENTRE_Z_M))
+        urdf = LEARNER_URDF_PATH if pocket else URDF_PATH
+        body = p.loadURDF(str(urdf), basePosition=(0, 0, CHASSIS_CENTRE_Z_M))
         p.changeVisualShape(body, -1, rgbaColor=(*rgb, 1.0))
         p.changeDynamics(body, -1, lateralFriction=CHASSIS_FRICTION, restitution=0.0)
         for j in range(p.getNumJoints(body)):
             p.changeVisualShape(body, j, rgbaColor=(*COLOR_WHEEL, 1.0))
+            if j in _GUIDE_LINKS:  # a pocket guide: ball contact as the bumper's
+                p.changeDynamics(body, j, lateralFriction=CHASSIS_FRICTION, restitution=0.0)
+                continue
             # "odometry": wheels carry the weight only, the base is driven from the joints.
             grip = WHEEL_FRICTION if self.config.drive_model == "traction" else 0.0
             p.changeDynamics(body, j, lateralFriction=grip, rollingFriction=0.0,
@@ -447,8 +472,11 @@ class PybulletWorld:
         return bool(self._p.getContactPoints(ids[a], ids[b]))
 
     def _robots_touch(self) -> bool:
-        return bool(self._p.getContactPoints(self._bodies["learner"], self._bodies["keeper"], -1,
-                                             -1))
+        """The learner's chassis or a pocket guide touches the keeper's chassis
+        (:func:`sim.rules.learner_touches_keeper`; wheels do not count)."""
+        lrn, kpr = self._bodies["learner"], self._bodies["keeper"]
+        return any(self._p.getContactPoints(lrn, kpr, link, -1)
+                   for link in self._learner_contact_links)
 
     def _keeper_behaviour(self) -> None:
         kx, ky, kyaw = self._pose("keeper")

@@ -5,11 +5,11 @@ import pytest
 
 pytest.importorskip("pybullet", reason="the pybullet world needs the 'sim' extra")
 
-from sim.field import BALL_RADIUS_M, ROBOT_LENGTH_M  # noqa: E402
+from sim.field import BALL_RADIUS_M, ROBOT_LENGTH_M, ROBOT_WIDTH_M  # noqa: E402
 from sim.keeper import GUARD_X_MAX_M  # noqa: E402
-from sim.kinematics import ACTIONS, action_to_modules  # noqa: E402
+from sim.kinematics import ACTION_BY_NAME, ACTIONS, action_to_modules  # noqa: E402
 from sim.scripted import RandomPolicy, ScriptedShooter, run_trial  # noqa: E402
-from sim.urdf import URDF_PATH, robot_urdf  # noqa: E402
+from sim.urdf import LEARNER_URDF_PATH, URDF_PATH, robot_urdf  # noqa: E402
 from sim.world import PybulletWorld, WorldConfig  # noqa: E402
 
 
@@ -36,6 +36,27 @@ def make_world():
 
 def test_shipped_urdf_matches_the_field_constants():
     assert URDF_PATH.read_text() == robot_urdf()
+    assert LEARNER_URDF_PATH.read_text() == robot_urdf(pocket=True)
+
+
+@pytest.mark.parametrize("pocket", [True, False])
+def test_ball_in_the_pocket_stays_while_turning_and_is_lost_without_guides(make_world, pocket):
+    w = make_world(learner_pocket=pocket)
+    hl, hw = ROBOT_LENGTH_M / 2, ROBOT_WIDTH_M / 2
+    w.reset(start((-1.5, 0.0, 0.0), (-1.5 + hl + BALL_RADIUS_M + 0.005, 0.0),
+                  (GUARD_X_MAX_M, -1.6, math.pi)))
+    a = ACTION_BY_NAME["forward_left"]
+    w.apply_module_command("learner", *action_to_modules(a.v, a.phi))
+    w.step(0.3)   # a full left turn while driving, about 0.5 rad
+    p = w.poses()
+    (lx, ly, lyaw), (bx, by) = p["learner"], p["ball"]
+    fx = math.cos(lyaw) * (bx - lx) + math.sin(lyaw) * (by - ly)
+    fy = -math.sin(lyaw) * (bx - lx) + math.cos(lyaw) * (by - ly)
+    assert lyaw > 0.4 and lx > -1.5 + 0.1   # it really turned and drove
+    if pocket:   # moved with the robot: still in front of the bumper, between the guides
+        assert hl + BALL_RADIUS_M - 0.01 <= fx < hl + BALL_RADIUS_M + 0.05 and abs(fy) < 0.05
+    else:   # slid off the flat bumper to the outside of the turn
+        assert fy < -hw
 
 
 def test_bad_config_and_bad_robot_name_are_refused(make_world):
@@ -78,7 +99,10 @@ def test_keeper_stands_still_at_speed_zero(make_world):
 
 
 def test_scripted_shot_scores_and_is_reported_as_a_goal(make_world):
-    w = make_world(keeper_speed=0.0)
+    # The scripted shooter is written for the flat bumper: with the pocket its full-lock
+    # heading corrections near the goal drag the ball off its line (this shot times out;
+    # 3 of 6 d=0.5 starts score, against 6 of 6 without the guides).
+    w = make_world(keeper_speed=0.0, learner_pocket=False)
     result = run_trial(w, ScriptedShooter(),
                        start((0.9, 0.1, 0.0), (1.6, 0.0), (GUARD_X_MAX_M, 0.6, math.pi)))
     assert result.outcome == "goal"
