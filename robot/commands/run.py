@@ -266,8 +266,10 @@ def run_config(cfg, log=None, on_loop=None) -> RunResult:
             # drive has latched the fault; stop as for any other stop condition.
             if sim is None or sim.alive:
                 raise
+            reported = bool(sim.exit_message)  # the on_exit callback logged it already
             result.stopped_by = sim.describe_exit()
-            log(f"FAULT: {result.stopped_by}; stopping the motors")
+            if not reported:
+                log(f"FAULT: {result.stopped_by}; stopping the motors")
     finally:
         if loop is not None:
             loop.shutdown()
