@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from learning import kernels
 from learning.cva import CvaModel
 
 
@@ -133,6 +134,10 @@ class StateEstimator(_Base):
 class BatchStateEstimator(_Base):
     """The same estimator for ``batch`` independent streams (the fast simulator's trials).
 
+    The per-step work runs in :mod:`learning.kernels` (numba, one call per step instead of a
+    dozen numpy calls): the same sums, in index order, so a state may differ from the online
+    estimator's BLAS product in the last bit (tests compare them to 1e-10).
+
     Args:
         model: an identified :class:`learning.cva.CvaModel`.
         batch: number of streams B.
@@ -145,7 +150,7 @@ class BatchStateEstimator(_Base):
         self.batch = int(batch)
         self._buf = np.empty((self.batch, 2 * self.l, self.m + self.q))
         self._x = np.empty((self.batch, self.n))
-        self._wt = np.ascontiguousarray(self._w.T)
+        self._wt = kernels.pad_columns(self._w.T)
         self.reset()
 
     def reset(self, mask=None, u0=None, y0=None) -> np.ndarray:
@@ -158,33 +163,42 @@ class BatchStateEstimator(_Base):
         Returns:
             (B, n) states.
         """
-        row = np.broadcast_to(self._default, (self.batch, self.m + self.q)).copy()
-        if u0 is not None:
-            row[:, :self.m] = self._check(u0, self.m, "u0")
-        if y0 is not None:
-            row[:, self.m:] = self._check(y0, self.q, "y0")
-        sel = slice(None) if mask is None else np.asarray(mask, dtype=bool)
-        if mask is not None and sel.shape != (self.batch,):
-            raise ValueError(f"mask must be shape ({self.batch},), got {sel.shape}")
-        self._buf[sel] = row[sel][:, None, :]
+        if u0 is None and y0 is None:
+            rows = self._default[None, :]
+        else:
+            rows = np.broadcast_to(self._default, (self.batch, self.m + self.q)).copy()
+            if u0 is not None:
+                rows[:, :self.m] = self._check(u0, self.m, "u0")
+            if y0 is not None:
+                rows[:, self.m:] = self._check(y0, self.q, "y0")
         if mask is None:
+            sel = np.ones(self.batch, bool)
             self._i = 0
-        return self._state()
+        else:
+            sel = np.asarray(mask, dtype=bool)
+            if sel.shape != (self.batch,):
+                raise ValueError(f"mask must be shape ({self.batch},), got {sel.shape}")
+        kernels.estimator_fill(self._buf, rows, sel, self._i, self.l, self._wt, self._c,
+                               self._x)
+        return self._x
 
     def _state(self) -> np.ndarray:
-        win = self._buf[:, self._i:self._i + self.l].reshape(self.batch, -1)
-        np.matmul(win, self._wt, out=self._x)
-        self._x -= self._c
+        kernels.estimator_state(self._buf, self._i, self.l, self._wt, self._c, self._x)
         return self._x
+
+    def _rows(self, a, size: int, name: str) -> np.ndarray:
+        """``a`` as a C-contiguous float ``(B, size)`` array (``(size,)`` is broadcast)."""
+        a = self._check(a, size, name)
+        if a.shape != (self.batch, size):
+            a = np.broadcast_to(a, (self.batch, size))
+        return np.ascontiguousarray(a)
 
     def update(self, u_prev: np.ndarray, y: np.ndarray) -> np.ndarray:
         """Push one sample per stream: ``u_prev`` (B, m), ``y`` (B, q) raw; returns (B, n)."""
-        i, l, m, b = self._i, self.l, self.m, self._buf
-        b[:, i, :m] = u_prev
-        b[:, i, m:] = y
-        b[:, i + l] = b[:, i]
-        self._i = i + 1 if i + 1 < l else 0
-        return self._state()
+        kernels.estimator_push(self._buf, self._i, self.l, self._rows(u_prev, self.m, "u_prev"),
+                               self._rows(y, self.q, "y"), self._wt, self._c, self._x)
+        self._i = self._i + 1 if self._i + 1 < self.l else 0
+        return self._x
 
     @property
     def state(self) -> np.ndarray:
@@ -193,4 +207,7 @@ class BatchStateEstimator(_Base):
 
     def predict(self, u_next: np.ndarray) -> np.ndarray:
         """(B, q) raw next observations expected for actions ``u_next`` (B, m)."""
-        return self._x @ self._cy.T + np.asarray(u_next, dtype=float) @ self._dy.T + self._yoff
+        out = np.empty((self.batch, self.q))
+        kernels.estimator_predict(self._x, self._rows(u_next, self.m, "u_next"), self._cy,
+                                  self._dy, self._yoff, out)
+        return out

@@ -28,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
+from learning import kernels
 from learning.modular import ModularQ
 from learning.quantiser import LostTracker, Quantiser
 from sim.kinematics import ACTION_PHI, ACTION_V
@@ -64,6 +65,11 @@ def model_fingerprint(models: dict) -> str:
 class StateCoder:
     """features -> codes for ``batch`` trials (see the module docstring).
 
+    Each step is one numba call per object (:func:`learning.kernels.object_step`: prediction
+    for lost rows, ring write, state, lost flag, code), the same arithmetic as
+    :class:`learning.estimator.BatchStateEstimator` + :class:`learning.quantiser.LostTracker`
+    + :meth:`learning.quantiser.Quantiser.code` (``tests/learning/test_kernels.py``).
+
     Args:
         models: ``{"ball": CvaModel, "goal": CvaModel, "keeper": CvaModel}``.
         quantiser: thresholds fitted on the models' states over the identification data.
@@ -79,33 +85,50 @@ class StateCoder:
 
         self.est = {obj: BatchStateEstimator(models[obj], batch) for obj in OBJECTS}
         self.lost = {obj: LostTracker(batch) for obj in OBJECTS}
+        self._f0 = {obj: FEATURE_SLICES[obj].start for obj in OBJECTS}
+        self._th = {obj: np.ascontiguousarray(quantiser._th(obj), dtype=float)
+                    for obj in OBJECTS}
+        self._code = {obj: np.zeros(self.batch, np.int64) for obj in OBJECTS}
+        self._lost = {obj: np.zeros(self.batch, np.int64) for obj in OBJECTS}
 
     def reset(self, mask=None) -> None:
         for obj in OBJECTS:
             self.est[obj].reset(mask=mask)
             self.lost[obj].reset(mask)
 
+    def _step(self, u_prev_codes, features) -> None:
+        """One step of every object's pipeline (:func:`learning.kernels.object_step`):
+        states in ``self.est[obj].state``, codes in ``self._code``, flags in ``self._lost``."""
+        f = np.ascontiguousarray(features, dtype=float)
+        if f.shape != (self.batch, 20):
+            raise ValueError(f"features must be shape ({self.batch}, 20), got {f.shape}")
+        u = np.asarray(u_prev_codes, dtype=float)
+        if u.shape != (self.batch, 2):
+            u = np.broadcast_to(u, (self.batch, 2))
+        u = np.ascontiguousarray(u)
+        for obj in OBJECTS:
+            est, th = self.est[obj], self._th[obj]
+            kdim = self.keeper_dim if obj == "keeper" else est.n
+            if kdim > th.shape[0]:
+                raise ValueError(f"{obj}: {kdim} components given, the quantiser has "
+                                 f"{th.shape[0]}")
+            i = est._i
+            kernels.object_step(est._buf, i, est.l, est._wt, est._c, est._cy, est._dy,
+                                est._yoff, est._x, u, f, self._f0[obj],
+                                self.lost[obj].last_right, th, kdim, self._code[obj],
+                                self._lost[obj])
+            est._i = i + 1 if i + 1 < est.l else 0
+
     def states(self, u_prev_codes, features) -> tuple[dict, dict]:
         """Continuous states ``{obj: (B, n_obj)}`` and lost flags ``{obj: (B,)}``."""
-        f = np.asarray(features, float)
-        xs, lost = {}, {}
-        for obj in OBJECTS:
-            y = f[:, FEATURE_SLICES[obj]]
-            vis = y[:, 0] > 0
-            est = self.est[obj]
-            if not vis.all():
-                y = np.where(vis[:, None], y, est.predict(u_prev_codes))
-            xs[obj] = est.update(u_prev_codes, y).copy()
-            lost[obj] = self.lost[obj].update(vis, y[:, 1])
-        return xs, lost
+        self._step(u_prev_codes, features)
+        return ({obj: self.est[obj].state.copy() for obj in OBJECTS},
+                {obj: self._lost[obj].copy() for obj in OBJECTS})
 
     def codes(self, u_prev_codes, features) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(ball_code, goal_code, keeper_code)``, each ``(B,)`` int64."""
-        xs, lost = self.states(u_prev_codes, features)
-        q = self.quantiser
-        return (q.code("ball", xs["ball"], lost["ball"]),
-                q.code("goal", xs["goal"], lost["goal"]),
-                q.code("keeper", xs["keeper"][:, :self.keeper_dim], lost["keeper"]))
+        self._step(u_prev_codes, features)
+        return tuple(self._code[obj].copy() for obj in OBJECTS)
 
 
 def check_dim(k: int, n: int) -> int:

@@ -52,6 +52,7 @@ from pathlib import Path
 
 import numpy as np
 
+from learning import kernels
 from learning.curriculum import ComplexityScheduler, EasyMissions
 from learning.modular import ModularQ
 from learning.policy import OBJECTS, LearnedPolicy, StateCoder, action_codes, check_dim
@@ -61,12 +62,10 @@ from learning.qlearning import (
     GAMMA,
     REWARD_COLLISION,
     REWARD_GOAL,
-    epsilon_greedy,
-    escape_values,
 )
 from learning.quantiser import Quantiser
 from sim.fastsim import FastSim
-from sim.kinematics import NUM_ACTIONS
+from sim.kinematics import ACTION_PHI, ACTION_V, NUM_ACTIONS
 
 BIN_TRIALS = 100
 #: model orders are capped at the paper's dimensions (keeper 4, ball 4, goal 2)
@@ -247,53 +246,53 @@ class _Histories:
     Each trial's transitions ``(shoot state, keeper code, action, goal reward, collision
     reward)`` are kept until it ends; finished trials are queued and their lambda-returns
     (:func:`learning.qlearning.lambda_returns`, from the tables as they are then) applied in
-    chunks of at least ``chunk`` trials, so the backward recursion is vectorised.
+    chunks of at least ``chunk`` trials. The pushes, the queue and the returns are numba
+    kernels (:mod:`learning.kernels`); the queue is one flat array of rows plus trial ends.
     """
 
     def __init__(self, n: int, cap: int, chunk: int = 128) -> None:
         self.buf = np.zeros((n, cap, 5))
         self.len = np.zeros(n, np.int64)
         self.cap, self.chunk = cap, chunk
-        self.pending: list[np.ndarray] = []
-        self.pending_n = 0
+        self.pend = np.zeros((64 * n, 5))  #: queued rows; grown on demand
+        self.offsets = np.zeros(2 * n + 1, np.int64)  #: trial ends in ``pend``
+        self.p_rows = self.pending_n = 0
 
-    def push(self, idx, s, k, a, rg, rc) -> None:
-        full = self.len[idx] >= self.cap  # cannot happen with cap > steps per trial
-        idx = idx[~full]
-        self.buf[idx, self.len[idx]] = np.stack([s, k, a, rg, rc], -1)[~full]
-        self.len[idx] += 1
+    def push(self, idx, prev_s, prev_k, act, r_goal, r_coll) -> None:
+        """Append the transition of the rows ``idx`` (the arrays are whole-batch)."""
+        kernels.history_push(self.buf, self.len, idx, prev_s, prev_k, act, r_goal, r_coll)
 
     def finish(self, idx) -> None:
-        for i in idx:
-            if self.len[i]:
-                self.pending.append(self.buf[i, :self.len[i]].copy())
-                self.pending_n += 1
-        self.len[idx] = 0
+        need = self.p_rows + int(self.len[idx].sum())
+        if need > self.pend.shape[0]:
+            grown = np.zeros((max(need, 2 * self.pend.shape[0]), 5))
+            grown[:self.p_rows] = self.pend[:self.p_rows]
+            self.pend = grown
+        if self.pending_n + len(idx) + 1 > self.offsets.shape[0]:
+            grown = np.zeros(2 * (self.pending_n + len(idx) + 1), np.int64)
+            grown[:self.pending_n + 1] = self.offsets[:self.pending_n + 1]
+            self.offsets = grown
+        self.p_rows, self.pending_n = kernels.history_finish(
+            self.buf, self.len, idx, self.pend, self.p_rows, self.offsets, self.pending_n)
 
     def drop(self) -> None:
         self.len[:] = 0
-        self.pending, self.pending_n = [], 0
+        self.p_rows = self.pending_n = 0
 
     def flush(self, q: ModularQ, cfg, force: bool = False) -> None:
-        from learning.qlearning import lambda_returns
-
-        if not self.pending or (self.pending_n < self.chunk and not force):
+        if not self.pending_n or (self.pending_n < self.chunk and not force):
             return
-        lengths = np.array([len(h) for h in self.pending])
-        h = np.zeros((len(lengths), lengths.max(), 5))
-        for j, tr in enumerate(self.pending):
-            h[j, :len(tr)] = tr
-        self.pending, self.pending_n = [], 0
-        s, k, a = (h[..., c].astype(np.int64) for c in range(3))
-        ns, nk = np.roll(s, -1, axis=1), np.roll(k, -1, axis=1)
-        vs, va, vc = (v.reshape(s.shape) for v in q.next_values(ns.ravel(), nk.ravel(),
-                                                                  s.ravel(), k.ravel()))
-        gs = lambda_returns(h[..., 3], vs, lengths, cfg.gamma, cfg.lam)
-        ga = lambda_returns(h[..., 4], va, lengths, cfg.gamma, cfg.lam)
-        gc = lambda_returns(h[..., 3] + h[..., 4], vc, lengths, cfg.gamma, cfg.lam)
-        inside = np.arange(s.shape[1])[None, :] < lengths[:, None]
-        q.update_targets(s[inside], k[inside], a[inside], gs[inside], ga[inside], gc[inside],
-                         cfg.alpha)
+        if not 0.0 <= cfg.lam <= 1.0:
+            raise ValueError(f"lambda must be in [0, 1], got {cfg.lam}")
+        p = self.p_rows
+        h = self.pend[:p]
+        gs, ga, gc = np.empty(p), np.empty(p), np.empty(p)
+        kernels.lambda_targets(h, self.offsets, self.pending_n, q.q_shoot, q.q_avoid,
+                               q.q_comb, q.relearn, q.n_keeper, float(cfg.gamma),
+                               float(cfg.lam), gs, ga, gc)
+        self.p_rows = self.pending_n = 0
+        s, k, a = (h[:, c].astype(np.int64) for c in range(3))
+        q.update_targets(s, k, a, gs, ga, gc, cfg.alpha)
 
 
 def run_trials(policy: LearnedPolicy, sim: FastSim, coder: StateCoder, n_trials: int,
@@ -326,46 +325,50 @@ def run_trials(policy: LearnedPolicy, sim: FastSim, coder: StateCoder, n_trials:
     from sim.fastsim import TIMEOUT_STEPS
 
     hist = _Histories(n, TIMEOUT_STEPS + 2) if (learn and cfg.lam is not None) else None
+    shoot, comb = np.zeros(n, np.int64), np.zeros(n, np.int64)
+    decide, ended = np.zeros(n, bool), np.zeros(n, bool)
+    if not 0.0 <= cfg.epsilon <= 1.0:
+        raise ValueError(f"epsilon must be in [0, 1], got {cfg.epsilon}")
+    marking = learn and not q.plain
     while finished < n_trials:
-        b, g, k = coder.codes(u_prev, feats)
-        shoot = q.shoot_state(b, g)
-        comb = q.comb_state(shoot, k)
-        decide = active & (~has_prev | (comb != held) | (hold >= cfg.hold_cap))
-        if learn:
-            upd = decide & has_prev
-            if hist is not None and upd.any():
-                u = np.flatnonzero(upd)
-                hist.push(u, prev_s[u], prev_k[u], act[u], r_goal[u], r_coll[u])
-            elif upd.any():
+        bc, gc, k = coder.codes(u_prev, feats)
+        nd = kernels.decision_mask(bc, gc, k, q.n_goal, q.n_keeper, active, has_prev, held,
+                                   hold, cfg.hold_cap, shoot, comb, decide)
+        if learn and nd:
+            upd = np.flatnonzero(decide & has_prev)
+            if hist is not None and len(upd):
+                hist.push(upd, prev_s, prev_k, act, r_goal, r_coll)
+            elif len(upd):
                 q.update(prev_s[upd], prev_k[upd], act[upd], r_goal[upd], r_coll[upd],
-                         shoot[upd], k[upd], np.zeros(int(upd.sum()), bool), cfg.alpha,
+                         shoot[upd], k[upd], np.zeros(len(upd), bool), cfg.alpha,
                          cfg.gamma)
-        if decide.any():
+        if nd:
             d = np.flatnonzero(decide)
-            if learn:
-                q.mark_conflicts(shoot[d], k[d])
-            values = q.action_values(shoot[d], k[d])
-            if cfg.escape:
-                values = escape_values(values, act[d], has_prev[d] & (comb[d] == held[d]))
-            act[d] = epsilon_greedy(values, rng, cfg.epsilon)
+            if marking:
+                kernels.mark_conflicts(d, shoot, k, comb, q.q_shoot, q.q_avoid, q.q_comb,
+                                       q.relearn, q.margin)
+            # the draws of learning.qlearning.epsilon_greedy, same calls and order
+            r_ties = rng.random((nd, q.n_actions))
+            r_eps = rng.random(nd)
+            r_act = rng.integers(0, q.n_actions, nd)
+            kernels.choose_actions(d, shoot, k, comb, q.q_shoot, q.q_avoid, q.q_comb,
+                                   q.relearn, bool(cfg.escape), act, has_prev, held, r_ties,
+                                   r_eps, r_act, float(cfg.epsilon))
             prev_s[d], prev_k[d], held[d] = shoot[d], k[d], comb[d]
             hold[d] = 0
             r_goal[d] = r_coll[d] = 0.0
             has_prev[d] = True
         res = sim.step(act)
-        steps += int(active.sum())
-        hold += 1
-        r_goal += REWARD_GOAL * res.goal
-        r_coll += REWARD_COLLISION * res.collision
-        collided |= res.collision
-        u_prev = action_codes(act)
+        n_active, n_ended = kernels.after_step(
+            active, res.goal, res.ball_out, res.timeout, res.collision, hold, r_goal, r_coll,
+            collided, act, ACTION_V, ACTION_PHI, u_prev, ended, REWARD_GOAL, REWARD_COLLISION)
+        steps += n_active
         feats = res.features
-        ended = active & (res.goal | res.ball_out | res.timeout)
-        if not ended.any():
+        if not n_ended:
             continue
         e = np.flatnonzero(ended)
         if hist is not None:
-            hist.push(e, prev_s[e], prev_k[e], act[e], r_goal[e], r_coll[e])
+            hist.push(e, prev_s, prev_k, act, r_goal, r_coll)
             hist.finish(e)
             hist.flush(q, cfg)
         elif learn:
