@@ -21,8 +21,9 @@ pybullet world has to agree with them):
   slews at ``STEER_RATE_RPS`` toward the velocity's direction (folded into +-90 degrees with
   the wheel speed's sign flipped; held while the keeper stands), and the keeper moves along
   the wheels' current direction, as in the pybullet world.
-* Learner's ball pocket (``pocket=True``, the default; :data:`sim.rules.POCKET_GUIDES`): two
-  guides ``POCKET_GUIDE_LENGTH_M`` long, ``POCKET_GUIDE_THICKNESS_M`` thick, forward of the
+* Learner's ball pocket (``pocket=True``, off by default, see below;
+  :data:`sim.rules.POCKET_GUIDES`): two guides ``POCKET_GUIDE_LENGTH_M`` long,
+  ``POCKET_GUIDE_THICKNESS_M`` thick, forward of the
   bumper at the chassis' front corners (inner width 0.26 m for the 0.20 m ball); the keeper
   has none. They are part of the learner's body everywhere: the wall clamp uses the
   footprint chassis + guides (in pybullet the guides hit the walls), they block the keeper
@@ -32,7 +33,13 @@ pybullet world has to agree with them):
   meets them like the chassis (restitution ``BUMPER_RESTITUTION``, no grip). They keep a
   ball in front of the bumper through about 0.5 rad of a full-lock turn (a flat bumper
   loses it sideways at once); a turn held much longer throws it out of the 0.1 m deep
-  pocket in both simulators. ``pocket=False`` is the flat-bumper world, unchanged.
+  pocket in both simulators. ``pocket=False`` (the default) is the flat-bumper world,
+  unchanged. Why off: with the pocket the hand-written feature controller scores 73-81 %
+  from the full starts (flat: 39-51 %) and the expert distilled onto the discrete state
+  52-70 % (flat: 22-30 %), but the tabular learners do worse, not better (one-step and
+  lambda runs from the easy starts learn on 1-2 of 4 seeds; learning/EXPERIMENTS.md
+  section 9), the learner's heading agrees with pybullet in 94.5 % of rollouts (flat
+  96.3 %, target 95 %) and the guides cost throughput. It stays as the switch to build on.
 * Robots are clamped inside the walls (their footprint's extent along x and y); the goal
   mouth is a wall for robots (their chassis is taller than the goal's opening is wide open to
   them only in pybullet if it fits; here it never does).
@@ -171,8 +178,8 @@ class FastSim:
         physics: ``"numba"`` (default: :func:`sim.fastsim_kernel.physics_step`, one compiled
             loop over trials) or ``"numpy"`` (the batched-array implementation in this
             class, kept as the kernel's oracle; several times slower).
-        pocket: the learner has its ball-pocket guides (default); ``False``: the flat bumper
-            alone (the world before the pocket, for comparisons;
+        pocket: the learner has its ball-pocket guides; ``False`` (default): the flat
+            bumper alone (module docstring says why;
             ``WorldConfig.learner_pocket`` is the pybullet world's switch).
 
     Typical use::
@@ -187,7 +194,7 @@ class FastSim:
 
     def __init__(self, n: int, keeper_speed=0.0, seed: int = 0,
                  camera: CameraModel = DEFAULT_CAMERA, substeps: int = SUBSTEPS,
-                 difficulty: float = 1.0, physics: str = "numba", pocket: bool = True) -> None:
+                 difficulty: float = 1.0, physics: str = "numba", pocket: bool = False) -> None:
         if int(n) < 1:
             raise ValueError(f"batch size n must be >= 1, got {n}")
         if int(substeps) < 1:

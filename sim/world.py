@@ -26,8 +26,9 @@ Decisions (the fast simulator is checked against this world, so motion is simple
   a floor plate) is ``COLOR_GOAL``, and the plates' inner faces lie exactly on the mouth's
   edges, so seen from the field the yellow region is the mouth quad (to within
   ``GOAL_PLATE_M / 2``).
-* **Ball pocket.** The learner loads ``sim/data/learner4ws.urdf``: two guide links fixed at
-  the chassis' front corners (``WorldConfig.learner_pocket``; the keeper has none). Their
+* **Ball pocket** (optional, off by default). With ``WorldConfig.learner_pocket`` the learner
+  loads ``sim/data/learner4ws.urdf``: two guide links fixed at the chassis' front corners
+  (the keeper has none). Their
   ball contact is the bumper's (``CHASSIS_FRICTION``, restitution 0); they are coloured
   ``COLOR_WHEEL`` because the learner's camera sees them at the bottom corners of its frame
   (perception ignores that colour; the features of a ball in the pocket are unchanged).
@@ -137,7 +138,8 @@ class WorldConfig:
             ``"odometry"`` (frictionless wheels, the chassis gets the twist of the measured
             joint states); see the module docstring.
         learner_pocket: the learner carries its ball-pocket guides (``sim/data/learner4ws.urdf``;
-            the fast simulator's ``FastSim(pocket=...)``); ``False``: the flat bumper alone.
+            the fast simulator's ``FastSim(pocket=...)``); ``False`` (default, see
+            :mod:`sim.fastsim` for why): the flat bumper alone.
     """
 
     keeper_speed: float = 0.0
@@ -147,7 +149,7 @@ class WorldConfig:
     trial_timeout_s: float = TRIAL_TIMEOUT_S
     keeper_update_steps: int = 4
     drive_model: str = "odometry"
-    learner_pocket: bool = True
+    learner_pocket: bool = False
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.keeper_speed <= 1.0:

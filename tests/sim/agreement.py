@@ -103,10 +103,10 @@ class Trace:
     events: list[frozenset[str]]
 
 
-def run_fast(r: Rollouts) -> Trace:
-    """Play every rollout in one batched :class:`FastSim`."""
+def run_fast(r: Rollouts, pocket: bool = False) -> Trace:
+    """Play every rollout in one batched :class:`FastSim` (``pocket``: its ball pocket)."""
     n = len(r)
-    sim = FastSim(n, keeper_speed=r.keeper_speed)
+    sim = FastSim(n, keeper_speed=r.keeper_speed, pocket=pocket)
     sim.reset(r.starts)
     poses = np.full((n, POSE_HORIZON_STEPS, 8), np.nan)
     events: list[set[str]] = [set() for _ in range(n)]
@@ -151,11 +151,13 @@ def run_world(world, r: Rollouts) -> Trace:
     return Trace(poses, events)
 
 
-def make_worlds(seed: int = 0) -> dict:
-    """One pybullet world per keeper speed of :data:`KEEPER_SPEEDS` (close them after)."""
+def make_worlds(seed: int = 0, pocket: bool = False) -> dict:
+    """One pybullet world per keeper speed of :data:`KEEPER_SPEEDS` (close them after);
+    ``pocket``: the learner carries its ball pocket."""
     from sim.world import PybulletWorld, WorldConfig
 
-    return {s: PybulletWorld(WorldConfig(keeper_speed=s, seed=seed)) for s in KEEPER_SPEEDS}
+    return {s: PybulletWorld(WorldConfig(keeper_speed=s, seed=seed, learner_pocket=pocket))
+            for s in KEEPER_SPEEDS}
 
 
 @dataclass(frozen=True)

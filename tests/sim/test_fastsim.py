@@ -162,11 +162,12 @@ def test_keeper_wheels_slew_before_it_chases_sideways():
     assert 0 < first < 0.8 * last
 
 
+@pytest.mark.parametrize("pocket", [True, False])
 @pytest.mark.parametrize("difficulty", [0.0, 1.0])
-def test_numba_physics_equals_the_numpy_oracle(difficulty):
+def test_numba_physics_equals_the_numpy_oracle(difficulty, pocket):
     n = 1500
     ks = np.random.default_rng(4).choice([0.0, 0.5, 1.0], n)
-    sims = [FastSim(n, keeper_speed=ks, seed=8, difficulty=difficulty, physics=p)
+    sims = [FastSim(n, keeper_speed=ks, seed=8, difficulty=difficulty, physics=p, pocket=pocket)
             for p in ("numba", "numpy")]
     rng = np.random.default_rng(8)
     seen = {"goal": 0, "collision": 0, "guide": 0}
@@ -184,7 +185,8 @@ def test_numba_physics_equals_the_numpy_oracle(difficulty):
         seen["collision"] += ra.collision.sum()
         seen["guide"] += (guide_gap(sims[1]) < 1e-3).sum()
     assert seen["collision"] > 0 and (difficulty > 0 or seen["goal"] > 0), seen
-    assert seen["guide"] > 100, seen   # the balls do meet the pocket guides
+    if pocket:
+        assert seen["guide"] > 100, seen   # the balls do meet the pocket guides
 
 
 def test_unknown_physics_backend_is_rejected():
@@ -194,7 +196,7 @@ def test_unknown_physics_backend_is_rejected():
 
 @pytest.mark.parametrize("physics", ["numba", "numpy"])
 def test_ball_hitting_a_guide_side_bounces_off_its_face_without_grip(physics):
-    s = FastSim(1, seed=0, physics=physics)
+    s = FastSim(1, seed=0, physics=physics, pocket=True)
     x = HL + POCKET_GUIDE_LENGTH_M * 0.9   # beside the left guide, clear of the chassis corner
     s.place(0, learner=(0.0, 0.0, 0.0), ball=(x, HW + BALL_RADIUS_M + 0.02), keeper=FAR_KEEPER)
     s.bvy[0] = -1.0
@@ -209,7 +211,7 @@ def test_ball_hitting_a_guide_side_bounces_off_its_face_without_grip(physics):
 
 
 def test_ball_in_front_of_the_guides_is_pushed_by_the_guide_ends():
-    s = FastSim(1, seed=0)
+    s = FastSim(1, seed=0, pocket=True)
     # Ball straight ahead of the left guide's front end, not of the bumper's free part.
     s.place(0, learner=(0.0, 0.0, 0.0), ball=(HL + POCKET_GUIDE_LENGTH_M + BALL_RADIUS_M + 0.01,
                                               POCKET_GUIDES[0][1]), keeper=FAR_KEEPER)
@@ -238,7 +240,7 @@ def test_ball_in_the_pocket_stays_while_turning_and_is_lost_without_guides(pocke
 
 
 def test_guides_stop_at_a_wall_and_block_the_keeper():
-    s = FastSim(1, seed=0)
+    s = FastSim(1, seed=0, pocket=True)
     s.place(0, learner=(2.0, -1.0, -np.pi / 2), ball=(-2.0, 1.0), keeper=FAR_KEEPER)
     for _ in range(30):   # drive into the side wall
         s.step(np.array([ACTION_BY_NAME["forward"].index]))

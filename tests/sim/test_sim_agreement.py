@@ -71,10 +71,19 @@ def test_held_turn_agrees_with_steering_slewed_in_both(worlds):
     assert abs(w.poses[0, -1, 2]) > 1.0   # and it really turned
 
 
-def test_turn_with_the_ball_in_the_pocket_agrees(worlds):
+@pytest.fixture(scope="module")
+def pocket_worlds():
+    ws = ag.make_worlds(pocket=True)
+    yield ws
+    for w in ws.values():
+        w.close()
+
+
+def test_turn_with_the_ball_in_the_pocket_agrees(pocket_worlds):
     # The guides hold the ball while the learner turns: both simulators, within centimetres.
-    w, f = both(worlds, scene((-1.5, 0.0, 0.0), (-1.5 + 0.305, 0.0), FAR_KEEPER,
-                              [FORWARD_LEFT] * 4 + [FORWARD] * 6))
+    r = scene((-1.5, 0.0, 0.0), (-1.5 + 0.305, 0.0), FAR_KEEPER,
+              [FORWARD_LEFT] * 4 + [FORWARD] * 6)
+    w, f = ag.run_world(pocket_worlds, r), ag.run_fast(r, pocket=True)
     e = ag.pose_errors(w, f)
     assert e.learner[0] < 0.015 and e.learner_yaw[0] < 0.03
     assert e.ball[0] < 0.06   # measured 0.049 m: the ball gets kicked ahead in both
