@@ -414,7 +414,8 @@ class ControlLoop:
             self.last_drive_error = str(err)
             reasons = reasons + (S.DRIVE_FAULT,)
         if reasons:
-            drive.stop()
+            if not self._stop_drive() and S.DRIVE_FAULT not in reasons:
+                reasons = reasons + (S.DRIVE_FAULT,)
             self._applied = drive.last_applied if hasattr(drive, "last_applied") else \
                 DriveCommand.stop(tuple(self._applied.steers()))
         else:
@@ -426,12 +427,23 @@ class ControlLoop:
             except HalError as err:
                 self.drive_errors += 1
                 self.last_drive_error = str(err)
-                drive.stop()
+                self._stop_drive()
                 self._applied = DriveCommand.stop(tuple(self._applied.steers()))
                 reasons = (S.DRIVE_FAULT,)
         if reasons != self._last_reasons:
             self._on_change(reasons)
         self._last_reasons = reasons
+
+    def _stop_drive(self) -> bool:
+        """Send a stop; a stop that fails (bus-off, a dead node's link) is counted and
+        reported, not raised: the loop keeps cycling and keeps sending stops."""
+        try:
+            self.drive.stop()
+            return True
+        except HalError as err:
+            self.drive_errors += 1
+            self.last_drive_error = str(err)
+            return False
 
     def _on_change(self, reasons: tuple[str, ...]) -> None:
         if self.link is None:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from hal.errors import DriveFaultError
 from hal.fake import FakeCamera, FakeDrive
 from robot import safety as S
 from robot.controllers import FORWARD, ConstantController
@@ -110,6 +111,29 @@ def test_drive_fault_stops_within_one_cycle():
     drive.inject_fault("front_left_drive: node 0 lost (no heartbeat for 0.3 s)")
     step(loop, clock)
     assert stopped(drive) and S.DRIVE_FAULT in loop.last_reasons
+
+
+class StopFailsDrive(FakeDrive):
+    """A drive whose link broke: every send fails, stops included (bus-off on the robot)."""
+
+    broken = False
+
+    def _write(self, applied):
+        if self.broken:
+            raise DriveFaultError("bus-off: the CAN controller stopped sending")
+        super()._write(applied)
+
+
+def test_a_stop_that_fails_is_a_drive_fault_not_an_exception():
+    loop, clock, _, _, _ = make()
+    drive = StopFailsDrive(clock=clock.now_ns)
+    drive.configure()
+    loop.drive = drive
+    warm(loop, clock, drive)
+    drive.broken = True
+    step(loop, clock, 3)   # writes fail, then every cycle's stop fails: the loop keeps going
+    assert S.DRIVE_FAULT in loop.last_reasons
+    assert loop.drive_errors >= 3 and "bus-off" in loop.last_drive_error
 
 
 def test_nan_features_stop_within_one_cycle_and_skip_the_controller():
