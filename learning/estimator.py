@@ -148,9 +148,10 @@ class BatchStateEstimator(_Base):
         if int(batch) < 1:
             raise ValueError(f"batch must be >= 1, got {batch}")
         self.batch = int(batch)
-        self._buf = np.empty((self.batch, 2 * self.l, self.m + self.q))
+        self._buf = np.empty((2 * self.l, self.m + self.q, self.batch))  # kernels' layout
         self._x = np.empty((self.batch, self.n))
-        self._wt = kernels.pad_columns(self._w.T)
+        self._acc = np.empty((self.n, self.batch))
+        self._wt = np.ascontiguousarray(self._w.T)
         self.reset()
 
     def reset(self, mask=None, u0=None, y0=None) -> np.ndarray:
@@ -183,7 +184,8 @@ class BatchStateEstimator(_Base):
         return self._x
 
     def _state(self) -> np.ndarray:
-        kernels.estimator_state(self._buf, self._i, self.l, self._wt, self._c, self._x)
+        kernels.estimator_state(self._buf, self._i, self.l, self._wt, self._c, self._acc,
+                                self._x)
         return self._x
 
     def _rows(self, a, size: int, name: str) -> np.ndarray:
@@ -196,7 +198,8 @@ class BatchStateEstimator(_Base):
     def update(self, u_prev: np.ndarray, y: np.ndarray) -> np.ndarray:
         """Push one sample per stream: ``u_prev`` (B, m), ``y`` (B, q) raw; returns (B, n)."""
         kernels.estimator_push(self._buf, self._i, self.l, self._rows(u_prev, self.m, "u_prev"),
-                               self._rows(y, self.q, "y"), self._wt, self._c, self._x)
+                               self._rows(y, self.q, "y"), self._wt, self._c, self._acc,
+                               self._x)
         self._i = self._i + 1 if self._i + 1 < self.l else 0
         return self._x
 

@@ -25,87 +25,75 @@ VISIBLE, LOST_LEFT, LOST_RIGHT = 0, 1, 2  # as learning.quantiser
 
 
 # --- CVA state estimator ------------------------------------------------------------------
-def pad_columns(wt: np.ndarray) -> np.ndarray:
-    """``wt`` ``(K, n)`` with zero columns appended up to a multiple of 4 (the kernels sum
-    four outputs at once; the padding outputs are never written)."""
-    k, n = wt.shape
-    out = np.zeros((k, -(-n // 4) * 4))
-    out[:, :n] = wt
-    return out
+# Ring buffer layout: ``buf[t, e, b]``, ``(2l, m+q, B)`` C-contiguous (slot, sample entry
+# ``[u, y]``, stream), so that the window sums run over contiguous streams (vectorised by
+# LLVM across streams; each stream's own sum keeps its order). ``wt`` is ``W.T`` ``(K, n)``
+# with ``K = l(m+q)`` in window order (slot ``r`` oldest first, then entry ``e``).
+@jit
+def _state_all(buf, i, l, wt, c, acc, x):
+    """``x[b] = W @ window_b - c`` for every stream, window = slots ``i .. i+l-1``;
+    ``acc`` ``(n, B)`` scratch. Each output is summed over the window in index order."""
+    d, nb = buf.shape[1], buf.shape[2]
+    for j in range(wt.shape[1]):
+        for b in range(nb):
+            acc[j, b] = 0.0
+        for r in range(l):
+            for e in range(d):
+                w = wt[r * d + e, j]
+                for b in range(nb):
+                    acc[j, b] += buf[i + r, e, b] * w
+        for b in range(nb):
+            x[b, j] = acc[j, b] - c[j]
 
 
 @jit
-def _state_row(flat, b, start, wt, c, x):
-    """``x[b] = W @ window - c`` with the window ``flat[b, start:start + K]`` (the ring rows
-    ``i .. i+l-1`` of a C-contiguous ``(B, 2l, m+q)`` buffer seen as ``(B, 2l(m+q))``,
-    oldest first); ``wt`` is ``W.T`` ``(K, n)`` padded by :func:`pad_columns`.
-
-    Each output is summed over the window in index order, four outputs at a time in
-    registers (independent chains of adds; fastmath stays off, so the order is kept).
-    """
-    n = x.shape[1]
-    for j0 in range(0, wt.shape[1], 4):
-        a0 = a1 = a2 = a3 = 0.0
-        for k in range(wt.shape[0]):
-            v = flat[b, start + k]
-            a0 += v * wt[k, j0]
-            a1 += v * wt[k, j0 + 1]
-            a2 += v * wt[k, j0 + 2]
-            a3 += v * wt[k, j0 + 3]
-        x[b, j0] = a0 - c[j0]
-        if j0 + 1 < n:
-            x[b, j0 + 1] = a1 - c[j0 + 1]
-        if j0 + 2 < n:
-            x[b, j0 + 2] = a2 - c[j0 + 2]
-        if j0 + 3 < n:
-            x[b, j0 + 3] = a3 - c[j0 + 3]
-
-
-@jit
-def _flat(buf):
-    return buf.reshape((buf.shape[0], buf.shape[1] * buf.shape[2]))
+def _state_one(buf, b, i, l, wt, c, x):
+    """:func:`_state_all` for one stream ``b`` (the same sums in the same order)."""
+    d = buf.shape[1]
+    for j in range(wt.shape[1]):
+        a = 0.0
+        for r in range(l):
+            for e in range(d):
+                a += buf[i + r, e, b] * wt[r * d + e, j]
+        x[b, j] = a - c[j]
 
 
 @jit
 def estimator_fill(buf, rows, mask, i, l, wt, c, x):
-    """Fill the whole ring of the rows where ``mask`` with ``rows[b]`` (or ``rows[0]`` if it
-    has one row) and recompute their states at ring position ``i``."""
+    """Fill the whole ring of the streams where ``mask`` with ``rows[b]`` (or ``rows[0]``
+    if it has one row) and recompute their states at ring position ``i``."""
     one = rows.shape[0] == 1
-    flat = _flat(buf)
-    start = i * buf.shape[2]
-    for b in range(buf.shape[0]):
+    for b in range(buf.shape[2]):
         if not mask[b]:
             continue
         src = 0 if one else b
-        for t in range(buf.shape[1]):
-            for e in range(buf.shape[2]):
-                buf[b, t, e] = rows[src, e]
-        _state_row(flat, b, start, wt, c, x)
+        for t in range(buf.shape[0]):
+            for e in range(buf.shape[1]):
+                buf[t, e, b] = rows[src, e]
+        _state_one(buf, b, i, l, wt, c, x)
 
 
 @jit
-def estimator_state(buf, i, l, wt, c, x):
-    """States of every row at ring position ``i``."""
-    flat = _flat(buf)
-    for b in range(buf.shape[0]):
-        _state_row(flat, b, i * buf.shape[2], wt, c, x)
+def estimator_state(buf, i, l, wt, c, acc, x):
+    """States of every stream at ring position ``i``."""
+    _state_all(buf, i, l, wt, c, acc, x)
 
 
 @jit
-def estimator_push(buf, i, l, u, y, wt, c, x):
+def estimator_push(buf, i, l, u, y, wt, c, acc, x):
     """Write sample ``[u[b], y[b]]`` at ring slot ``i`` (and its copy ``i + l``), then the
     states at the next position."""
     m, q = u.shape[1], y.shape[1]
-    nxt = i + 1 if i + 1 < l else 0
-    flat = _flat(buf)
-    for b in range(buf.shape[0]):
-        for e in range(m):
-            buf[b, i, e] = u[b, e]
-            buf[b, i + l, e] = u[b, e]
-        for e in range(q):
-            buf[b, i, m + e] = y[b, e]
-            buf[b, i + l, m + e] = y[b, e]
-        _state_row(flat, b, nxt * buf.shape[2], wt, c, x)
+    for e in range(m):
+        for b in range(buf.shape[2]):
+            buf[i, e, b] = u[b, e]
+    for e in range(q):
+        for b in range(buf.shape[2]):
+            buf[i, m + e, b] = y[b, e]
+    for e in range(m + q):
+        for b in range(buf.shape[2]):
+            buf[i + l, e, b] = buf[i, e, b]
+    _state_all(buf, i + 1 if i + 1 < l else 0, l, wt, c, acc, x)
 
 
 @jit
@@ -128,36 +116,52 @@ def estimator_predict(x, u, cy, dy, yoff, out):
 
 
 @jit
-def object_step(buf, i, l, wt, c, cy, dy, yoff, x, u, feats, f0, last_right, th, kdim,
+def object_step(buf, i, l, wt, c, cy, dy, yoff, acc, x, u, feats, f0, last_right, th, kdim,
                 code, lost):
-    """One object's whole state pipeline for every row (:meth:`learning.policy.StateCoder`).
+    """One object's whole state pipeline for every stream
+    (:meth:`learning.policy.StateCoder.codes`).
 
     Visible (``feats[b, f0] > 0``): the sample is the feature block ``feats[b, f0:f0+q]``;
     else the model's prediction from the previous state (zero innovation). Then the ring
     write, the new state ``x[b]``, the lost flag (last seen side: centroid x, ``f0 + 1``)
     and the quantiser code of the first ``kdim`` components.
     """
-    m, q = u.shape[1], cy.shape[0]
-    nxt = i + 1 if i + 1 < l else 0
+    m, q, nb = u.shape[1], cy.shape[0], buf.shape[2]
     base = 1
     for _ in range(kdim):
         base *= 3
-    flat = _flat(buf)
-    start = nxt * buf.shape[2]
-    for b in range(buf.shape[0]):
-        vis = feats[b, f0] > 0
-        for e in range(m):
-            buf[b, i, e] = u[b, e]
-        if vis:
-            for e in range(q):
-                buf[b, i, m + e] = feats[b, f0 + e]
-        else:  # uses x[b] before this row's state is overwritten below
-            for e in range(q):
-                buf[b, i, m + e] = _predict_one(x, b, u, cy, dy, yoff, e)
-        for e in range(m + q):
-            buf[b, i + l, e] = buf[b, i, e]
-        _state_row(flat, b, start, wt, c, x)
-        if vis:
+    for e in range(m):  # entry-major: the slot's rows are B * 8 bytes apart
+        for b in range(nb):
+            buf[i, e, b] = u[b, e]
+    gone = np.empty(nb, np.int64)
+    n_gone = 0
+    for b in range(nb):
+        if not feats[b, f0] > 0:
+            gone[n_gone] = b
+            n_gone += 1
+    for e in range(q):
+        for b in range(nb):
+            buf[i, m + e, b] = feats[b, f0 + e]
+    pred = np.empty((n_gone, q))  # out of view: from x[b] before it is overwritten below
+    for j in range(n_gone):  # _predict_one written out (a call per entry costs more)
+        b = gone[j]
+        for e in range(q):
+            s1 = 0.0
+            for jj in range(cy.shape[1]):
+                s1 += x[b, jj] * cy[e, jj]
+            s2 = 0.0
+            for jj in range(m):
+                s2 += u[b, jj] * dy[e, jj]
+            pred[j, e] = (s1 + s2) + yoff[e]
+    for e in range(q):  # entry-major again (slot rows 8 kB apart alias in the L1 cache)
+        for j in range(n_gone):
+            buf[i, m + e, gone[j]] = pred[j, e]
+    for e in range(m + q):
+        for b in range(nb):
+            buf[i + l, e, b] = buf[i, e, b]
+    _state_all(buf, i + 1 if i + 1 < l else 0, l, wt, c, acc, x)
+    for b in range(nb):
+        if feats[b, f0] > 0:
             last_right[b] = feats[b, f0 + 1] > 0
             lost[b] = VISIBLE
             cd = 0

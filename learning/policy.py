@@ -114,7 +114,7 @@ class StateCoder:
                                  f"{th.shape[0]}")
             i = est._i
             kernels.object_step(est._buf, i, est.l, est._wt, est._c, est._cy, est._dy,
-                                est._yoff, est._x, u, f, self._f0[obj],
+                                est._yoff, est._acc, est._x, u, f, self._f0[obj],
                                 self.lost[obj].last_right, th, kdim, self._code[obj],
                                 self._lost[obj])
             est._i = i + 1 if i + 1 < est.l else 0

@@ -198,3 +198,14 @@ def test_history_kernels_give_the_numpy_lambda_return_update(lam):
     for name in ("q_shoot", "q_avoid", "q_comb"):
         assert np.array_equal(getattr(q, name), getattr(q_ref, name)), name
     assert not np.array_equal(q.q_shoot, _tables(np.random.default_rng(int(lam * 10))).q_shoot)
+
+
+def test_partial_reset_state_equals_full_recompute_bit_for_bit(models):
+    from learning.estimator import BatchStateEstimator
+
+    rng = np.random.default_rng(2)
+    est = BatchStateEstimator(models["goal"], B)
+    for _ in range(4):
+        est.update(rng.normal(size=(B, 2)), rng.normal(size=(B, est.q)))
+    x = est.reset(mask=rng.random(B) < 0.5).copy()  # per-stream path for the reset rows
+    assert np.array_equal(x, est._state())  # the all-stream path
