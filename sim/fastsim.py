@@ -268,7 +268,7 @@ class FastSim:
         if len(idx) and (mask is None or len(np.asarray(mask)) == self.n):
             if starts is None:
                 d = self.difficulty if difficulty is None else difficulty
-                starts = sample_starts(self.rng, len(idx), difficulty=d)
+                starts = sample_starts(self.rng, len(idx), difficulty=d, pocket=self.pocket)
             if len(starts) != len(idx):
                 raise ValueError(f"got {len(starts)} starts for {len(idx)} trials to reset")
             self.lx[idx], self.ly[idx] = starts.learner_x, starts.learner_y

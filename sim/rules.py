@@ -76,7 +76,8 @@ class Starts:
         return {k: float(getattr(self, k)[i]) for k in self.__dataclass_fields__}
 
 
-def sample_starts(rng: np.random.Generator, n: int, difficulty: float = 1.0) -> Starts:
+def sample_starts(rng: np.random.Generator, n: int, difficulty: float = 1.0,
+                  pocket: bool = False) -> Starts:
     """Seeded random starts.
 
     ``difficulty = 1`` is the full start distribution: the ball anywhere in a central region of
@@ -89,19 +90,20 @@ def sample_starts(rng: np.random.Generator, n: int, difficulty: float = 1.0) -> 
 
     Clipping the learner to the field can put it onto the ball or the keeper near a wall
     (about 1 % of draws); such rows fail :func:`start_is_clear` and are drawn again from the
-    same generator, so the result stays a function of the generator's state.
+    same generator, so the result stays a function of the generator's state. ``pocket``: the
+    learner carries its pocket guides (they must be clear too; see :func:`start_is_clear`).
     """
     if not 0.0 <= difficulty <= 1.0:
         raise ValueError(f"difficulty must be in [0, 1], got {difficulty}")
     s = _draw_starts(rng, int(n), float(difficulty))
-    bad = np.flatnonzero(~start_is_clear(s))
+    bad = np.flatnonzero(~start_is_clear(s, pocket))
     for _ in range(_MAX_REDRAWS):
         if not len(bad):
             return s
         r = _draw_starts(rng, len(bad), float(difficulty))
         for f in Starts.__dataclass_fields__:
             getattr(s, f)[bad] = getattr(r, f)
-        bad = bad[~start_is_clear(r)]
+        bad = bad[~start_is_clear(r, pocket)]
     raise RuntimeError(f"no clear start found for {len(bad)} rows after {_MAX_REDRAWS} "
                        f"redraws (difficulty {difficulty}); the start region is blocked")
 
@@ -109,18 +111,19 @@ def sample_starts(rng: np.random.Generator, n: int, difficulty: float = 1.0) -> 
 _MAX_REDRAWS = 100  #: redraw rounds before giving up (a clear start is ~99 % likely per draw)
 
 
-def start_is_clear(s: Starts) -> np.ndarray:
+def start_is_clear(s: Starts, pocket: bool = False) -> np.ndarray:
     """Bool ``(n,)``: the ball is more than :data:`CONTACT_MARGIN_M` from the learner's chassis
-    and pocket guides, and the learner (chassis and guides) does not touch the keeper (the
+    (and, with ``pocket``, its pocket guides), and the learner does not touch the keeper (the
     two simulators resolve a start interpenetration differently: pybullet ejects the ball at
-    metres per second). The guides count even where a simulator runs without them, so the
-    starts do not depend on that switch."""
+    metres per second). Without the pocket the starts are the flat-bumper world's as they
+    always were (at the easiest starts the guides would reject most draws: the learner
+    starts 0.35-0.45 m from the ball)."""
     dx, dy = s.ball_x - s.learner_x, s.ball_y - s.learner_y
     c, sn = np.cos(s.learner_yaw), np.sin(s.learner_yaw)
     bx, by = c * dx + sn * dy, -sn * dx + c * dy
     clear = ~learner_touches_keeper(s.learner_x, s.learner_y, s.learner_yaw, s.keeper_x,
-                                    s.keeper_y, s.keeper_yaw)
-    for ox, oy, hl, hw in (CHASSIS_RECT, *POCKET_GUIDES):
+                                    s.keeper_y, s.keeper_yaw, pocket=pocket)
+    for ox, oy, hl, hw in (CHASSIS_RECT, *(POCKET_GUIDES if pocket else ())):
         px, py = bx - ox, by - oy
         gap = np.hypot(px - np.clip(px, -hl, hl), py - np.clip(py, -hw, hw)) - BALL_RADIUS_M
         clear &= gap > CONTACT_MARGIN_M

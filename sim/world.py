@@ -434,7 +434,8 @@ class PybulletWorld:
     # --- trials -----------------------------------------------------------------------------
     def sample_start(self) -> dict[str, float]:
         """One start from the world's seeded generator (keys of ``sim.rules.Starts``)."""
-        return sample_starts(self._rng, 1, self.config.difficulty).row(0)
+        return sample_starts(self._rng, 1, self.config.difficulty,
+                             pocket=self.config.learner_pocket).row(0)
 
     def reset(self, start: dict | None = None) -> dict:
         """Start a trial: rebuild the simulation and place everything at ``start``.

@@ -139,10 +139,11 @@ def test_steering_slews_at_the_rate_limit_then_turns_at_the_full_rate():
     assert np.allclose(s.steer[0], target)   # modules at the action's angles
 
 
-def test_sample_starts_redraws_starts_on_the_ball_and_stays_seeded():
-    a = sample_starts(np.random.default_rng(11), 5000, difficulty=1.0)
-    b = sample_starts(np.random.default_rng(11), 5000, difficulty=1.0)
-    assert start_is_clear(a).all()
+@pytest.mark.parametrize("pocket", [False, True])
+def test_sample_starts_redraws_starts_on_the_ball_and_stays_seeded(pocket):
+    a = sample_starts(np.random.default_rng(11), 5000, difficulty=1.0, pocket=pocket)
+    b = sample_starts(np.random.default_rng(11), 5000, difficulty=1.0, pocket=pocket)
+    assert start_is_clear(a, pocket).all()
     assert all(np.array_equal(getattr(a, f), getattr(b, f)) for f in a.__dataclass_fields__)
 
 
