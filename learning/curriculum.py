@@ -28,8 +28,6 @@ from __future__ import annotations
 from collections import deque
 from dataclasses import dataclass
 
-import numpy as np
-
 MODES = ("fixed", "proposed")
 
 
@@ -41,6 +39,20 @@ class Change:
     speed: float
     dim: int
     reason: str  # "start", "criterion", "stuck", "stuck->axis"
+
+
+def _push(sched, success) -> None:
+    """Append one outcome to ``sched._recent`` (a bounded deque), keeping ``sched._hits``.
+
+    The rate ``_hits / len`` equals the ``np.mean`` of the window it replaced (a count of
+    0/1 values divided by the length, both exact), so the decisions are the same.
+    """
+    if not sched._recent.maxlen:
+        return
+    if len(sched._recent) == sched._recent.maxlen:
+        sched._hits -= sched._recent[0]
+    sched._recent.append(bool(success))
+    sched._hits += bool(success)
 
 
 class ComplexityScheduler:
@@ -77,18 +89,19 @@ class ComplexityScheduler:
 
     def _new_level(self) -> None:
         self._recent: deque[bool] = deque(maxlen=self.window)
+        self._hits = 0  #: successes in ``_recent`` (a running count: exact, no array per trial)
         self._since_change = 0
         self._best = -1.0
         self._best_at = 0
 
     def rate(self) -> float:
         """Success rate over the current window (nan before any trial at this setting)."""
-        return float(np.mean(self._recent)) if self._recent else float("nan")
+        return self._hits / len(self._recent) if self._recent else float("nan")
 
     def record(self, success: bool) -> Change | None:
         """Feed one finished trial; returns the change it triggered, if any."""
         self.trials += 1
-        self._recent.append(bool(success))
+        _push(self, success)
         self._since_change += 1
         if self.finished or self._since_change < self.window:
             return None
@@ -133,6 +146,7 @@ class EasyMissions:
         self.trials = 0
         self.changes: list[tuple[int, float]] = [(0, self.levels[0])]
         self._recent: deque[bool] = deque(maxlen=self.window)
+        self._hits = 0
         self._at_level = 0
 
     @property
@@ -148,14 +162,15 @@ class EasyMissions:
         self.trials += 1
         if self.done:
             return False
-        self._recent.append(bool(success))
+        _push(self, success)
         self._at_level += 1
-        full = len(self._recent) == self.window
-        if (full and np.mean(self._recent) >= self.criterion) or self._at_level >= \
-                self.max_trials:
+        full = len(self._recent) == self.window > 0
+        if (full and self._hits / self.window >= self.criterion) or \
+                self._at_level >= self.max_trials:
             self.level += 1
             self.changes.append((self.trials, self.difficulty))
             self._recent.clear()
+            self._hits = 0
             self._at_level = 0
             return True
         return False

@@ -177,20 +177,23 @@ def object_step(buf, i, l, wt, c, cy, dy, yoff, acc, x, u, feats, f0, last_right
 
 # --- decisions ----------------------------------------------------------------------------
 @jit
-def decision_mask(bc, gc, kc, n_goal, n_keeper, active, has_prev, held, hold, hold_cap,
-                  shoot, comb, decide):
-    """Shooting and combined states of every row and which rows decide now (held action
-    over: first decision, discrete state changed, or the hold cap). Returns the count."""
-    nd = 0
+def decision_rows(bc, gc, kc, n_goal, n_keeper, active, has_prev, held, hold, hold_cap,
+                  shoot, comb, rows, upd):
+    """Shooting and combined states of every row; the rows that decide now (held action
+    over: first decision, discrete state changed, or the hold cap) into ``rows`` and those of
+    them that close a previous decision into ``upd``. Returns the two counts."""
+    nd, nu = 0, 0
     for b in range(bc.shape[0]):
         s = bc[b] * n_goal + gc[b]
         cb = s * n_keeper + kc[b]
         shoot[b], comb[b] = s, cb
-        dd = active[b] and ((not has_prev[b]) or cb != held[b] or hold[b] >= hold_cap)
-        decide[b] = dd
-        if dd:
+        if active[b] and ((not has_prev[b]) or cb != held[b] or hold[b] >= hold_cap):
+            rows[nd] = b
             nd += 1
-    return nd
+            if has_prev[b]:
+                upd[nu] = b
+                nu += 1
+    return nd, nu
 
 
 @jit
@@ -224,12 +227,14 @@ def mark_conflicts(rows, shoot, kc, comb, q_shoot, q_avoid, q_comb, relearn, mar
 
 @jit
 def choose_actions(rows, shoot, kc, comb, q_shoot, q_avoid, q_comb, relearn, escape, act,
-                   has_prev, held, r_ties, r_eps, r_act, epsilon):
+                   has_prev, held, r_ties, r_eps, r_act, epsilon, prev_s, prev_k, hold,
+                   r_goal, r_coll):
     """Epsilon-greedy actions of ``rows`` on the values the robot acts on
     (:meth:`learning.modular.ModularQ.action_values`, optionally
     :func:`learning.qlearning.escape_values`, then :func:`learning.qlearning.epsilon_greedy`
     with its random numbers given: ``r_ties`` (d, A), ``r_eps`` (d,), ``r_act`` (d,));
-    writes ``act[rows]``."""
+    writes ``act[rows]`` and starts the new decision of each row (its state, the held
+    combined state, hold counter and summed rewards reset, ``has_prev``)."""
     na = q_shoot.shape[1]
     v = np.empty(na)
     for j in range(rows.shape[0]):
@@ -252,6 +257,11 @@ def choose_actions(rows, shoot, kc, comb, q_shoot, q_avoid, q_comb, relearn, esc
             v[a] = (1.0 if v[a] >= lim else 0.0) * r_ties[j, a]
         greedy = _argmax_first(v)
         act[b] = r_act[j] if r_eps[j] < epsilon else greedy
+        prev_s[b], prev_k[b], held[b] = s, k, cb
+        hold[b] = 0
+        r_goal[b] = 0.0
+        r_coll[b] = 0.0
+        has_prev[b] = True
 
 
 @jit
@@ -275,6 +285,36 @@ def after_step(active, goal, ball_out, timeout, collision, hold, r_goal, r_coll,
         if e:
             ne += 1
     return steps, ne
+
+
+# --- batched Q update ----------------------------------------------------------------------
+@jit
+def batched_update(q, s, a, target, decay_of_count):
+    """:func:`learning.qlearning.batched_update` in place: the entries hit ``m`` times move
+    with weight ``decay_of_count[m]`` (``(1 - alpha)**m``, computed by numpy's power, whose
+    last bit differs from ``pow``) towards the mean of their targets, summed in input order
+    (as ``np.bincount``)."""
+    na = q.shape[1]
+    n = s.shape[0]
+    flat = np.empty(n, np.int64)
+    for j in range(n):
+        if not (0 <= s[j] < q.shape[0] and 0 <= a[j] < na):
+            raise IndexError("batched_update: a state or action index is outside the table")
+        flat[j] = s[j] * na + a[j]
+    order = np.argsort(flat, kind="mergesort")  # stable: a group keeps the input order
+    j = 0
+    while j < n:
+        f = flat[order[j]]
+        tot = 0.0
+        cnt = 0
+        while j < n and flat[order[j]] == f:
+            tot += target[order[j]]
+            cnt += 1
+            j += 1
+        mean = tot / cnt
+        decay = decay_of_count[cnt]
+        r, c = f // na, f % na
+        q[r, c] = decay * q[r, c] + (1.0 - decay) * mean
 
 
 # --- lambda-return histories --------------------------------------------------------------

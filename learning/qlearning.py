@@ -43,6 +43,21 @@ def batched_update(q: np.ndarray, s, a, target, alpha: float = ALPHA) -> None:
     s, a = np.asarray(s, np.int64), np.asarray(a, np.int64)
     if s.size == 0:
         return
+    if q.dtype == np.float64 and q.ndim == 2:  # the same arithmetic as a numba kernel
+        from learning import kernels
+
+        t = np.array(np.broadcast_to(np.asarray(target, float), s.shape)).reshape(-1)
+        kernels.batched_update(q, np.array(s).reshape(-1),
+                               np.array(np.broadcast_to(a, s.shape)).reshape(-1), t,
+                               (1.0 - alpha) ** np.arange(s.size + 1))
+        return
+    batched_update_numpy(q, s, a, target, alpha)
+
+
+def batched_update_numpy(q: np.ndarray, s, a, target, alpha: float = ALPHA) -> None:
+    """:func:`batched_update` in numpy (``np.unique`` + ``np.bincount``), for tables that
+    are not 2-D float64 and as the reference the kernel is tested against."""
+    s, a = np.asarray(s, np.int64), np.asarray(a, np.int64)
     flat = s * q.shape[1] + a
     uniq, inv, cnt = np.unique(flat, return_inverse=True, return_counts=True)
     mean = np.bincount(inv, weights=np.asarray(target, float), minlength=len(uniq)) / cnt

@@ -326,24 +326,24 @@ def run_trials(policy: LearnedPolicy, sim: FastSim, coder: StateCoder, n_trials:
 
     hist = _Histories(n, TIMEOUT_STEPS + 2) if (learn and cfg.lam is not None) else None
     shoot, comb = np.zeros(n, np.int64), np.zeros(n, np.int64)
-    decide, ended = np.zeros(n, bool), np.zeros(n, bool)
+    rows_d, rows_u = np.zeros(n, np.int64), np.zeros(n, np.int64)
+    ended = np.zeros(n, bool)
     if not 0.0 <= cfg.epsilon <= 1.0:
         raise ValueError(f"epsilon must be in [0, 1], got {cfg.epsilon}")
     marking = learn and not q.plain
     while finished < n_trials:
         bc, gc, k = coder.codes(u_prev, feats)
-        nd = kernels.decision_mask(bc, gc, k, q.n_goal, q.n_keeper, active, has_prev, held,
-                                   hold, cfg.hold_cap, shoot, comb, decide)
-        if learn and nd:
-            upd = np.flatnonzero(decide & has_prev)
-            if hist is not None and len(upd):
+        nd, nu = kernels.decision_rows(bc, gc, k, q.n_goal, q.n_keeper, active, has_prev,
+                                       held, hold, cfg.hold_cap, shoot, comb, rows_d, rows_u)
+        if learn and nu:
+            upd = rows_u[:nu]
+            if hist is not None:
                 hist.push(upd, prev_s, prev_k, act, r_goal, r_coll)
-            elif len(upd):
+            else:
                 q.update(prev_s[upd], prev_k[upd], act[upd], r_goal[upd], r_coll[upd],
-                         shoot[upd], k[upd], np.zeros(len(upd), bool), cfg.alpha,
-                         cfg.gamma)
+                         shoot[upd], k[upd], np.zeros(nu, bool), cfg.alpha, cfg.gamma)
         if nd:
-            d = np.flatnonzero(decide)
+            d = rows_d[:nd]
             if marking:
                 kernels.mark_conflicts(d, shoot, k, comb, q.q_shoot, q.q_avoid, q.q_comb,
                                        q.relearn, q.margin)
@@ -353,11 +353,8 @@ def run_trials(policy: LearnedPolicy, sim: FastSim, coder: StateCoder, n_trials:
             r_act = rng.integers(0, q.n_actions, nd)
             kernels.choose_actions(d, shoot, k, comb, q.q_shoot, q.q_avoid, q.q_comb,
                                    q.relearn, bool(cfg.escape), act, has_prev, held, r_ties,
-                                   r_eps, r_act, float(cfg.epsilon))
-            prev_s[d], prev_k[d], held[d] = shoot[d], k[d], comb[d]
-            hold[d] = 0
-            r_goal[d] = r_coll[d] = 0.0
-            has_prev[d] = True
+                                   r_eps, r_act, float(cfg.epsilon), prev_s, prev_k, hold,
+                                   r_goal, r_coll)
         res = sim.step(act)
         n_active, n_ended = kernels.after_step(
             active, res.goal, res.ball_out, res.timeout, res.collision, hold, r_goal, r_coll,
@@ -375,12 +372,12 @@ def run_trials(policy: LearnedPolicy, sim: FastSim, coder: StateCoder, n_trials:
             q.update(prev_s[e], prev_k[e], act[e], r_goal[e], r_coll[e], prev_s[e], prev_k[e],
                      np.ones(len(e), bool), cfg.alpha, cfg.gamma)
         grow = False
-        for i in e:
-            finished += 1
-            if on_trial is not None and on_trial(int(serial[i]), bool(res.goal[i]),
-                                                 bool(collided[i]),
-                                                 float(trial_speed[i])) == "grow":
-                grow = True
+        finished += len(e)
+        if on_trial is not None:  # Python scalars in one go (not a numpy scalar per trial)
+            for si, gi, ci, sp in zip(serial[e].tolist(), res.goal[e].tolist(),
+                                      collided[e].tolist(), trial_speed[e].tolist()):
+                if on_trial(si, gi, ci, sp) == "grow":
+                    grow = True
         more = max(0, min(len(e), n_trials - started))
         restart, stop = e[:more], e[more:]
         serial[restart] = started + np.arange(more)

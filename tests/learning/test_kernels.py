@@ -139,10 +139,19 @@ def test_decision_kernels_match_modular_q_and_epsilon_greedy(escape):
     r_act = r.integers(0, q.n_actions, len(d))
     kernels.mark_conflicts(d, shoot, k, comb, q.q_shoot, q.q_avoid, q.q_comb, q.relearn,
                            q.margin)
-    got = act.copy()
+    got, hp, hd = act.copy(), has_prev.copy(), held.copy()
+    ps, pk, hold = np.full(n, -5), np.full(n, -5), np.full(n, 9)
+    rg, rc = np.ones(n), np.ones(n)
     kernels.choose_actions(d, shoot, k, comb, q.q_shoot, q.q_avoid, q.q_comb, q.relearn,
-                           escape, got, has_prev, held, r_ties, r_eps, r_act, 0.3)
+                           escape, got, hp, hd, r_ties, r_eps, r_act, 0.3, ps, pk, hold, rg,
+                           rc)
     assert np.array_equal(got[d], want)
+    assert np.array_equal(ps[d], shoot[d]) and np.array_equal(pk[d], k[d])
+    assert np.array_equal(hd[d], comb[d]) and hp[d].all() and not hold[d].any()
+    assert not rg[d].any() and not rc[d].any()
+    rest = np.setdiff1d(np.arange(n), d)
+    assert (ps[rest] == -5).all() and (hold[rest] == 9).all() and np.array_equal(got[rest],
+                                                                                 act[rest])
     assert np.array_equal(q.relearn, q_ref.relearn)
     assert np.array_equal(q.q_comb, q_ref.q_comb)
     assert (q.relearn & ~before).any()  # the case has new conflicts
@@ -209,3 +218,20 @@ def test_partial_reset_state_equals_full_recompute_bit_for_bit(models):
         est.update(rng.normal(size=(B, 2)), rng.normal(size=(B, est.q)))
     x = est.reset(mask=rng.random(B) < 0.5).copy()  # per-stream path for the reset rows
     assert np.array_equal(x, est._state())  # the all-stream path
+
+
+def test_batched_update_kernel_equals_numpy_unique_bincount_bit_for_bit():
+    from learning.qlearning import batched_update, batched_update_numpy
+
+    rng = np.random.default_rng(4)
+    for alpha in (0.02, 0.05, 0.3, 1.0):
+        q = rng.normal(size=(50, 7))
+        ref = q.copy()
+        s = rng.integers(0, 50, 3000)  # many repeats per entry, up to dozens
+        a = rng.integers(0, 7, 3000)
+        t = rng.normal(size=3000)
+        batched_update(q, s, a, t, alpha)
+        batched_update_numpy(ref, s, a, t, alpha)
+        assert np.array_equal(q, ref)
+    with pytest.raises(IndexError, match="outside the table"):
+        batched_update(q, np.array([50]), np.array([0]), np.array([1.0]), 0.1)
