@@ -289,26 +289,21 @@ def after_step(active, goal, ball_out, timeout, collision, hold, r_goal, r_coll,
 
 # --- batched Q update ----------------------------------------------------------------------
 @jit
-def batched_update(q, s, a, target, decay_of_count):
+def batched_update(q, keys, target, decay_of_count):
     """:func:`learning.qlearning.batched_update` in place: the entries hit ``m`` times move
     with weight ``decay_of_count[m]`` (``(1 - alpha)**m``, computed by numpy's power, whose
     last bit differs from ``pow``) towards the mean of their targets, summed in input order
-    (as ``np.bincount``)."""
+    (as ``np.bincount``). ``keys`` = sorted ``(s * A + a) * n + i`` over the ``n`` updates
+    ``i`` (numpy's sort: an entry's updates come together, in input order)."""
     na = q.shape[1]
-    n = s.shape[0]
-    flat = np.empty(n, np.int64)
-    for j in range(n):
-        if not (0 <= s[j] < q.shape[0] and 0 <= a[j] < na):
-            raise IndexError("batched_update: a state or action index is outside the table")
-        flat[j] = s[j] * na + a[j]
-    order = np.argsort(flat, kind="mergesort")  # stable: a group keeps the input order
+    n = keys.shape[0]
     j = 0
     while j < n:
-        f = flat[order[j]]
+        f = keys[j] // n
         tot = 0.0
         cnt = 0
-        while j < n and flat[order[j]] == f:
-            tot += target[order[j]]
+        while j < n and keys[j] // n == f:
+            tot += target[keys[j] % n]
             cnt += 1
             j += 1
         mean = tot / cnt

@@ -43,13 +43,17 @@ def batched_update(q: np.ndarray, s, a, target, alpha: float = ALPHA) -> None:
     s, a = np.asarray(s, np.int64), np.asarray(a, np.int64)
     if s.size == 0:
         return
-    if q.dtype == np.float64 and q.ndim == 2:  # the same arithmetic as a numba kernel
-        from learning import kernels
+    if q.dtype == np.float64 and q.ndim == 2 and q.size * s.size < 2**62:
+        from learning import kernels  # the same arithmetic, without np.unique's bookkeeping
 
-        t = np.array(np.broadcast_to(np.asarray(target, float), s.shape)).reshape(-1)
-        kernels.batched_update(q, np.array(s).reshape(-1),
-                               np.array(np.broadcast_to(a, s.shape)).reshape(-1), t,
-                               (1.0 - alpha) ** np.arange(s.size + 1))
+        s, a = np.broadcast_arrays(s.reshape(-1), a.reshape(-1))
+        if s.min() < 0 or s.max() >= q.shape[0] or a.min() < 0 or a.max() >= q.shape[1]:
+            raise IndexError(f"batched_update: state or action index outside the table "
+                             f"{q.shape}")
+        n = s.size
+        keys = np.sort((s * q.shape[1] + a) * n + np.arange(n))
+        t = np.array(np.broadcast_to(np.asarray(target, float).reshape(-1), (n,)))
+        kernels.batched_update(q, keys, t, (1.0 - alpha) ** np.arange(n + 1))
         return
     batched_update_numpy(q, s, a, target, alpha)
 
