@@ -9,7 +9,8 @@ next action, ``y(t+1) = C x(t+1) + D u(t+1)``, so the prediction error can be wa
 
 Cost per step: the new sample is written twice into a doubled ring buffer (so the last ``l``
 samples are always one contiguous block) and one ``(n, l(m+q))`` matrix-vector product gives
-the state; the model's scaling is folded into that matrix and an offset. Nothing is allocated
+the state; the model's scaling is folded into that matrix and an offset. (The batched
+estimator keeps one ring slot per row of all streams instead, see :mod:`learning.kernels`.) Nothing is allocated
 per step. The returned array is the estimator's own buffer: it is overwritten by the next call,
 so copy it if you keep it.
 
@@ -148,7 +149,7 @@ class BatchStateEstimator(_Base):
         if int(batch) < 1:
             raise ValueError(f"batch must be >= 1, got {batch}")
         self.batch = int(batch)
-        self._buf = np.empty((2 * self.l, self.m + self.q, self.batch))  # kernels' layout
+        self._buf = np.empty((self.l, self.m + self.q, self.batch))  # kernels' layout
         self._x = np.empty((self.batch, self.n))
         self._acc = np.empty((self.n, self.batch))
         self._wt = np.ascontiguousarray(self._w.T)

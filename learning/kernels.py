@@ -25,9 +25,11 @@ VISIBLE, LOST_LEFT, LOST_RIGHT = 0, 1, 2  # as learning.quantiser
 
 
 # --- CVA state estimator ------------------------------------------------------------------
-# Ring buffer layout: ``buf[t, e, b]``, ``(2l, m+q, B)`` C-contiguous (slot, sample entry
+# Ring buffer layout: ``buf[t, e, b]``, ``(l, m+q, B)`` C-contiguous (slot, sample entry
 # ``[u, y]``, stream), so that the window sums run over contiguous streams (vectorised by
-# LLVM across streams; each stream's own sum keeps its order). ``wt`` is ``W.T`` ``(K, n)``
+# LLVM across streams; each stream's own sum keeps its order). The window at ring position
+# ``i`` is the slots ``i, i+1, .., i+l-1`` (mod l), oldest first; each slot row is contiguous,
+# so the ring needs no doubled copy. ``wt`` is ``W.T`` ``(K, n)``
 # with ``K = l(m+q)`` in window order (slot ``r`` oldest first, then entry ``e``).
 @jit
 def _state_all(buf, i, l, wt, c, acc, x):
@@ -38,10 +40,11 @@ def _state_all(buf, i, l, wt, c, acc, x):
         for b in range(nb):
             acc[j, b] = 0.0
         for r in range(l):
+            t = i + r if i + r < l else i + r - l
             for e in range(d):
                 w = wt[r * d + e, j]
                 for b in range(nb):
-                    acc[j, b] += buf[i + r, e, b] * w
+                    acc[j, b] += buf[t, e, b] * w
         for b in range(nb):
             x[b, j] = acc[j, b] - c[j]
 
@@ -53,8 +56,9 @@ def _state_one(buf, b, i, l, wt, c, x):
     for j in range(wt.shape[1]):
         a = 0.0
         for r in range(l):
+            t = i + r if i + r < l else i + r - l
             for e in range(d):
-                a += buf[i + r, e, b] * wt[r * d + e, j]
+                a += buf[t, e, b] * wt[r * d + e, j]
         x[b, j] = a - c[j]
 
 
@@ -81,8 +85,8 @@ def estimator_state(buf, i, l, wt, c, acc, x):
 
 @jit
 def estimator_push(buf, i, l, u, y, wt, c, acc, x):
-    """Write sample ``[u[b], y[b]]`` at ring slot ``i`` (and its copy ``i + l``), then the
-    states at the next position."""
+    """Write sample ``[u[b], y[b]]`` at ring slot ``i``, then the states at the next
+    position."""
     m, q = u.shape[1], y.shape[1]
     for e in range(m):
         for b in range(buf.shape[2]):
@@ -90,9 +94,6 @@ def estimator_push(buf, i, l, u, y, wt, c, acc, x):
     for e in range(q):
         for b in range(buf.shape[2]):
             buf[i, m + e, b] = y[b, e]
-    for e in range(m + q):
-        for b in range(buf.shape[2]):
-            buf[i + l, e, b] = buf[i, e, b]
     _state_all(buf, i + 1 if i + 1 < l else 0, l, wt, c, acc, x)
 
 
@@ -156,9 +157,6 @@ def object_step(buf, i, l, wt, c, cy, dy, yoff, acc, x, u, feats, f0, last_right
     for e in range(q):  # entry-major again (slot rows 8 kB apart alias in the L1 cache)
         for j in range(n_gone):
             buf[i, m + e, gone[j]] = pred[j, e]
-    for e in range(m + q):
-        for b in range(nb):
-            buf[i + l, e, b] = buf[i, e, b]
     _state_all(buf, i + 1 if i + 1 < l else 0, l, wt, c, acc, x)
     for b in range(nb):
         if feats[b, f0] > 0:
