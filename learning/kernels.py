@@ -35,16 +35,18 @@ VISIBLE, LOST_LEFT, LOST_RIGHT = 0, 1, 2  # as learning.quantiser
 def _state_all(buf, i, l, wt, c, acc, x):
     """``x[b] = W @ window_b - c`` for every stream, window = slots ``i .. i+l-1``;
     ``acc`` ``(n, B)`` scratch. Each output is summed over the window in index order."""
-    d, nb = buf.shape[1], buf.shape[2]
-    for j in range(wt.shape[1]):
+    d, nb, n = buf.shape[1], buf.shape[2], wt.shape[1]
+    for j in range(n):
         for b in range(nb):
             acc[j, b] = 0.0
-        for r in range(l):
-            t = i + r if i + r < l else i + r - l
-            for e in range(d):
+    for r in range(l):  # the window is read once (a slot row stays in L1 for the n outputs)
+        t = i + r if i + r < l else i + r - l
+        for e in range(d):
+            for j in range(n):
                 w = wt[r * d + e, j]
                 for b in range(nb):
                     acc[j, b] += buf[t, e, b] * w
+    for j in range(n):
         for b in range(nb):
             x[b, j] = acc[j, b] - c[j]
 
