@@ -10,9 +10,9 @@ next action, ``y(t+1) = C x(t+1) + D u(t+1)``, so the prediction error can be wa
 Cost per step: the new sample is written twice into a doubled ring buffer (so the last ``l``
 samples are always one contiguous block) and one ``(n, l(m+q))`` matrix-vector product gives
 the state; the model's scaling is folded into that matrix and an offset. (The batched
-estimator keeps one ring slot per row of all streams instead, see :mod:`learning.kernels`.) Nothing is allocated
-per step. The returned array is the estimator's own buffer: it is overwritten by the next call,
-so copy it if you keep it.
+estimator keeps one ring slot per row of all streams instead, see :mod:`learning.kernels`.)
+Nothing is allocated per step. The returned array is the estimator's own buffer: it is
+overwritten by the next call, so copy it if you keep it.
 
 Before ``l`` samples have arrived the buffer holds the values given to :meth:`reset` (default:
 input 0 = "stop", output = the model's mean), i.e. "at rest before the trial began".

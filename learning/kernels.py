@@ -12,16 +12,24 @@ Same arithmetic as the numpy code they replace (checked against it in
 from the BLAS products in the last bit); the quantiser, the lost flags, the coordination
 (conflict test, ``Q_shoot + Q_avoid``), the greedy tie-break and the lambda-returns are the
 same operations in the same order, so equal bit for bit. The random numbers are drawn by the
-callers with the same calls, in the same order and shapes, as the numpy code.
+callers with the same calls, in the same order and shapes, as the numpy code. A seeded
+training run gives bit-identical Q tables before and after (checked at 2,000 and 10,000
+trials: lambda 0.8, one-step, plain, escape in training, axis growth).
+
+Measured (10,000 trials, batch 1024, lambda 0.8, this 2-core machine): the learner's share of
+a training step fell from ~4.4 s to ~1.2 s (cProfile), a whole run from 448 k to ~840 k
+trial-steps/s; the 80,000-trial ``benchmarks/bench_learning.py`` run from 54 s to 30-33 s.
+Lessons: small jitted helpers called per entry are not inlined (a call costs more than the
+work), so hot loops are written out; slot rows 8 kB apart alias in the L1 cache, so writes go
+entry-major; fastmath stays off so that sums keep their order.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from learning.quantiser import LOST_LEFT, LOST_RIGHT, VISIBLE
 from sim.numba_jit import jit
-
-VISIBLE, LOST_LEFT, LOST_RIGHT = 0, 1, 2  # as learning.quantiser
 
 
 # --- CVA state estimator ------------------------------------------------------------------
@@ -29,8 +37,8 @@ VISIBLE, LOST_LEFT, LOST_RIGHT = 0, 1, 2  # as learning.quantiser
 # ``[u, y]``, stream), so that the window sums run over contiguous streams (vectorised by
 # LLVM across streams; each stream's own sum keeps its order). The window at ring position
 # ``i`` is the slots ``i, i+1, .., i+l-1`` (mod l), oldest first; each slot row is contiguous,
-# so the ring needs no doubled copy. ``wt`` is ``W.T`` ``(K, n)``
-# with ``K = l(m+q)`` in window order (slot ``r`` oldest first, then entry ``e``).
+# so the ring needs no doubled copy. ``wt`` is ``W.T`` ``(K, n)`` with ``K = l(m+q)`` in
+# window order (slot ``r`` oldest first, then entry ``e``).
 @jit
 def _state_all(buf, i, l, wt, c, acc, x):
     """``x[b] = W @ window_b - c`` for every stream, window = slots ``i .. i+l-1``;
