@@ -108,7 +108,6 @@ from sim.rules import (
     Starts,
     ball_event,
     boxes_touch,
-    learner_touches_keeper,
     rects_touch,
     sample_starts,
 )
@@ -206,6 +205,7 @@ class FastSim:
         self.pocket = bool(pocket)
         #: the learner's rectangles (chassis, then the guides), CHASSIS_RECT layout
         self._learner_rects = (CHASSIS_RECT, *POCKET_GUIDES) if self.pocket else (CHASSIS_RECT,)
+        self._touch_rects = np.array(self._learner_rects, dtype=float)
         self._fwd = POCKET_GUIDE_LENGTH_M if self.pocket else 0.0
         self.camera = camera
         self.substeps = int(substeps)
@@ -335,12 +335,12 @@ class FastSim:
             raise ValueError(f"actions must be integers in 0..{NUM_ACTIONS - 1}")
         live = ~self.done
         touch = self._physics(a, live)
-        reach = _POCKET_REACH_M if self.pocket else _BOX_REACH_M
-        near = np.flatnonzero(np.hypot(self.kx - self.lx, self.ky - self.ly) < reach)
-        if len(near):
-            touch[near] |= learner_touches_keeper(self.lx[near], self.ly[near],
-                                                  self.lyaw[near], self.kx[near],
-                                                  self.ky[near], self.kyaw[near], self.pocket)
+        from sim.fastsim_kernel import keeper_touch
+
+        # The collision test (sim.rules.learner_touches_keeper, compiled) on near trials.
+        keeper_touch(self.lx, self.ly, self.lyaw, self.kx, self.ky, self.kyaw,
+                     _POCKET_REACH_M if self.pocket else _BOX_REACH_M, CONTACT_MARGIN_M,
+                     self._touch_rects, touch)
         touch &= live
         collision = touch & ~self.in_contact
         self.in_contact = touch

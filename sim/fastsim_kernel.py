@@ -351,3 +351,45 @@ def physics_step(actions, live, substeps, params, mod_speed, mod_steer, arc, kee
                         lx[i] = rx - (nc * ex - ns * ey) * push
                         ly[i] = ry - (ns * ex + nc * ey) * push
             c, s = nc, ns
+
+
+@_jit
+def keeper_touch(lx, ly, lyaw, kx, ky, kyaw, reach, margin, rects, touch):
+    """The collision test of :func:`sim.rules.learner_touches_keeper`, per trial, in place.
+
+    ``touch[i] |=`` (one of the learner's ``rects`` touches the keeper's chassis box within
+    ``margin``) for the trials whose centres are nearer than ``reach`` (m; farther pairs
+    cannot touch). ``rects``: ``(R, 4)`` body-frame rectangles ``(centre x, centre y, half
+    length, half width)``, :data:`sim.rules.CHASSIS_RECT` first, then the pocket guides if
+    the learner has them. The separating-axis arithmetic is :func:`sim.rules.rects_touch`'s,
+    operation by operation, so the two agree exactly (``tests/sim/test_fastsim.py``); one
+    compiled loop instead of a dozen numpy calls on the near trials of every step.
+    """
+    bhl, bhw = _HL + margin / 2, _HW + margin / 2
+    for i in range(lx.shape[0]):
+        if touch[i] or not math.hypot(kx[i] - lx[i], ky[i] - ly[i]) < reach:
+            continue
+        ca, sa, cb, sb = math.cos(lyaw[i]), math.sin(lyaw[i]), math.cos(kyaw[i]), math.sin(kyaw[i])
+        for r in range(rects.shape[0]):
+            aox, aoy = rects[r, 0], rects[r, 1]
+            ahl, ahw = rects[r, 2] + margin / 2, rects[r, 3] + margin / 2
+            dx = (kx[i] + cb * 0.0 - sb * 0.0) - (lx[i] + ca * aox - sa * aoy)
+            dy = (ky[i] + sb * 0.0 + cb * 0.0) - (ly[i] + sa * aox + ca * aoy)
+            hit = True
+            for k in range(4):
+                if k == 0:
+                    ux, uy = ca, sa
+                elif k == 1:
+                    ux, uy = -sa, ca
+                elif k == 2:
+                    ux, uy = cb, sb
+                else:
+                    ux, uy = -sb, cb
+                ra = ahl * abs(ca * ux + sa * uy) + ahw * abs(-sa * ux + ca * uy)
+                rb = bhl * abs(cb * ux + sb * uy) + bhw * abs(-sb * ux + cb * uy)
+                if not abs(dx * ux + dy * uy) <= ra + rb:
+                    hit = False
+                    break
+            if hit:
+                touch[i] = True
+                break

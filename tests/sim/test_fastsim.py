@@ -251,3 +251,21 @@ def test_guides_stop_at_a_wall_and_block_the_keeper():
     for _ in range(30):
         p.step(np.array([ACTION_BY_NAME["forward"].index]))
     assert p.ly[0] == pytest.approx(-2.0 + HL)   # the bumper at the wall
+
+
+@pytest.mark.parametrize("pocket", [False, True])
+def test_compiled_collision_test_equals_the_rules_one(pocket):
+    from sim.fastsim_kernel import keeper_touch
+    from sim.rules import CHASSIS_RECT, CONTACT_MARGIN_M, learner_touches_keeper
+
+    rng = np.random.default_rng(21)
+    n = 20000
+    lx, ly = rng.uniform(-0.5, 0.5, n), rng.uniform(-0.5, 0.5, n)
+    kx, ky = rng.uniform(-0.5, 0.5, n), rng.uniform(-0.5, 0.5, n)
+    lyaw, kyaw = rng.uniform(-np.pi, np.pi, n), rng.uniform(-np.pi, np.pi, n)
+    want = learner_touches_keeper(lx, ly, lyaw, kx, ky, kyaw, pocket)
+    rects = np.array((CHASSIS_RECT, *(POCKET_GUIDES if pocket else ())), float)
+    got = np.zeros(n, bool)
+    keeper_touch(lx, ly, lyaw, kx, ky, kyaw, 10.0, CONTACT_MARGIN_M, rects, got)
+    assert 0.1 < want.mean() < 0.9   # both outcomes are well represented
+    assert np.array_equal(got, want)
