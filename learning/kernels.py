@@ -404,3 +404,92 @@ def lambda_targets(pend, offsets, n_trials, q_shoot, q_avoid, q_comb, relearn, n
             ga = (rc + g1 * va) + gl * (0.0 if last else ga)
             gc = ((rg + rc) + g1 * vc) + gl * (0.0 if last else gc)
             t_shoot[p], t_avoid[p], t_comb[p] = gs, ga, gc
+
+
+# --- one-step Q update (the paper's learner) ------------------------------------------------
+@jit
+def _grouped_update(q, s, a, t, rows, decay_of_count):
+    """:func:`batched_update` on the transitions ``rows`` (indices into ``s, a, t``): entries
+    grouped by a stable sort, so each entry's targets are summed in input order."""
+    na = q.shape[1]
+    m = rows.shape[0]
+    flat = np.empty(m, np.int64)
+    for j in range(m):
+        flat[j] = s[rows[j]] * na + a[rows[j]]
+    order = np.argsort(flat, kind="mergesort")
+    j = 0
+    while j < m:
+        f = flat[order[j]]
+        tot = 0.0
+        cnt = 0
+        while j < m and flat[order[j]] == f:
+            tot += t[rows[order[j]]]
+            cnt += 1
+            j += 1
+        mean = tot / cnt
+        decay = decay_of_count[cnt]
+        r, c = f // na, f % na
+        q[r, c] = decay * q[r, c] + (1.0 - decay) * mean
+
+
+@jit
+def one_step_update(shoot_s, keeper_s, act, r_goal, r_coll, next_s, next_k, terminal, q_shoot,
+                    q_avoid, q_comb, relearn, n_keeper, gamma, decay_of_count):
+    """:meth:`learning.modular.ModularQ.update` in one call: the next states' values (the
+    modules' greedy values; the value acted on where the transition's state relearns), the
+    one-step targets ``r + gamma V`` (``r`` where terminal), then every table's batched
+    update, all targets computed before any table changes. Same operations in the same order
+    as the numpy code (``tests/learning/test_kernels.py`` checks bit equality). Returns 0, or
+    the 1-based position among ``shoot_s, keeper_s, act, next_s, next_k`` of an index outside
+    its table (then nothing was changed)."""
+    m = shoot_s.shape[0]
+    na, ns_, nk_ = q_shoot.shape[1], q_shoot.shape[0], q_avoid.shape[0]
+    for j in range(m):  # every index checked before any table changes; 1-based culprit
+        if not 0 <= shoot_s[j] < ns_:
+            return 1
+        if not 0 <= keeper_s[j] < nk_:
+            return 2
+        if not 0 <= act[j] < na:
+            return 3
+        if not 0 <= next_s[j] < ns_:
+            return 4
+        if not 0 <= next_k[j] < nk_:
+            return 5
+    t_shoot, t_avoid, t_comb = np.empty(m), np.empty(m), np.empty(m)
+    comb = np.empty(m, np.int64)
+    n_rel = 0
+    for j in range(m):
+        comb[j] = shoot_s[j] * n_keeper + keeper_s[j]
+        ns, nk = next_s[j], next_k[j]
+        v_shoot, v_avoid = _max_row(q_shoot, ns), _max_row(q_avoid, nk)
+        v_comb = 0.0
+        if relearn[comb[j]]:
+            n_rel += 1
+            nc = ns * n_keeper + nk
+            if relearn[nc]:
+                v_comb = _max_row(q_comb, nc)
+            else:
+                v_comb = q_shoot[ns, 0] + q_avoid[nk, 0]
+                for a in range(1, na):
+                    v = q_shoot[ns, a] + q_avoid[nk, a]
+                    if v > v_comb:
+                        v_comb = v
+        r_sum = r_goal[j] + r_coll[j]
+        if terminal[j]:
+            t_shoot[j], t_avoid[j], t_comb[j] = r_goal[j] + 0.0, r_coll[j] + 0.0, r_sum + 0.0
+        else:
+            t_shoot[j] = r_goal[j] + gamma * v_shoot
+            t_avoid[j] = r_coll[j] + gamma * v_avoid
+            t_comb[j] = r_sum + gamma * v_comb
+    rows = np.arange(m)
+    _grouped_update(q_shoot, shoot_s, act, t_shoot, rows, decay_of_count)
+    _grouped_update(q_avoid, keeper_s, act, t_avoid, rows, decay_of_count)
+    if n_rel:
+        rel_rows = np.empty(n_rel, np.int64)
+        i = 0
+        for j in range(m):
+            if relearn[comb[j]]:
+                rel_rows[i] = j
+                i += 1
+        _grouped_update(q_comb, comb, act, t_comb, rel_rows, decay_of_count)
+    return 0

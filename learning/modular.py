@@ -115,8 +115,50 @@ class ModularQ:
                next_keeper_s, terminal, alpha: float = ALPHA, gamma: float = GAMMA) -> None:
         """One batched Q step of every module from ``B`` transitions (decision to decision).
 
-        All targets are computed from the tables before any of them changes.
+        All targets are computed from the tables before any of them changes. Runs as one
+        compiled call (:func:`learning.kernels.one_step_update`, equal bit for bit to
+        :meth:`update_numpy`, which stays as its reference).
         """
+        from learning import kernels
+
+        if not 0.0 < alpha <= 1.0:
+            raise ValueError(f"learning rate alpha must be in (0, 1], got {alpha}")
+        names = ("shoot_s", "keeper_s", "action", "next_shoot_s", "next_keeper_s")
+        idx = [np.asarray(v, np.int64).reshape(-1) for v in (shoot_s, keeper_s, action,
+                                                             next_shoot_s, next_keeper_s)]
+        m = idx[0].size
+        if m == 0:
+            return
+        if any(v.size != m for v in idx):
+            raise ValueError(f"ModularQ.update: {', '.join(names)} must have one length")
+
+        def column(v, dtype):
+            v = np.asarray(v, dtype)
+            return v if v.shape == (m,) else np.ascontiguousarray(np.broadcast_to(v, (m,)))
+
+        bad = kernels.one_step_update(
+            *idx[:3], column(r_goal, float), column(r_collision, float), *idx[3:],
+            column(terminal, bool), self.q_shoot, self.q_avoid, self.q_comb, self.relearn,
+            self.n_keeper, float(gamma), self._decay(alpha, m))
+        if bad:
+            hi = (self.q_shoot.shape[0], self.n_keeper, self.n_actions, self.q_shoot.shape[0],
+                  self.n_keeper)[bad - 1]
+            raise IndexError(f"ModularQ.update: {names[bad - 1]} outside 0..{hi - 1}; "
+                             "nothing was updated")
+
+    def _decay(self, alpha: float, m: int) -> np.ndarray:
+        """``(1 - alpha)**k`` for ``k = 0..m`` by numpy's power (as :func:`batched_update`),
+        cached per alpha and grown as needed."""
+        cache = getattr(self, "_decay_cache", None)
+        if cache is None or cache[0] != alpha or len(cache[1]) <= m:
+            cache = (alpha, (1.0 - alpha) ** np.arange(max(m, 1024) + 1))
+            self._decay_cache = cache
+        return cache[1]
+
+    def update_numpy(self, shoot_s, keeper_s, action, r_goal, r_collision, next_shoot_s,
+                     next_keeper_s, terminal, alpha: float = ALPHA,
+                     gamma: float = GAMMA) -> None:
+        """:meth:`update` in numpy (the kernel's reference in the tests)."""
         v_shoot, v_avoid, v_comb = self.next_values(next_shoot_s, next_keeper_s, shoot_s,
                                                     keeper_s)
         self.update_targets(shoot_s, keeper_s, action,

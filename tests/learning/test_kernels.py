@@ -235,3 +235,32 @@ def test_batched_update_kernel_equals_numpy_unique_bincount_bit_for_bit():
         assert np.array_equal(q, ref)
     with pytest.raises(IndexError, match="outside the table"):
         batched_update(q, np.array([50]), np.array([0]), np.array([1.0]), 0.1)
+
+
+@pytest.mark.parametrize("plain", [False, True])
+def test_one_step_update_kernel_equals_the_numpy_update(plain):
+    rng = np.random.default_rng(7)
+    qa, qb = ModularQ(2, 1, 2, plain=plain), ModularQ(2, 1, 2, plain=plain)
+    for q in (qa, qb):   # the same start: random values, a third of the states relearning
+        r = np.random.default_rng(1)
+        q.q_shoot[:] = r.normal(size=q.q_shoot.shape)
+        q.q_avoid[:] = r.normal(size=q.q_avoid.shape)
+        q.q_comb[:] = r.normal(size=q.q_comb.shape)
+        if not plain:
+            q.relearn[:] = r.random(q.relearn.shape) < 0.33
+    for _ in range(30):
+        m = int(rng.integers(1, 400))   # few states: many duplicate (state, action) entries
+        args = (rng.integers(0, qa.q_shoot.shape[0], m), rng.integers(0, qa.n_keeper, m),
+                rng.integers(0, qa.n_actions, m), rng.choice([0.0, 1.0], m),
+                rng.choice([0.0, -0.3], m), rng.integers(0, qa.q_shoot.shape[0], m),
+                rng.integers(0, qa.n_keeper, m), rng.random(m) < 0.2)
+        qa.update(*args, alpha=0.05, gamma=0.9)
+        qb.update_numpy(*args, alpha=0.05, gamma=0.9)
+        for name in ("q_shoot", "q_avoid", "q_comb"):
+            assert np.array_equal(getattr(qa, name), getattr(qb, name)), name
+
+
+def test_one_step_update_rejects_indices_outside_the_tables():
+    q = ModularQ(1, 1, 1)
+    with pytest.raises(IndexError, match="keeper_s outside"):
+        q.update([0], [q.n_keeper], [0], [0.0], [0.0], [0], [0], [False])
