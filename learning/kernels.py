@@ -303,15 +303,24 @@ def batched_update(q, keys, target, decay_of_count):
     last bit differs from ``pow``) towards the mean of their targets, summed in input order
     (as ``np.bincount``). ``keys`` = sorted ``(s * A + a) * n + i`` over the ``n`` updates
     ``i`` (numpy's sort: an entry's updates come together, in input order)."""
-    na = q.shape[1]
     n = keys.shape[0]
+    _update_groups(q, keys // n, target[keys % n], decay_of_count)
+
+
+@jit
+def _update_groups(q, entry, target, decay_of_count):
+    """The update itself: ``entry`` (flat ``s * A + a``) sorted so that an entry's updates
+    come together, ``target`` in the same order; each entry moves once, towards the mean of
+    its targets summed in that order."""
+    na = q.shape[1]
+    n = entry.shape[0]
     j = 0
     while j < n:
-        f = keys[j] // n
+        f = entry[j]
         tot = 0.0
         cnt = 0
-        while j < n and keys[j] // n == f:
-            tot += target[keys[j] % n]
+        while j < n and entry[j] == f:
+            tot += target[j]
             cnt += 1
             j += 1
         mean = tot / cnt
@@ -417,19 +426,7 @@ def _grouped_update(q, s, a, t, rows, decay_of_count):
     for j in range(m):
         flat[j] = s[rows[j]] * na + a[rows[j]]
     order = np.argsort(flat, kind="mergesort")
-    j = 0
-    while j < m:
-        f = flat[order[j]]
-        tot = 0.0
-        cnt = 0
-        while j < m and flat[order[j]] == f:
-            tot += t[rows[order[j]]]
-            cnt += 1
-            j += 1
-        mean = tot / cnt
-        decay = decay_of_count[cnt]
-        r, c = f // na, f % na
-        q[r, c] = decay * q[r, c] + (1.0 - decay) * mean
+    _update_groups(q, flat[order], t[rows[order]], decay_of_count)
 
 
 @jit

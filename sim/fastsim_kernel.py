@@ -92,10 +92,11 @@ def _sat_radius(ca, sa, ux, uy, hl, hw):
 
 
 @numba.njit(inline="always")
-def _rect_overlaps_box(ax, ay, ca, sa, ox, oy, hl, hw, bx, by, cb, sb):
-    """Separating-axis test (margin 0) of a rectangle fixed to robot A (centre ``(ox, oy)``,
-    half extents ``hl, hw``, A's body frame) against robot B's chassis box, as
-    sim.rules.rects_touch; headings given by cosine and sine."""
+def _rect_overlaps_box(ax, ay, ca, sa, ox, oy, hl, hw, bx, by, cb, sb, bhl=_HL, bhw=_HW):
+    """Separating-axis test of a rectangle fixed to robot A (centre ``(ox, oy)``, half
+    extents ``hl, hw``, A's body frame) against robot B's chassis box (half extents
+    ``bhl, bhw``: the chassis', or grown by a margin), as sim.rules.rects_touch; headings
+    given by cosine and sine."""
     dx, dy = bx - (ax + ca * ox - sa * oy), by - (ay + sa * ox + ca * oy)
     for k in range(4):
         if k == 0:
@@ -107,7 +108,7 @@ def _rect_overlaps_box(ax, ay, ca, sa, ox, oy, hl, hw, bx, by, cb, sb):
         else:
             ux, uy = -sb, cb
         if abs(dx * ux + dy * uy) > (_sat_radius(ca, sa, ux, uy, hl, hw)
-                                     + _sat_radius(cb, sb, ux, uy, _HL, _HW)):
+                                     + _sat_radius(cb, sb, ux, uy, bhl, bhw)):
             return False
     return True
 
@@ -371,25 +372,8 @@ def keeper_touch(lx, ly, lyaw, kx, ky, kyaw, reach, margin, rects, touch):
             continue
         ca, sa, cb, sb = math.cos(lyaw[i]), math.sin(lyaw[i]), math.cos(kyaw[i]), math.sin(kyaw[i])
         for r in range(rects.shape[0]):
-            aox, aoy = rects[r, 0], rects[r, 1]
-            ahl, ahw = rects[r, 2] + margin / 2, rects[r, 3] + margin / 2
-            dx = (kx[i] + cb * 0.0 - sb * 0.0) - (lx[i] + ca * aox - sa * aoy)
-            dy = (ky[i] + sb * 0.0 + cb * 0.0) - (ly[i] + sa * aox + ca * aoy)
-            hit = True
-            for k in range(4):
-                if k == 0:
-                    ux, uy = ca, sa
-                elif k == 1:
-                    ux, uy = -sa, ca
-                elif k == 2:
-                    ux, uy = cb, sb
-                else:
-                    ux, uy = -sb, cb
-                ra = ahl * abs(ca * ux + sa * uy) + ahw * abs(-sa * ux + ca * uy)
-                rb = bhl * abs(cb * ux + sb * uy) + bhw * abs(-sb * ux + cb * uy)
-                if not abs(dx * ux + dy * uy) <= ra + rb:
-                    hit = False
-                    break
-            if hit:
+            if _rect_overlaps_box(lx[i], ly[i], ca, sa, rects[r, 0], rects[r, 1],
+                                  rects[r, 2] + margin / 2, rects[r, 3] + margin / 2, kx[i],
+                                  ky[i], cb, sb, bhl, bhw):
                 touch[i] = True
                 break
