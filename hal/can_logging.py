@@ -16,6 +16,7 @@ drive offline). :func:`read_log` yields the recorded frames.
 
 from __future__ import annotations
 
+import copy
 import queue
 import threading
 import time
@@ -45,14 +46,20 @@ class CanRecorder:
         self._queue: queue.Queue[can.Message | None] = queue.Queue(maxsize=queue_size)
         self.dropped = 0
         self.written = 0
+        self.errors = 0  #: frames the writer failed to encode (see last_error)
+        self.last_error = ""
         self._closed = False
         self._thread = threading.Thread(target=self._run, name="CanRecorder", daemon=True)
         self._thread.start()
 
     def record(self, frame: can.Message, *, rx: bool = True) -> None:
-        """Queue one frame (``rx=False`` for frames this host sent); never blocks."""
+        """Queue a copy of one frame (``rx=False`` for frames this host sent); never blocks.
+
+        A copy, because the caller may reuse or change its frame object while the writer
+        thread is still encoding it."""
         if self._closed:
             return
+        frame = copy.copy(frame)
         frame.is_rx = rx
         if not frame.timestamp:
             frame.timestamp = time.time()
@@ -66,8 +73,12 @@ class CanRecorder:
             frame = self._queue.get()
             if frame is None:
                 return
-            self._writer.on_message_received(frame)
-            self.written += 1
+            try:
+                self._writer.on_message_received(frame)
+                self.written += 1
+            except Exception as err:  # one bad frame must not end the recording
+                self.errors += 1
+                self.last_error = f"{type(err).__name__}: {err}"
 
     def close(self) -> None:
         """Flush the queue and close the file. Idempotent."""
