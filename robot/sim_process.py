@@ -355,6 +355,10 @@ class SimProcess:
     def describe_exit(self) -> str:
         """One line: how the child ended (or that it does not answer)."""
         proc = self._proc
+        if proc is not None and proc.exitcode is None:
+            # Its pipes can break a moment before a killed child is reapable: a failure path
+            # may wait that moment before calling it unresponsive.
+            proc.join(0.5)
         code = proc.exitcode if proc is not None else None
         if code is None:
             return f"the simulator process (pid {self.pid}) is not responding"
