@@ -94,8 +94,10 @@ def _learns_from_easy_starts(models, quantiser, res):
 @pytest.mark.xfail(strict=True, reason="since the fastsim physics change fda914f (bumper grip "
                    "0, rolling ball, steering slew) the paper's one-step learner unlearns from "
                    "the easy starts (21 -> 3 % over 1,000 trials, frozen 2 % vs 34.5 % for the "
-                   "untrained table); learning/EXPERIMENTS.md section 8. Strict: an XPASS "
-                   "means it learns again - remove this mark.")
+                   "untrained table); learning/EXPERIMENTS.md section 8, and section 9 for "
+                   "why (the hold cap's self-transition targets demote the held action; the "
+                   "CVA nearness bins lump the ball on the bumper with the ball to reach). "
+                   "Strict: an XPASS means it learns again - remove this mark.")
 def test_short_seeded_run_learns_to_score_from_easy_starts(learning_run):
     """Loose bound: from the easiest starts, at keeper speed 0, the trained policy (10 %
     random actions) scores clearly more often than the untrained one."""

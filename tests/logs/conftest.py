@@ -79,9 +79,12 @@ def sample_file(tmp_path_factory):
 
 @pytest.fixture(autouse=True)
 def no_leaked_recorder_threads():
-    """Fail a test that leaves a recorder writer thread running."""
+    """Fail a test that leaves a recorder writer thread running (only threads that test
+    started: one leak must not fail every later test too)."""
+    before = set(threading.enumerate())
     yield
-    alive = [t for t in threading.enumerate() if t.name == "logs-recorder" and t.is_alive()]
+    alive = [t for t in threading.enumerate()
+             if t.name == "logs-recorder" and t.is_alive() and t not in before]
     for t in alive:
         t.join(5.0)
     assert not [t for t in alive if t.is_alive()], "a Recorder was not finished"

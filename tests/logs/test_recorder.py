@@ -5,7 +5,6 @@ from __future__ import annotations
 import os
 import signal
 import threading
-import time
 
 import numpy as np
 import pytest
@@ -133,7 +132,9 @@ def test_sigterm_finishes_the_file_and_chains_to_the_previous_handler(tmp_path):
         path = tmp_path / "s.mcap"
         rec = Recorder(path, handle_signals=True)
         rec.write("/trial/event", {"event": "start"}, 1)
-        os.kill(os.getpid(), signal.SIGTERM)
+        # raise_signal: sent to this (the main) thread and handled before it returns; a kill
+        # of the process may land on another thread and be handled some bytecodes later.
+        signal.raise_signal(signal.SIGTERM)
         assert calls == [signal.SIGTERM]
         assert rec.write("/trial/event", {"event": "end"}, 2) is False  # finished
         assert signal.getsignal(signal.SIGTERM) is not rec._on_signal  # handler restored
@@ -147,8 +148,7 @@ def test_sigint_finishes_the_file_then_raises_keyboard_interrupt(tmp_path):
     rec = Recorder(path, handle_signals=True)
     rec.write("/trial/event", {"event": "start"}, 1)
     with pytest.raises(KeyboardInterrupt):
-        os.kill(os.getpid(), signal.SIGINT)
-        time.sleep(1.0)  # the handler runs here, in the main thread
+        signal.raise_signal(signal.SIGINT)   # handled before it returns (see above)
     assert file_info(path).messages >= 1
 
 
