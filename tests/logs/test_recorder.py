@@ -144,12 +144,18 @@ def test_sigterm_finishes_the_file_and_chains_to_the_previous_handler(tmp_path):
 
 
 def test_sigint_finishes_the_file_then_raises_keyboard_interrupt(tmp_path):
-    path = tmp_path / "i.mcap"
-    rec = Recorder(path, handle_signals=True)
-    rec.write("/trial/event", {"event": "start"}, 1)
-    with pytest.raises(KeyboardInterrupt):
-        signal.raise_signal(signal.SIGINT)   # handled before it returns (see above)
-    assert file_info(path).messages >= 1
+    # Python's own SIGINT handler, whatever this process inherited: a shell starts background
+    # jobs with SIGINT ignored, and the Recorder rightly leaves an ignored signal ignored.
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        path = tmp_path / "i.mcap"
+        rec = Recorder(path, handle_signals=True)
+        rec.write("/trial/event", {"event": "start"}, 1)
+        with pytest.raises(KeyboardInterrupt):
+            signal.raise_signal(signal.SIGINT)   # handled before it returns (see above)
+        assert file_info(path).messages >= 1
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 def test_recorder_stats_channel_is_written(tmp_path):
