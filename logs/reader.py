@@ -6,11 +6,13 @@
 Two readers over the same files:
 
 * ``seeking=True`` (default): uses the file's index (summary and chunk indexes) to read only
-  the chunks that hold the wanted topics and times, in log-time order. Needs a complete file;
+  the chunks that hold the wanted topics and times, in log-time order (equal stamps on
+  different topics are not guaranteed to keep their hand-off order). Needs a complete file;
   a file cut short gives :class:`~logs.errors.LogTruncatedError` (use ``soccerbot logs
   recover``, or the streaming reader).
-* ``seeking=False``: reads the file front to back, in file order (the recorder's hand-off
-  order), without the index; works on a file cut short up to the damage, then raises
+* ``seeking=False``: reads the file front to back, in file order (the recorder writes its
+  image and message queues merged by stamp, equal stamps in hand-off order), without the
+  index; works on a file cut short up to the damage, then raises
   :class:`~logs.errors.LogTruncatedError`.
 
 The time range is half-open, ``start_ns <= stamp_ns < end_ns`` (either may be None).

@@ -229,7 +229,7 @@ class Recorder:
         q = self._queue
         if len(q) == q.maxlen:
             self._dropped += 1
-        q.append((stamp_ns, spec, message, publish_ns, None, None))
+        q.append((stamp_ns, spec, message, publish_ns, None, None, self._handed))
         self._handed += 1
         return True
 
@@ -271,7 +271,8 @@ class Recorder:
         q = self._images
         if len(q) == q.maxlen:
             self._dropped += 1
-        q.append((stamp_ns, spec, image.copy() if copy else image, publish_ns, seq, frame_id))
+        q.append((stamp_ns, spec, image.copy() if copy else image, publish_ns, seq, frame_id,
+                  self._handed))
         self._handed += 1
         return True
 
@@ -445,7 +446,7 @@ class Recorder:
             self._flush_chunk()
 
     def _encode(self, item: tuple) -> bytes:
-        stamp_ns, spec, obj, _, _, frame_id = item
+        stamp_ns, spec, obj, _, _, frame_id, _ = item
         if spec.kind == ch.KIND_IMAGE:
             return _encode_image(obj, stamp_ns, frame_id, self.config)
         data = ch.encode_json(spec, obj)
@@ -458,7 +459,7 @@ class Recorder:
         return data
 
     def _process(self, item: tuple) -> None:
-        stamp_ns, spec, _, publish_ns, seq, _ = item
+        stamp_ns, spec, _, publish_ns, seq, _, _ = item
         try:
             data = self._encode(item)
         except Exception as err:  # noqa: BLE001 - any bad message is counted, not fatal
@@ -474,10 +475,13 @@ class Recorder:
             log.warning("recorder rejected a message on %s", text)
 
     def _next_item(self) -> tuple | None:
+        """The next item of the two queues in stamp order; equal stamps in hand-off order
+        (item = ``(stamp, spec, payload, publish_ns, seq, frame_id, hand-off index)``)."""
         q, images = self._queue, self._images
         if q and images:
             try:
-                return images.popleft() if images[0][0] <= q[0][0] else q.popleft()
+                a, b = images[0], q[0]
+                return images.popleft() if (a[0], a[6]) <= (b[0], b[6]) else q.popleft()
             except IndexError:
                 pass
         for source in (images, q):

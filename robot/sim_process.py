@@ -355,10 +355,12 @@ class SimProcess:
     def describe_exit(self) -> str:
         """One line: how the child ended (or that it does not answer)."""
         proc = self._proc
-        if proc is not None and proc.exitcode is None:
-            # Its pipes can break a moment before a killed child is reapable: a failure path
-            # may wait that moment before calling it unresponsive.
-            proc.join(0.5)
+        # Its pipes can break a moment before a killed child is reaped, and the watcher thread
+        # may be reaping it right now (then this thread's own wait finds no child and says
+        # nothing): a failure path may wait that moment before calling it unresponsive.
+        deadline = time.monotonic() + 0.5
+        while proc is not None and proc.exitcode is None and time.monotonic() < deadline:
+            time.sleep(0.01)
         code = proc.exitcode if proc is not None else None
         if code is None:
             return f"the simulator process (pid {self.pid}) is not responding"

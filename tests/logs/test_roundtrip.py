@@ -82,7 +82,12 @@ def test_round_trip_equal_by_topic_and_time_range_with_both_readers(tmp_path_fac
     wanted = topics if topics is not None else JSON_TOPICS + ["/camera/image"]
     for seeking in (True, False):
         got = list(read_messages(path, wanted, start, end, seeking=seeking))
-        assert _same(got, expected), f"seeking={seeking}"
+        if seeking:  # log-time order: ties across topics in any order (logs.reader docstring)
+            got = sorted(got, key=lambda m: (m.stamp_ns, m.topic))
+            want = sorted(expected, key=lambda m: (m[1], m[0]))
+        else:        # file order = hand-off order, exactly
+            want = expected
+        assert _same(got, want), f"seeking={seeking}"
 
 
 @dataclasses.dataclass(frozen=True, slots=True)
