@@ -26,6 +26,7 @@ entry-major; fastmath stays off so that sums keep their order.
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 
 from learning.quantiser import LOST_LEFT, LOST_RIGHT, VISIBLE
@@ -376,6 +377,21 @@ def _max_row(q, s):
     return best
 
 
+@numba.njit(inline="always")
+def _acted_value(q_shoot, q_avoid, q_comb, relearn, ns, nk, n_keeper):
+    """Greedy value of the state the robot acts on: ``Q_comb`` where ``(ns, nk)`` relearns,
+    else ``Q_shoot + Q_avoid`` (:meth:`learning.modular.ModularQ.action_values`, max)."""
+    cn = ns * n_keeper + nk
+    if relearn[cn]:
+        return _max_row(q_comb, cn)
+    best = q_shoot[ns, 0] + q_avoid[nk, 0]
+    for a in range(1, q_shoot.shape[1]):
+        w = q_shoot[ns, a] + q_avoid[nk, a]
+        if w > best:
+            best = w
+    return best
+
+
 @jit
 def lambda_targets(pend, offsets, n_trials, q_shoot, q_avoid, q_comb, relearn, n_keeper,
                    gamma, lam, t_shoot, t_avoid, t_comb):
@@ -385,7 +401,6 @@ def lambda_targets(pend, offsets, n_trials, q_shoot, q_avoid, q_comb, relearn, n
     where the transition's state is in the re-learning region (0 elsewhere, unused)."""
     g1 = gamma * (1.0 - lam)
     gl = gamma * lam
-    na = q_shoot.shape[1]
     for tr in range(n_trials):
         p0, p1 = offsets[tr], offsets[tr + 1]
         gs, ga, gc = 0.0, 0.0, 0.0
@@ -400,15 +415,7 @@ def lambda_targets(pend, offsets, n_trials, q_shoot, q_avoid, q_comb, relearn, n
                 vs = _max_row(q_shoot, ns)
                 va = _max_row(q_avoid, nk)
                 if rel:
-                    cn = ns * n_keeper + nk
-                    if relearn[cn]:
-                        vc = _max_row(q_comb, cn)
-                    else:
-                        vc = q_shoot[ns, 0] + q_avoid[nk, 0]
-                        for a in range(1, na):
-                            w = q_shoot[ns, a] + q_avoid[nk, a]
-                            if w > vc:
-                                vc = w
+                    vc = _acted_value(q_shoot, q_avoid, q_comb, relearn, ns, nk, n_keeper)
             gs = (rg + g1 * vs) + gl * (0.0 if last else gs)
             ga = (rc + g1 * va) + gl * (0.0 if last else ga)
             gc = ((rg + rc) + g1 * vc) + gl * (0.0 if last else gc)
@@ -462,15 +469,7 @@ def one_step_update(shoot_s, keeper_s, act, r_goal, r_coll, next_s, next_k, term
         v_comb = 0.0
         if relearn[comb[j]]:
             n_rel += 1
-            nc = ns * n_keeper + nk
-            if relearn[nc]:
-                v_comb = _max_row(q_comb, nc)
-            else:
-                v_comb = q_shoot[ns, 0] + q_avoid[nk, 0]
-                for a in range(1, na):
-                    v = q_shoot[ns, a] + q_avoid[nk, a]
-                    if v > v_comb:
-                        v_comb = v
+            v_comb = _acted_value(q_shoot, q_avoid, q_comb, relearn, ns, nk, n_keeper)
         r_sum = r_goal[j] + r_coll[j]
         if terminal[j]:
             t_shoot[j], t_avoid[j], t_comb[j] = r_goal[j] + 0.0, r_coll[j] + 0.0, r_sum + 0.0
