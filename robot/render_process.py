@@ -17,6 +17,7 @@ camera (:class:`robot.sim_process.SimProcessCamera`) share.
 
 from __future__ import annotations
 
+import abc
 import multiprocessing as mp
 from multiprocessing import shared_memory
 
@@ -51,7 +52,7 @@ def _serve(conn, shm_name: str, world_config, width: int, height: int) -> None:
         shm.close()
 
 
-class SharedFrameCamera(LifecycleBase):
+class SharedFrameCamera(LifecycleBase, abc.ABC):
     """The parent side of a camera rendered in another process (shared memory + a pipe).
 
     ``read()`` sends :meth:`_request` down the pipe, waits for the reply without holding the
@@ -72,11 +73,13 @@ class SharedFrameCamera(LifecycleBase):
         self._conn = self._shm = None
         self._seq = -1
 
+    @abc.abstractmethod
     def _request(self):
-        raise NotImplementedError
+        """What to send down the pipe to get one frame rendered."""
 
+    @abc.abstractmethod
     def _stamp(self, reply) -> int:
-        raise NotImplementedError
+        """The frame's stamp (ns) from the other process's reply."""
 
     def _gone(self) -> str:
         """What to say when the other process is gone (the pipe is closed)."""

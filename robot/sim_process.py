@@ -310,7 +310,7 @@ class SimProcess:
         if proc is not None:
             try:
                 self._cmd.send(None)
-            except (OSError, ValueError):
+            except (OSError, ValueError):  # the pipe is already closed: the kill below stops it
                 pass
             proc.join(5.0)
             if proc.is_alive():

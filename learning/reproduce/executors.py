@@ -216,7 +216,7 @@ class RayExecutor:
         finally:
             try:
                 q.shutdown()
-            except Exception:
+            except Exception:  # the progress queue's shutdown is best effort: results are in
                 pass
         return results
 

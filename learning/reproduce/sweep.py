@@ -135,7 +135,7 @@ def run_sweep(plan: SweepPlan, out, executor, stream=sys.stderr, resume: bool = 
                 load_model_files(files)
                 models[seed] = files
                 need.remove(seed)
-            except ValueError:
+            except ValueError:  # an unreadable saved model: identify this seed again
                 pass
     ident_wall = 0.0
     if need:
