@@ -5,9 +5,12 @@ Implementation: :func:`project_features` is one numba-compiled loop over scenes
 (``_features_kernel``; ~4-5 M scenes/s on one core, benchmarks/bench_projection.py). Numba
 rather than numpy because the numpy version (clip every polygon of every scene, then mask)
 peaked at ~0.1 M scenes/s and the fast simulator needs several million: per scene only the
-camera-facing faces are projected and only polygons that cross a border are clipped. The
-kernel follows the numpy definition operation by operation (same formulas, same vertex
-order); tests/sim/test_projection.py keeps that numpy implementation as the oracle and checks
+camera-facing faces are projected and only polygons that cross a border are clipped, and a
+keeper or goal whose bounding sphere lies wholly outside the view is not projected at all
+(view culling: ~200 -> ~130 ns per training scene; exact, the culled objects are the ones
+the full computation clips away). The kernel follows the numpy definition operation by
+operation (same formulas, same vertex order); tests/sim/test_projection.py keeps that numpy
+implementation as the oracle and checks
 equality (1e-9 relative, identical visibility) on 22,000 scenes with every edge case. The
 compiled code is cached on disk next to this file (or not at all where that is read-only);
 the first call on a fresh install compiles for ~7-10 s, later processes load it in ~0.4 s.
@@ -220,6 +223,30 @@ _FACE_VALUE = np.array([_BOX_CORNERS[fc[0], a] for fc, a in zip(_BOX_FACES, _FAC
 _FACE_SIGN = np.sign(_FACE_VALUE - _BOX_CORNERS.mean(axis=0)[_FACE_AXIS])
 _MAXV = 16  # vertices of a clipped polygon: 4 + 1 (near plane) + 4 (image borders) <= 9
 
+#: Bounding spheres (centre, radius; m) of the keeper's box (centre in its frame: on its
+#: vertical axis, so no heading is needed) and of the goal mouth (world frame), for the
+#: kernel's view culling: a sphere wholly beyond a border of the view (or behind the near
+#: plane), by _CULL_MARGIN_M more than its radius, holds nothing that could reach the image,
+#: so the object is "not visible" without projecting it, which is what the full computation
+#: finds there too (every polygon clipped away: area 0 < the visibility threshold). The
+#: margin is many orders above the rounding of the clipped vertices (~1e-15 m).
+_BOX_MID_Z = float(_BOX_CORNERS[:, 2].mean())
+_BOX_RADIUS = float(np.sqrt((_BOX_CORNERS[:, 0] ** 2 + _BOX_CORNERS[:, 1] ** 2
+                             + (_BOX_CORNERS[:, 2] - _BOX_MID_Z) ** 2).max()))
+_GOAL_MID = _GOAL_CORNERS.mean(axis=0)
+_GOAL_RADIUS = float(np.sqrt(((_GOAL_CORNERS - _GOAL_MID) ** 2).sum(axis=1)).max())
+_CULL_MARGIN_M = 1e-6
+
+
+@numba.njit(inline="always")
+def _beyond_view(x, y, z, r, near, cx, cy, fx, fy, w, h, nl, nr, nt, nb):
+    """A sphere (camera-frame centre ``x, y, z``, radius ``r`` m) lies wholly behind the near
+    plane, or wholly on the outer side of one image border's plane through the camera
+    (u < 0: ``fx x + cx z < 0``; u > W; v < 0; v > H); ``nl .. nb``: the four planes'
+    normal lengths."""
+    return (z + r < near or fx * x + cx * z < -r * nl or fx * x + (cx - w) * z > r * nr
+            or fy * y + cy * z < -r * nt or fy * y + (cy - h) * z > r * nb)
+
 
 _jit = jit
 
@@ -375,6 +402,9 @@ def _features_kernel(lx, ly, lyaw, bx, by, kx, ky, kyaw, p, feat, vis):
     fu, fv = np.empty((6, _MAXV)), np.empty((6, _MAXV))
     fk = np.empty(6, np.int64)
     vc = np.empty((8, 5))  # camera frame x, y, z and pixel u, v (when z >= near)
+    nl, nr = np.sqrt(fx * fx + cx * cx), np.sqrt(fx * fx + (cx - w) * (cx - w))
+    nt, nb = np.sqrt(fy * fy + cy * cy), np.sqrt(fy * fy + (cy - h) * (cy - h))
+    rk, rg = _BOX_RADIUS + _CULL_MARGIN_M, _GOAL_RADIUS + _CULL_MARGIN_M
     for n in range(lx.shape[0]):
         c, s = np.cos(lyaw[n]), np.sin(lyaw[n])
         camx = lx[n] + c * mx - s * my
@@ -401,29 +431,36 @@ def _features_kernel(lx, ly, lyaw, bx, by, kx, ky, kyaw, p, feat, vis):
         bcu, bcv = cx + fx * r0 * ex, cy + fy * r0 * ey
 
         # Keeper: camera-facing faces of the box, each clipped (near plane, image).
-        ck, sk = np.cos(kyaw[n]), np.sin(kyaw[n])
         robot_depth = 0.0
         all_front = True
         all_behind = True
-        for j in range(8):
-            v0, v1, v2 = _cam_frame(kx[n] + ck * _BOX_CORNERS[j, 0] - sk * _BOX_CORNERS[j, 1],
-                                    ky[n] + sk * _BOX_CORNERS[j, 0] + ck * _BOX_CORNERS[j, 1],
-                                    _BOX_CORNERS[j, 2], camx, camy, mz, c, s, cp, sp)
-            vc[j, 0], vc[j, 1], vc[j, 2] = v0, v1, v2
-            robot_depth += v2
-            if v2 >= near:  # then _to_pixels of this vertex, done once
-                vc[j, 3], vc[j, 4] = cx + fx * v0 / v2, cy + fy * v1 / v2
-            else:
-                all_front = False
-            all_behind = all_behind and not v2 >= near
-        robot_depth = robot_depth / 8
+        ck = sk = 0.0
+        k0, k1, k2 = _cam_frame(kx[n], ky[n], _BOX_MID_Z, camx, camy, mz, c, s, cp, sp)
+        culled = _beyond_view(k0, k1, k2, rk, near, cx, cy, fx, fy, w, h, nl, nr, nt, nb)
+        if not culled:
+            ck, sk = np.cos(kyaw[n]), np.sin(kyaw[n])
+            for j in range(8):
+                v0, v1, v2 = _cam_frame(
+                    kx[n] + ck * _BOX_CORNERS[j, 0] - sk * _BOX_CORNERS[j, 1],
+                    ky[n] + sk * _BOX_CORNERS[j, 0] + ck * _BOX_CORNERS[j, 1],
+                    _BOX_CORNERS[j, 2], camx, camy, mz, c, s, cp, sp)
+                vc[j, 0], vc[j, 1], vc[j, 2] = v0, v1, v2
+                robot_depth += v2
+                if v2 >= near:  # then _to_pixels of this vertex, done once
+                    vc[j, 3], vc[j, 4] = cx + fx * v0 / v2, cy + fy * v1 / v2
+                else:
+                    all_front = False
+                all_behind = all_behind and not v2 >= near
+            robot_depth = robot_depth / 8
         r_area = rcu = rcv = 0.0
         lo_u = lo_v = np.inf
         hi_u = hi_v = -np.inf
         any_face = False
         for f in range(6):
             fk[f] = -1
-        if all_front:  # a box wholly beyond one image border has no face in view
+        if culled:
+            skip = True
+        elif all_front:  # a box wholly beyond one image border has no face in view
             umin = vmin = np.inf
             umax = vmax = -np.inf
             for j in range(8):
@@ -515,18 +552,22 @@ def _features_kernel(lx, ly, lyaw, bx, by, kx, ky, kyaw, p, feat, vis):
                 feat[n, 15 + j] = 0.0
 
         # Goal: the mouth clipped to the image, its area, centroid and diagonal extremes.
-        front = True
-        for j in range(4):
-            g0, g1, g2 = _cam_frame(_GOAL_CORNERS[j, 0], _GOAL_CORNERS[j, 1], _GOAL_CORNERS[j, 2],
-                                    camx, camy, mz, c, s, cp, sp)
-            buf[_X, j], buf[_Y, j], buf[_Z, j] = g0, g1, g2
-            front = front and g2 >= near
-            if front:  # _to_pixels
-                buf[_AU, j], buf[_AV, j] = cx + fx * g0 / g2, cy + fy * g1 / g2
-        if front:
-            k = _clip_image_rows(buf, 4, w, h, gu, gv, 0)
-        else:
-            k = _polygon_to_image(buf, 4, near, cx, cy, fx, fy, w, h, gu, gv, 0)
+        g0, g1, g2 = _cam_frame(_GOAL_MID[0], _GOAL_MID[1], _GOAL_MID[2], camx, camy, mz, c,
+                                s, cp, sp)
+        k = -1  # culled: wholly out of view
+        if not _beyond_view(g0, g1, g2, rg, near, cx, cy, fx, fy, w, h, nl, nr, nt, nb):
+            front = True
+            for j in range(4):
+                g0, g1, g2 = _cam_frame(_GOAL_CORNERS[j, 0], _GOAL_CORNERS[j, 1],
+                                        _GOAL_CORNERS[j, 2], camx, camy, mz, c, s, cp, sp)
+                buf[_X, j], buf[_Y, j], buf[_Z, j] = g0, g1, g2
+                front = front and g2 >= near
+                if front:  # _to_pixels
+                    buf[_AU, j], buf[_AV, j] = cx + fx * g0 / g2, cy + fy * g1 / g2
+            if front:
+                k = _clip_image_rows(buf, 4, w, h, gu, gv, 0)
+            else:
+                k = _polygon_to_image(buf, 4, near, cx, cy, fx, fy, w, h, gu, gv, 0)
         g_area = gcu = gcv = 0.0
         if k >= 0:
             g_area, gcu, gcv = _area_centroid(gu, gv, 0, k)

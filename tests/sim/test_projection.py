@@ -10,6 +10,7 @@ import pytest
 from sim.camera import DEFAULT_CAMERA, CameraModel
 from sim.field import (
     BALL_RADIUS_M,
+    GOAL_LINE_X_M,
     ROBOT_CLEARANCE_M,
     ROBOT_HEIGHT_M,
     ROBOT_LENGTH_M,
@@ -552,6 +553,26 @@ def test_compiled_features_equal_the_reference_when_the_keeper_straddles_the_nea
     assert (straddle & ref[3][:, 2]).sum() >= 20  # visible keepers cut by the near plane
     new = project_features(CAM, *args, return_visible=True)
     _assert_equal_features(new, ref, "keeper_close")
+
+
+def test_compiled_features_equal_the_reference_at_the_edges_of_the_view():
+    # The kernel skips a keeper or goal whose bounding sphere is wholly outside the view
+    # (view culling); around the border bearings it must find what the full projection finds.
+    rng = np.random.default_rng(7)
+    n = 6000
+    lx, ly, yaw = rng.uniform(-2, 1, n), rng.uniform(-1.5, 1.5, n), rng.uniform(-0.5, 0.5, n)
+    side = np.where(rng.random(n) < 0.5, 1.0, -1.0)
+    d = rng.uniform(0.3, 3.0, n)  # keeper: bearing from just inside to well past the border
+    bearing = yaw + side * (CAM.hfov_rad / 2 + rng.uniform(-0.2, 0.5, n))
+    args = [lx, ly, yaw, lx + 0.5 * np.cos(yaw), ly + 0.5 * np.sin(yaw),
+            lx + d * np.cos(bearing), ly + d * np.sin(bearing), rng.uniform(-np.pi, np.pi, n)]
+    # ... and heading past the goal's sides too (the mouth at the view's edge)
+    args[2] = np.where(rng.random(n) < 0.5, yaw, np.arctan2(-ly, GOAL_LINE_X_M - lx)
+                       + side * (CAM.hfov_rad / 2 + rng.uniform(0.0, 0.6, n)))
+    ref = _ref_project_features(CAM, *args, return_visible=True)
+    new = project_features(CAM, *args, return_visible=True)
+    _assert_equal_features(new, ref, "view edges")
+    assert 0.05 < ref[3][:, 2].mean() < 0.95 and 0.05 < ref[3][:, 1].mean() < 0.95
 
 
 @pytest.mark.parametrize("camera", [
