@@ -15,7 +15,14 @@ Learning protocol (decisions; LEARNING-NOTES explains why each matters):
     * **Learning from Easy Missions** (``lem=True``): starts drawn at the
       :class:`learning.curriculum.EasyMissions` difficulty; the paper's speed schedule starts
       once the starts are at full difficulty.
-    * The keeper's speed for a trial is the scheduler's speed when the trial starts.
+    * The keeper's speed and the start difficulty of a trial are the schedules' when the
+      trial starts. The schedules (easy missions, then the speed/axis scheduler) see
+      finished trials in start order (:class:`StartOrder`) and count only the trials
+      started under their current setting, as in the paper's one-trial-at-a-time runs.
+      Why: with 1,024 trials in flight, the first trials to finish after a change are the
+      quick successes begun under the old setting; counted in finishing order they raised
+      the easy-missions level every 300 trials before any trial at the new level was
+      judged (session 3, ``learning/EXPERIMENTS.md`` section 10).
     * ``learner="modular"`` (the paper's, :class:`learning.modular.ModularQ`) or ``"plain"``
       (the non-modular baseline: one table over ball x goal x keeper, summed rewards).
     * Named departure ``lam`` (default ``None`` = the paper's one-step Q-learning): each
@@ -240,6 +247,30 @@ class _Bins:
         return out
 
 
+class StartOrder:
+    """Hands finished trials to ``consume(*item)`` in start order (serials 0, 1, 2, ...).
+
+    With many trials in flight they finish out of order, quick successes first; a schedule
+    fed in finishing order judges a new setting on its first successes. ``add`` returns the
+    results of the ``consume`` calls it made (none while an earlier trial is still running).
+    """
+
+    def __init__(self, consume) -> None:
+        self.consume = consume
+        self.next = 0
+        self._waiting: dict[int, tuple] = {}
+
+    def add(self, serial: int, *item) -> list:
+        if serial < self.next or serial in self._waiting:
+            raise ValueError(f"trial {serial} was already handed on")
+        self._waiting[serial] = item
+        out = []
+        while self.next in self._waiting:
+            out.append(self.consume(*self._waiting.pop(self.next)))
+            self.next += 1
+        return out
+
+
 class _Histories:
     """Per-trial decision histories for the offline lambda-return departure (``cfg.lam``).
 
@@ -300,14 +331,16 @@ def run_trials(policy: LearnedPolicy, sim: FastSim, coder: StateCoder, n_trials:
                on_trial=None, difficulty=lambda: 1.0, speed=lambda: 0.0) -> int:
     """The batched trial loop shared by training (``learn=True``) and evaluation.
 
-    ``on_trial(serial, success, collided, speed)`` is called for every finished trial
-    (``serial`` = its start order) and may return ``"grow"`` to add a keeper axis.
+    ``on_trial(serial, success, collided, speed, difficulty)`` is called for every finished
+    trial (``serial`` = its start order; ``speed`` and ``difficulty`` = its keeper speed and
+    start difficulty) and may return ``"grow"`` to add a keeper axis.
     Returns the control steps simulated.
     """
     q = policy.q
     n = sim.n
     sim.set_keeper_speed(speed())
-    feats = sim.reset(difficulty=difficulty())
+    trial_diff = np.full(n, difficulty())
+    feats = sim.reset(difficulty=float(trial_diff[0]))
     coder.reset()
     u_prev = np.zeros((n, 2))
     act = np.zeros(n, np.int64)
@@ -374,9 +407,10 @@ def run_trials(policy: LearnedPolicy, sim: FastSim, coder: StateCoder, n_trials:
         grow = False
         finished += len(e)
         if on_trial is not None:  # Python scalars in one go (not a numpy scalar per trial)
-            for si, gi, ci, sp in zip(serial[e].tolist(), res.goal[e].tolist(),
-                                      collided[e].tolist(), trial_speed[e].tolist()):
-                if on_trial(si, gi, ci, sp) == "grow":
+            for si, gi, ci, sp, di in zip(serial[e].tolist(), res.goal[e].tolist(),
+                                          collided[e].tolist(), trial_speed[e].tolist(),
+                                          trial_diff[e].tolist()):
+                if on_trial(si, gi, ci, sp, di) == "grow":
                     grow = True
         more = max(0, min(len(e), n_trials - started))
         restart, stop = e[:more], e[more:]
@@ -395,7 +429,8 @@ def run_trials(policy: LearnedPolicy, sim: FastSim, coder: StateCoder, n_trials:
             mask[restart] = True
             sim.set_keeper_speed(speed(), mask=mask)
             trial_speed[restart] = speed()
-            feats = sim.reset(mask=mask, difficulty=difficulty())
+            trial_diff[restart] = difficulty()
+            feats = sim.reset(mask=mask, difficulty=float(trial_diff[restart[0]]))
             coder.reset(mask)
             u_prev[restart] = 0.0
             act[restart] = 0
@@ -429,7 +464,7 @@ def train(models: dict, quantiser: Quantiser, cfg: TrainConfig, progress=None,
     eval_wall = [0.0]
     best: list = [-1.0, None]  #: (success, ModularQ) of the best periodic evaluation
 
-    def on_trial(serial, success, collided, speed):
+    def on_trial(serial, success, collided, speed, difficulty):
         n_done[0] += 1
         if cfg.eval_every and n_done[0] % cfg.eval_every == 0:
             te = time.perf_counter()
@@ -439,13 +474,18 @@ def train(models: dict, quantiser: Quantiser, cfg: TrainConfig, progress=None,
             if cfg.keep_best and ev["success"] > best[0]:
                 best[0], best[1] = ev["success"], copy.deepcopy(q)
             eval_wall[0] += time.perf_counter() - te
-        rows = bins.add(serial, success, collided, speed, q.keeper_dim,
-                        lem.difficulty if lem else 1.0)
+        rows = bins.add(serial, success, collided, speed, q.keeper_dim, difficulty)
         if progress is not None:
             for row in rows:
                 progress(row)
+        return "grow" if "grow" in in_start_order.add(serial, success, speed, difficulty) else None
+
+    def schedule(success, speed, difficulty):
         if lem is not None and not lem.done:
-            lem.record(success)
+            if difficulty == lem.difficulty:  # trials started before a change do not count
+                lem.record(success)
+            return None
+        if speed != sched.speed or (lem is not None and difficulty != lem.difficulty):
             return None
         ch = sched.record(success)
         if ch is not None and ch.reason == "stuck->axis":
@@ -454,6 +494,7 @@ def train(models: dict, quantiser: Quantiser, cfg: TrainConfig, progress=None,
             return "grow"
         return None
 
+    in_start_order = StartOrder(schedule)
     sim = FastSim(cfg.batch, seed=int(rng.integers(2**31)))
     coder = StateCoder(models, quantiser, cfg.dim, cfg.batch)
     steps = run_trials(policy, sim, coder, cfg.trials, rng, cfg, True, on_trial,
@@ -489,7 +530,7 @@ def evaluate(policy: LearnedPolicy, n_trials: int, speed: float = 0.0, seed: int
     sim = FastSim(batch, seed=int(rng.integers(2**31)))
     coder = policy.coder(batch)
     run_trials(policy, sim, coder, n_trials, rng, cfg, False,
-               lambda i, s, c, sp: outcomes.append((s, c)), difficulty=lambda: difficulty,
+               lambda i, s, c, sp, di: outcomes.append((s, c)), difficulty=lambda: difficulty,
                speed=lambda: speed)
     arr = np.array(outcomes, float)
     return {"trials": n_trials, "speed": speed, "epsilon": epsilon, "difficulty": difficulty,
