@@ -3,7 +3,8 @@ measured from the full start distribution. Targets (issue 7): success > 60 % wit
 trials, <= 30 s per run.
 
 ``python benchmarks/bench_learning.py [--trials N] [--learner modular|plain] [--lam L]
-[--alpha A] [--escape] [--model FOLDER] [--png PATH]``. The curve's training bins are at the
+[--alpha A] [--escape] [--model FOLDER] [--png PATH] [--pocket] [--identify-starts
+full|mixed] [--thresholds tercile|kmeans]``. The curve's training bins are at the
 easy-missions start difficulty of the moment (shown); the dots are frozen-policy evaluations
 (10 % random actions) from the FULL start distribution, every ``--eval-every`` trials. The PNG
 goes to ``benchmarks/out/learning_curve.png`` by default.
@@ -66,20 +67,26 @@ def main() -> None:
     ap.add_argument("--escape", action="store_true",
                     help="evaluate the frozen policy with the hold-cap escape (eval_escape)")
     ap.add_argument("--model", default=None, help="model folder (built and saved if missing)")
+    ap.add_argument("--pocket", action="store_true", help="the ball-pocket world (identify too)")
+    ap.add_argument("--identify-starts", default="full", choices=("full", "mixed"),
+                    help="where the identification explores from (learning.train.build_model)")
+    ap.add_argument("--thresholds", default="tercile", choices=("tercile", "kmeans"),
+                    help="the quantiser's threshold rule")
     ap.add_argument("--png", default="benchmarks/out/learning_curve.png")
     args = ap.parse_args()
     t0 = time.perf_counter()
     if args.model and Path(args.model).exists():
         models, quantiser = load_model(args.model)
     else:
-        models, quantiser = build_model(seed=0)
+        models, quantiser = build_model(seed=0, starts=args.identify_starts,
+                                        thresholds=args.thresholds, pocket=args.pocket)
         if args.model:
             save_model(args.model, models, quantiser)
     print(f"model: orders { {o: m.order for o, m in models.items()} } "
           f"({time.perf_counter() - t0:.1f} s)")
     cfg = TrainConfig(trials=args.trials, max_speed=0.0, dim=args.dim, learner=args.learner,
                       lam=args.lam, batch=args.batch, seed=args.seed,
-                      eval_every=args.eval_every, eval_escape=args.escape,
+                      eval_every=args.eval_every, eval_escape=args.escape, pocket=args.pocket,
                       **({} if args.alpha is None else {"alpha": args.alpha}))
     acc = []
 

@@ -4,8 +4,15 @@ Pure functions and a small frozen container, no I/O beyond ``to_arrays``/``from_
 (the policy file stores the thresholds next to the model they were fitted with).
 
 Decisions:
-    * 3 partitions per component (the paper's setting), split at the 1/3 and 2/3 quantiles of
-      the component over the identification data, so each bin held a third of that data.
+    * 3 partitions per component (the paper's setting; it does not say where they split).
+      Two rules, both fitted on the identification data (:data:`RULES`):
+      ``"tercile"`` (the default) splits at the 1/3 and 2/3 quantiles, so each bin held a
+      third of that data; ``"kmeans"`` splits midway between the centres of a 1-D 3-means
+      clustering of the component (Lloyd's iterations started at the 1/6, 1/2 and 5/6
+      quantiles, deterministic). Why the second: terciles of exploration data put the ball
+      on the bumper (a cluster of rare, large nearness values) in one bin with the ball
+      still to be reached; 3-means gives that cluster its own bin. Measured in
+      ``learning/EXPERIMENTS.md`` section 10.
       Component ``j`` falls in bin 0 if ``x_j < lo_j``, 1 if ``lo_j <= x_j < hi_j``, else 2.
     * One object's code, for its first ``k`` components: visible -> ``sum_j bin_j * 3**(k-1-j)``
       (``0 .. 3**k - 1``; the first component is the most significant digit, so adding a
@@ -24,25 +31,46 @@ from dataclasses import dataclass
 import numpy as np
 
 N_PARTITIONS = 3
+RULES = ("tercile", "kmeans")  #: threshold rules of :func:`fit_thresholds`
+_KMEANS_ITERATIONS = 100
 VISIBLE, LOST_LEFT, LOST_RIGHT = 0, 1, 2
 
 
-def fit_thresholds(samples: np.ndarray) -> np.ndarray:
-    """Tercile thresholds of each component.
+def fit_thresholds(samples: np.ndarray, rule: str = "tercile") -> np.ndarray:
+    """Thresholds of each component by ``rule`` (see the module docstring).
 
     Args:
         samples: identification-data states, shape ``(T, n)`` (T >= 3, finite).
+        rule: ``"tercile"`` or ``"kmeans"``.
 
     Returns:
         ``(n, 2)`` array of ``(lo, hi)`` per component, ``lo <= hi``.
     """
+    if rule not in RULES:
+        raise ValueError(f"unknown threshold rule {rule!r}; use one of {RULES}")
     x = np.asarray(samples, dtype=float)
     if x.ndim != 2 or x.shape[0] < N_PARTITIONS:
         raise ValueError(f"need samples of shape (T >= 3, n), got {x.shape}")
     x = x[np.all(np.isfinite(x), axis=1)]
     if x.shape[0] < N_PARTITIONS:
         raise ValueError("fewer than 3 finite samples to fit the quantiser on")
+    if rule == "kmeans":
+        return np.array([_kmeans_thresholds(x[:, j]) for j in range(x.shape[1])]).reshape(-1, 2)
     return np.quantile(x, [1 / 3, 2 / 3], axis=0).T.copy()
+
+
+def _kmeans_thresholds(x: np.ndarray) -> np.ndarray:
+    """``(lo, hi)``: midpoints between the sorted centres of a 1-D 3-means clustering."""
+    centres = np.quantile(x, [1 / 6, 1 / 2, 5 / 6])
+    for _ in range(_KMEANS_ITERATIONS):
+        label = np.abs(x[:, None] - centres[None]).argmin(1)
+        new = np.array([x[label == j].mean() if np.any(label == j) else centres[j]
+                        for j in range(N_PARTITIONS)])
+        new.sort()
+        if np.array_equal(new, centres):
+            break
+        centres = new
+    return (centres[:-1] + centres[1:]) / 2
 
 
 def bins(x: np.ndarray, thresholds: np.ndarray) -> np.ndarray:
@@ -98,9 +126,9 @@ class Quantiser:
     thresholds: dict[str, np.ndarray]
 
     @classmethod
-    def fit(cls, states: dict[str, np.ndarray]) -> Quantiser:
-        """Fit on identification-data states ``{obj: (T, n_obj)}``."""
-        return cls({obj: fit_thresholds(x) for obj, x in states.items()})
+    def fit(cls, states: dict[str, np.ndarray], rule: str = "tercile") -> Quantiser:
+        """Fit on identification-data states ``{obj: (T, n_obj)}`` by ``rule``."""
+        return cls({obj: fit_thresholds(x, rule) for obj, x in states.items()})
 
     def dims(self) -> dict[str, int]:
         return {obj: int(th.shape[0]) for obj, th in self.thresholds.items()}

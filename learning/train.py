@@ -81,9 +81,11 @@ MAX_ORDERS = {"ball": 4, "goal": 2, "keeper": 4}
 
 # --- identification ----------------------------------------------------------------------------
 def collect_exploration(n_trials: int, steps: int, seed: int, keeper_speed: float = 1.0,
-                        mean_hold: float = 4.0, batch: int = 512):
+                        mean_hold: float = 4.0, batch: int = 512, difficulty: float = 1.0,
+                        pocket: bool = False):
     """Roll out exploring actions (uniform random, each held a geometric number of steps of
-    mean ``mean_hold``) in the fast simulator.
+    mean ``mean_hold``) in the fast simulator, from starts of the given ``difficulty``
+    (:func:`sim.rules.sample_starts`), in the flat-bumper world or with the ball ``pocket``.
 
     Returns:
         ``(actions (N, T) int, features (N, T, 20))``; ``features[:, t]`` is what the camera
@@ -95,7 +97,8 @@ def collect_exploration(n_trials: int, steps: int, seed: int, keeper_speed: floa
     acts, feats, valid = [], [], []
     for start in range(0, n_trials, batch):
         n = min(batch, n_trials - start)
-        sim = FastSim(n, keeper_speed=keeper_speed, seed=int(rng.integers(2**31)))
+        sim = FastSim(n, keeper_speed=keeper_speed, seed=int(rng.integers(2**31)),
+                      difficulty=difficulty, pocket=pocket)
         f = sim.reset()
         a = rng.integers(0, NUM_ACTIONS, n)
         A, F, V = np.zeros((n, steps), np.int64), np.zeros((n, steps, 20)), np.zeros(
@@ -147,9 +150,10 @@ def identify_models(actions, features, valid, max_orders=None, min_segment: int 
     return models
 
 
-def fit_quantiser(models: dict, actions, features, valid) -> Quantiser:
-    """Tercile thresholds of each object's estimated states over the exploration data (visible
-    steps only), computed with the same state pipeline as training."""
+def fit_quantiser(models: dict, actions, features, valid, rule: str = "tercile") -> Quantiser:
+    """Thresholds (``rule``: :data:`learning.quantiser.RULES`) of each object's estimated
+    states over the exploration data (visible steps only), computed with the same state
+    pipeline as training."""
     n, steps = actions.shape
     dummy = Quantiser({o: np.zeros((models[o].order, 2)) for o in OBJECTS})
     coder = StateCoder(models, dummy, 1, n)
@@ -161,14 +165,38 @@ def fit_quantiser(models: dict, actions, features, valid) -> Quantiser:
             keep = (lost[o] == 0) & valid[:, t]
             samples[o].append(xs[o][keep])
         u_prev = action_codes(actions[:, t])
-    return Quantiser.fit({o: np.concatenate(samples[o]) for o in OBJECTS})
+    return Quantiser.fit({o: np.concatenate(samples[o]) for o in OBJECTS}, rule)
 
 
-def build_model(seed: int = 0, n_trials: int = 600, steps: int = 200):
-    """Exploration at keeper speed 1.0 -> models + quantiser (the paper's step 1-2)."""
-    a, f, v = collect_exploration(n_trials, steps, seed)
+#: where the identification's exploration starts (``build_model(starts=...)``)
+IDENTIFY_STARTS = {"full": (1.0,), "mixed": (0.0, 0.5, 1.0)}
+
+
+def build_model(seed: int = 0, n_trials: int = 600, steps: int = 200, starts: str = "full",
+                thresholds: str = "tercile", pocket: bool = False):
+    """Exploration at keeper speed 1.0 -> models + quantiser (the paper's step 1-2).
+
+    ``starts``: ``"full"`` (the default) explores from the full start distribution;
+    ``"mixed"`` from the easy-mission difficulties 0, 0.5 and 1 in equal thirds, so that
+    the data also hold the ball at the bumper and the goal ahead, which the learner meets at
+    the easy starts (measured: the ball's bearing component correlates 0.48 with the true
+    bearing on full-start data, 0.95 on mixed; ``learning/EXPERIMENTS.md`` sections 9-10).
+    The keeper runs at full speed either way, as in the paper. ``thresholds``: the
+    quantiser's rule (:data:`learning.quantiser.RULES`). ``pocket``: explore in the
+    ball-pocket world.
+    """
+    if starts not in IDENTIFY_STARTS:
+        raise ValueError(f"unknown identification starts {starts!r}; use one of "
+                         f"{sorted(IDENTIFY_STARTS)}")
+    levels = IDENTIFY_STARTS[starts]
+    if len(levels) == 1:
+        a, f, v = collect_exploration(n_trials, steps, seed, pocket=pocket)
+    else:
+        parts = [collect_exploration(n_trials // len(levels), steps, seed + 1 + i,
+                                     difficulty=d, pocket=pocket) for i, d in enumerate(levels)]
+        a, f, v = (np.concatenate([p[i] for p in parts]) for i in range(3))
     models = identify_models(a, f, v)
-    return models, fit_quantiser(models, a, f, v)
+    return models, fit_quantiser(models, a, f, v, thresholds)
 
 
 # --- training ------------------------------------------------------------------------------------
@@ -198,6 +226,7 @@ class TrainConfig:
     keep_best: bool = False  #: with eval_every: the policy kept is the best-evaluated snapshot
     escape: bool = False  #: departure: hold-cap re-decision, same state, skips the held action
     eval_escape: bool = False  #: the policy acts with ``escape`` when frozen (not in training)
+    pocket: bool = False  #: the world: flat bumper (default) or the ball pocket (``FastSim``)
 
 
 @dataclass
@@ -454,7 +483,8 @@ def train(models: dict, quantiser: Quantiser, cfg: TrainConfig, progress=None,
                  plain=cfg.learner == "plain")
     policy = LearnedPolicy(models, quantiser, q, cfg.hold_cap,
                            {"mode": cfg.mode, "seed": cfg.seed,
-                            "escape": bool(cfg.escape or cfg.eval_escape)})
+                            "escape": bool(cfg.escape or cfg.eval_escape),
+                            "pocket": bool(cfg.pocket)})
     sched = ComplexityScheduler(cfg.mode, cfg.dim, models["keeper"].order, cfg.speed,
                                 max_speed=cfg.max_speed, **cfg.scheduler)
     lem = EasyMissions(tuple(cfg.lem_levels)) if cfg.lem else None
@@ -495,7 +525,7 @@ def train(models: dict, quantiser: Quantiser, cfg: TrainConfig, progress=None,
         return None
 
     in_start_order = StartOrder(schedule)
-    sim = FastSim(cfg.batch, seed=int(rng.integers(2**31)))
+    sim = FastSim(cfg.batch, seed=int(rng.integers(2**31)), pocket=cfg.pocket)
     coder = StateCoder(models, quantiser, cfg.dim, cfg.batch)
     steps = run_trials(policy, sim, coder, cfg.trials, rng, cfg, True, on_trial,
                        difficulty=lambda: lem.difficulty if lem else 1.0,
@@ -519,7 +549,8 @@ def evaluate(policy: LearnedPolicy, n_trials: int, speed: float = 0.0, seed: int
     """Frozen-policy success and collision rates from the given start distribution.
 
     ``escape`` (default: the policy's ``meta["escape"]``, False if absent) applies the
-    hold-cap escape of :func:`learning.qlearning.escape_values` when acting.
+    hold-cap escape of :func:`learning.qlearning.escape_values` when acting. The world is
+    the one the policy was trained in (``meta["pocket"]``, flat bumper if absent).
     """
     if escape is None:
         escape = bool(policy.meta.get("escape", False))
@@ -527,7 +558,8 @@ def evaluate(policy: LearnedPolicy, n_trials: int, speed: float = 0.0, seed: int
     rng = np.random.default_rng(seed)
     outcomes = []
     batch = min(batch, n_trials)
-    sim = FastSim(batch, seed=int(rng.integers(2**31)))
+    sim = FastSim(batch, seed=int(rng.integers(2**31)),
+                  pocket=bool(policy.meta.get("pocket", False)))
     coder = policy.coder(batch)
     run_trials(policy, sim, coder, n_trials, rng, cfg, False,
                lambda i, s, c, sp, di: outcomes.append((s, c)), difficulty=lambda: difficulty,

@@ -17,6 +17,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--model", required=True, help="model folder (see --identify)")
     p.add_argument("--identify", action="store_true",
                    help="build the model folder from exploration data if it does not exist")
+    p.add_argument("--identify-starts", choices=("full", "mixed"), default="full",
+                   help="with --identify: explore from the full starts (default) or from the "
+                        "easy-mission starts too")
+    p.add_argument("--thresholds", choices=("tercile", "kmeans"), default="tercile",
+                   help="with --identify: the quantiser's threshold rule")
+    p.add_argument("--pocket", action="store_true",
+                   help="the ball-pocket world (for --identify and the training run)")
     p.add_argument("--mode", choices=("fixed", "proposed"), default="fixed")
     p.add_argument("--dim", type=int, default=1, help="(starting) keeper state dimension")
     p.add_argument("--trials", type=int, default=80_000)
@@ -53,11 +60,12 @@ def run(args: argparse.Namespace) -> int:
     try:
         if not model.exists() and args.identify:
             print(f"identifying the model from exploration data -> {model}", flush=True)
-            save_model(model, *build_model(seed=args.seed))
+            save_model(model, *build_model(seed=args.seed, starts=args.identify_starts,
+                                           thresholds=args.thresholds, pocket=args.pocket))
         models, quantiser = load_model(model)
         cfg = TrainConfig(mode=args.mode, dim=args.dim, trials=args.trials, seed=args.seed,
                           batch=args.batch, max_speed=args.max_speed, lem=not args.no_lem,
-                          learner=args.learner, lam=args.lam)
+                          learner=args.learner, lam=args.lam, pocket=args.pocket)
         result = train(models, quantiser, cfg,
                        progress=lambda row: print(_bar(row, args.trials), end="", flush=True))
     except ValueError as err:

@@ -65,3 +65,21 @@ def test_quantiser_round_trips_through_arrays():
     q = Quantiser.fit({"ball": np.arange(30.0).reshape(15, 2)})
     q2 = Quantiser.from_arrays(q.to_arrays())
     assert np.array_equal(q2.thresholds["ball"], q.thresholds["ball"])
+
+
+def test_kmeans_thresholds_give_a_rare_far_cluster_its_own_bin():
+    # 90 % of the data in two clusters near 0 and 1, 10 % (the ball on the bumper) near 3:
+    # terciles split inside the big clusters, 3-means between the three.
+    rng = np.random.default_rng(0)
+    x = np.concatenate([rng.normal(0.0, 0.1, 450), rng.normal(1.0, 0.1, 450),
+                        rng.normal(3.0, 0.1, 100)])[:, None]
+    lo, hi = fit_thresholds(x, "kmeans")[0]
+    assert 0.3 < lo < 0.7 and 1.5 < hi < 2.5
+    assert fit_thresholds(x)[0, 1] < 1.5  # the tercile rule lumps the far cluster in
+    b = bins(x, fit_thresholds(x, "kmeans"))
+    assert np.bincount(b[:, 0]).tolist() == [450, 450, 100]
+
+
+def test_fit_thresholds_rejects_an_unknown_rule():
+    with pytest.raises(ValueError, match="unknown threshold rule 'median'.*tercile"):
+        fit_thresholds(np.zeros((10, 1)), "median")
