@@ -4,7 +4,10 @@ Used for the lab notebook (``learning/EXPERIMENTS.md``); nothing in training dep
 
 * :func:`feature_expert` - a hand-written controller on the raw camera features (chase the
   ball, then push it towards the goal's image centroid; search towards the side an object
-  was lost on). It tells how shootable the world and the start distribution are.
+  was lost on; with ``goal_right`` given, a ball on the bumper with the goal out of view is
+  turned towards the side the goal was last seen on, the memory the learner's lost-left /
+  lost-right goal codes carry). It tells how shootable the world and the start
+  distribution are.
 * :func:`distill` - the expert's actions tabulated on the learner's discrete state (majority
   action per state over the expert's own rollouts), turned into a greedy table policy: how
   much of the expert the quantised CVA state can express.
@@ -28,9 +31,11 @@ from sim.fastsim import FastSim
 NEAR_BALL_Y = 0.25
 
 
-def feature_expert(features: np.ndarray, last_right: np.ndarray) -> np.ndarray:
+def feature_expert(features: np.ndarray, last_right: np.ndarray,
+                   goal_right: np.ndarray | None = None) -> np.ndarray:
     """Actions ``(B,)`` of the hand-written controller from features ``(B, 20)`` and, per
-    trial, whether the ball was last seen right of the image centre."""
+    trial, whether the ball (``last_right``) and the goal (``goal_right``; None = no goal
+    memory: push straight on) were last seen right of the image centre."""
     f = np.asarray(features, float)
     bvis, gvis = f[:, 0] > 0, f[:, 4] > 0
     bx, by, gx = f[:, 1], f[:, 2], f[:, 5]
@@ -38,25 +43,28 @@ def feature_expert(features: np.ndarray, last_right: np.ndarray) -> np.ndarray:
     near = bvis & (by > NEAR_BALL_Y)
     far = bvis & ~near
     act = np.where(far, np.where(bx < -0.15, 2, np.where(bx > 0.15, 3, 1)), act)
-    tgt = np.where(gvis, gx, bx)
+    tgt = np.where(gvis, gx, bx if goal_right is None else np.where(goal_right, 1.0, -1.0))
     act = np.where(near, np.where(tgt < -0.2, 2, np.where(tgt > 0.2, 3, 1)), act)
     return act.astype(np.int64)
 
 
 def rollout(n: int, difficulty: float = 1.0, seed: int = 0, epsilon: float = 0.0,
-            observer=None) -> dict:
-    """Run the expert for ``n`` trials at keeper speed 0; ``observer(features, u_prev,
+            observer=None, goal_memory: bool = True, pocket: bool = False) -> dict:
+    """Run the expert for ``n`` trials at keeper speed 0 (with its goal memory unless
+    ``goal_memory`` is False; in the ``pocket`` world if set); ``observer(features, u_prev,
     actions, live)`` is called every step. Returns success/collision/ball-out/timeout rates."""
-    sim = FastSim(n, seed=seed, difficulty=difficulty)
+    sim = FastSim(n, seed=seed, difficulty=difficulty, pocket=pocket)
     rng = np.random.default_rng(seed + 1)
     f = sim.features()
     last_right = np.zeros(n, bool)
+    goal_right = np.zeros(n, bool)
     u = np.zeros((n, 2))
     out = {k: np.zeros(n, bool) for k in ("goal", "collision", "ball_out", "timeout")}
     done = np.zeros(n, bool)
     while not done.all():
         last_right = np.where(f[:, 0] > 0, f[:, 1] > 0, last_right)
-        a = feature_expert(f, last_right)
+        goal_right = np.where(f[:, 4] > 0, f[:, 5] > 0, goal_right)
+        a = feature_expert(f, last_right, goal_right if goal_memory else None)
         a = np.where(rng.random(n) < epsilon, rng.integers(0, 7, n), a)
         if observer is not None:
             observer(f, u, a, ~done)
@@ -69,8 +77,10 @@ def rollout(n: int, difficulty: float = 1.0, seed: int = 0, epsilon: float = 0.0
 
 
 def distill(models: dict, quantiser, n: int = 1000, keeper_dim: int = 4, seed: int = 5,
-            difficulties=(0.0, 1.0)) -> tuple[LearnedPolicy, float]:
-    """The expert's majority action per discrete state as a plain greedy table policy.
+            difficulties=(0.0, 1.0), pocket: bool = False,
+            goal_memory: bool = True) -> tuple[LearnedPolicy, float]:
+    """The expert's majority action per discrete state as a plain greedy table policy
+    (the expert run in the flat or the ``pocket`` world, the policy marked with it).
 
     Returns:
         ``(policy, agreement)``: the policy (plain Q over the full state, hold cap 20) and
@@ -86,10 +96,11 @@ def distill(models: dict, quantiser, n: int = 1000, keeper_dim: int = 4, seed: i
             c = q.comb_state(q.shoot_state(b, g), k)
             np.add.at(counts, (c[live], a[live]), 1)
 
-        rollout(n, d, seed, observer=obs)
+        rollout(n, d, seed, observer=obs, goal_memory=goal_memory, pocket=pocket)
     seen = counts.sum(1) > 0
     q.q_comb[np.flatnonzero(seen), counts[seen].argmax(1)] = 1.0
-    return LearnedPolicy(models, quantiser, q, 20, {"mode": "distilled"}), float(
+    meta = {"mode": "distilled", "pocket": bool(pocket)}
+    return LearnedPolicy(models, quantiser, q, 20, meta), float(
         counts.max(1).sum() / counts.sum())
 
 

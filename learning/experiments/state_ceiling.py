@@ -1,0 +1,70 @@
+"""How good a policy can the discrete state hold? (lab notebook, section 10)
+
+A diagnostic, not a training path. For each world (flat bumper, ball pocket) it measures
+
+* the hand-written feature controller (:func:`learning.diagnose.feature_expert`), with and
+  without its goal memory, from the easiest (d = 0) and the full (d = 1) starts;
+* that controller distilled onto the learner's discrete state
+  (:func:`learning.diagnose.distill`: its majority action per state, keeper dimension 1)
+  for three identifications (:func:`learning.train.build_model`): the default (full starts,
+  tercile thresholds), ``starts="mixed"``, and ``starts="mixed"`` with the 3-means rule.
+
+The distilled table is a lower bound on the best policy the state holds: the ceiling a
+tabular learner on it could reach. All rates with 10 % random actions, keeper speed 0.
+
+``python -m learning.experiments.state_ceiling [--trials 1000] [--out FILE]`` prints one
+line per measurement and writes them to a JSON file (default
+``learning/experiments/state_ceiling.json``); about 3 minutes on this machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+from learning.diagnose import distill, rollout
+from learning.train import build_model, evaluate
+
+IDENTIFICATIONS = (("full", "tercile"), ("mixed", "tercile"), ("mixed", "kmeans"))
+DIFFICULTIES = (0.0, 0.5, 1.0)
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--trials", type=int, default=1000)
+    ap.add_argument("--out", default="learning/experiments/state_ceiling.json")
+    args = ap.parse_args(argv)
+    t0 = time.perf_counter()
+    rows = []
+    for pocket in (False, True):
+        world = "pocket" if pocket else "flat"
+        for memory in (False, True):
+            for d in (0.0, 1.0):
+                r = rollout(2 * args.trials, d, seed=3, epsilon=0.1, goal_memory=memory,
+                            pocket=pocket)
+                rows.append({"world": world, "what": "expert", "goal_memory": memory,
+                             "difficulty": d, "success": r["goal"]})
+                print(f"{world}: expert, goal memory {memory}, d {d}: {100 * r['goal']:.1f} %",
+                      flush=True)
+        for starts, rule in IDENTIFICATIONS:
+            models, quantiser = build_model(seed=0, starts=starts, thresholds=rule,
+                                            pocket=pocket)
+            pol, agree = distill(models, quantiser, args.trials, keeper_dim=1,
+                                 difficulties=DIFFICULTIES, pocket=pocket)
+            ev = {d: evaluate(pol, args.trials, difficulty=d, seed=11)["success"]
+                  for d in DIFFICULTIES}
+            rows.append({"world": world, "what": "distilled", "starts": starts,
+                         "thresholds": rule, "agreement": agree,
+                         "success": {str(d): v for d, v in ev.items()}})
+            print(f"{world}: distilled, identification {starts}/{rule}: agreement "
+                  f"{agree:.3f}, success d 0/0.5/1 "
+                  + " / ".join(f"{100 * v:.1f}" for v in ev.values()) + " %", flush=True)
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.out).write_text(json.dumps({"trials": args.trials, "rows": rows}, indent=1))
+    print(f"results: {args.out} ({time.perf_counter() - t0:.0f} s)")
+
+
+if __name__ == "__main__":
+    main()
