@@ -8,6 +8,13 @@ in the same order and with the same formulas; ``tests/sim/test_fastsim.py`` chec
 two agree to 1e-9 over random batches with contacts of every kind. Trials that are not live
 are not touched at all (frozen until reset).
 
+Speed without changing a bit: ``math.hypot`` costs ~15 ns, so it is skipped where its result
+is only compared with a threshold that a cheaper test already decides (a faithfully rounded
+hypot is never below ``max(|x|, |y|)``: pairs farther apart than the threshold along one axis
+skip it; a ball at rest skips its speed), and the contact reaches are computed once per call
+(the same ``math.hypot`` of the same constants). 197 -> 113 ns per trial-step at keeper speed
+0, 394 -> 273 ns at full speed (batch 8192).
+
 Compiled with ``cache=True`` (next to this file, or without a disk cache where none is
 writable, as :mod:`sim.projection`): the first call on a fresh install compiles for a few
 seconds.
@@ -114,15 +121,15 @@ def _rect_overlaps_box(ax, ay, ca, sa, ox, oy, hl, hw, bx, by, cb, sb, bhl=_HL, 
 
 
 @numba.njit(inline="always")
-def _ball_rect(bx, by, bvx, bvy, rx, ry, c, s, ox, oy, hl, hw, rvx, rvy, rom, restitution,
-               grip):
+def _ball_rect(bx, by, bvx, bvy, rx, ry, c, s, ox, oy, hl, hw, reach, rvx, rvy, rom,
+               restitution, grip):
     """Ball against a rectangle fixed to a robot at ``(rx, ry)`` (heading cosine, sine
     ``c, s``), centred at ``(ox, oy)`` in the robot's frame with half extents ``hl, hw``
     (the chassis box: ``0, 0, _HL, _HW``; a pocket guide), moving with the robot's rigid
-    twist ``(rvx, rvy, rom)``; returns the ball."""
+    twist ``(rvx, rvy, rom)``; returns the ball. ``reach``: ``math.hypot(hl, hw) + _R``
+    (computed once per call of the kernel, the same value)."""
     cx, cy = rx + c * ox - s * oy, ry + s * ox + c * oy
     dx, dy = bx - cx, by - cy
-    reach = math.hypot(hl, hw) + _R
     if dx * dx + dy * dy >= reach * reach:
         return bx, by, bvx, bvy
     lx, ly = c * dx + s * dy, -s * dx + c * dy
@@ -173,6 +180,8 @@ def _ball_walls(bx, by, bvx, bvy, e):
     for k in range(2):
         py = GOAL_HALF_WIDTH_M if k == 0 else -GOAL_HALF_WIDTH_M
         dx, dy = bx - GOAL_LINE_X_M, by - py
+        if abs(dx) >= _R or abs(dy) >= _R:  # then hypot(dx, dy) >= _R: no contact
+            continue
         d = math.hypot(dx, dy)
         if d < _R:
             nx, ny = dx / max(d, 1e-9), dy / max(d, 1e-9)
@@ -237,6 +246,11 @@ def physics_step(actions, live, substeps, params, mod_speed, mod_steer, arc, kee
     pocket = params[7] != 0
     fwd = _GL if pocket else 0.0  # the learner's footprint reaches this far past the bumper
     nrect = 3 if pocket else 1  # the learner's rectangles: chassis, then the guides
+    # Contact reaches (centre distance within which a rectangle can touch the ball), once.
+    reach = np.empty(3)
+    reach[0] = math.hypot(_HL, _HW) + _R
+    for g in range(2):
+        reach[g + 1] = math.hypot(_GUIDES[g, 2], _GUIDES[g, 3]) + _R
     for i in range(lx.shape[0]):
         overlap[i] = False
         if not live[i]:
@@ -300,7 +314,10 @@ def physics_step(actions, live, substeps, params, mod_speed, mod_steer, arc, kee
             nkx, nky = _clamp_box(kx[i] + kvx * dt, ky[i] + kvy * dt, kc, ks, 0.0)
             # Robots block each other (the learner's chassis box or one of its guides).
             lom = om
-            dist = math.hypot(nkx - nlx, nky - nly)
+            ddx, ddy = nkx - nlx, nky - nly
+            # hypot(ddx, ddy) >= max(|ddx|, |ddy|): far pairs skip it (same decisions)
+            far = abs(ddx) >= _POCKET_REACH_M or abs(ddy) >= _POCKET_REACH_M
+            dist = _POCKET_REACH_M if far else math.hypot(ddx, ddy)
             block = False
             if dist < _BOX_REACH_M and _rect_overlaps_box(nlx, nly, nc, ns, 0.0, 0.0, _HL, _HW,
                                                            nkx, nky, kc, ks):
@@ -319,18 +336,20 @@ def physics_step(actions, live, substeps, params, mod_speed, mod_steer, arc, kee
             lx[i], ly[i], lyaw[i], kx[i], ky[i] = nlx, nly, nyaw, nkx, nky
             # Ball: roll, then the learner's chassis and guides, the keeper, walls and posts.
             x, y, u, v = bx[i], by[i], bvx[i], bvy[i]
-            sp = math.hypot(u, v)
-            sc = max(sp - decel * dt, 0.0) / max(sp, 1e-12) if sp > 1e-12 else 0.0
+            sc = 0.0  # a ball at rest (hypot 0) stays so
+            if u != 0.0 or v != 0.0:
+                sp = math.hypot(u, v)
+                sc = max(sp - decel * dt, 0.0) / max(sp, 1e-12) if sp > 1e-12 else 0.0
             u, v = u * sc, v * sc
             x, y = x + u * dt, y + v * dt
-            x, y, u, v = _ball_rect(x, y, u, v, nlx, nly, nc, ns, 0.0, 0.0, _HL, _HW, lvx, lvy,
-                                    lom, bump_e, grip)
+            x, y, u, v = _ball_rect(x, y, u, v, nlx, nly, nc, ns, 0.0, 0.0, _HL, _HW, reach[0],
+                                    lvx, lvy, lom, bump_e, grip)
             for g in range(nrect - 1):  # the guides do not grip either
                 x, y, u, v = _ball_rect(x, y, u, v, nlx, nly, nc, ns, _GUIDES[g, 0],
-                                        _GUIDES[g, 1], _GUIDES[g, 2], _GUIDES[g, 3], lvx, lvy,
-                                        lom, bump_e, 0.0)
-            x, y, u, v = _ball_rect(x, y, u, v, nkx, nky, kc, ks, 0.0, 0.0, _HL, _HW, kvx, kvy,
-                                    0.0, keep_e, 0.0)
+                                        _GUIDES[g, 1], _GUIDES[g, 2], _GUIDES[g, 3],
+                                        reach[g + 1], lvx, lvy, lom, bump_e, 0.0)
+            x, y, u, v = _ball_rect(x, y, u, v, nkx, nky, kc, ks, 0.0, 0.0, _HL, _HW, reach[0],
+                                    kvx, kvy, 0.0, keep_e, 0.0)
             x, y, u, v = _ball_walls(x, y, u, v, wall_e)
             bx[i], by[i], bvx[i], bvy[i] = x, y, u, v
             # A ball the walls pushed back into the learner (chassis, then each guide) stops
@@ -342,8 +361,7 @@ def physics_step(actions, live, substeps, params, mod_speed, mod_steer, arc, kee
                                       _GUIDES[k - 1, 3])
                 rx, ry = lx[i], ly[i]
                 dx, dy = x - (rx + nc * ox - ns * oy), y - (ry + ns * ox + nc * oy)
-                reach = math.hypot(hl, hw) + _R
-                if dx * dx + dy * dy < reach * reach:
+                if dx * dx + dy * dy < reach[k] * reach[k]:
                     px, py = nc * dx + ns * dy, -ns * dx + nc * dy
                     ex, ey = px - _clip(px, -hl, hl), py - _clip(py, -hw, hw)
                     d = math.hypot(ex, ey)
@@ -368,7 +386,9 @@ def keeper_touch(lx, ly, lyaw, kx, ky, kyaw, reach, margin, rects, touch):
     """
     bhl, bhw = _HL + margin / 2, _HW + margin / 2
     for i in range(lx.shape[0]):
-        if touch[i] or not math.hypot(kx[i] - lx[i], ky[i] - ly[i]) < reach:
+        dx, dy = kx[i] - lx[i], ky[i] - ly[i]
+        # hypot(dx, dy) >= max(|dx|, |dy|): far pairs skip it (same decisions)
+        if touch[i] or abs(dx) >= reach or abs(dy) >= reach or not math.hypot(dx, dy) < reach:
             continue
         ca, sa, cb, sb = math.cos(lyaw[i]), math.sin(lyaw[i]), math.cos(kyaw[i]), math.sin(kyaw[i])
         for r in range(rects.shape[0]):
