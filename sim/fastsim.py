@@ -100,13 +100,10 @@ from sim.kinematics import ACTION_PHI, ACTION_V, NUM_ACTIONS, action_to_modules,
 from sim.rules import (
     CHASSIS_RECT,
     CONTACT_MARGIN_M,
-    EVENT_BALL_OUT,
     EVENT_GOAL,
-    EVENT_NONE,
     EVENT_TIMEOUT,
     POCKET_GUIDES,
     Starts,
-    ball_event,
     boxes_touch,
     rects_touch,
     sample_starts,
@@ -228,6 +225,7 @@ class FastSim:
         self.in_contact = np.zeros(self.n, dtype=bool)
         self.keeper_speed = np.zeros(self.n)
         self._feats: np.ndarray | None = None  #: last features of every trial
+        self._cam_params: np.ndarray | None = None  #: the camera as the kernel's vector
         self.set_keeper_speed(keeper_speed)
         self.reset()
 
@@ -313,7 +311,7 @@ class FastSim:
     def features(self, idx=None) -> np.ndarray:
         """The learner's camera features of every trial, ``(n, 20)`` (or of the trials
         ``idx`` only, ``(len(idx), 20)``)."""
-        from sim.projection import project_features
+        from sim.projection import camera_params, features_into, project_features
 
         if idx is None:
             p = (self.lx, self.ly, self.lyaw, self.bx, self.by, self.kx, self.ky, self.kyaw)
@@ -321,7 +319,13 @@ class FastSim:
             p = tuple(v[idx] for v in (self.lx, self.ly, self.lyaw, self.bx, self.by, self.kx,
                                        self.ky, self.kyaw))
         out = np.empty((len(p[0]), FEATURE_DIM))
-        project_features(self.camera, *p, out=out)
+        if all(type(v) is np.ndarray and v.dtype == np.float64 and v.ndim == 1
+               and v.flags.c_contiguous for v in p):  # the kernel directly (as always here)
+            if self._cam_params is None:
+                self._cam_params = camera_params(self.camera)
+            features_into(self._cam_params, *p, out, np.empty((len(p[0]), 3), dtype=bool))
+        else:
+            project_features(self.camera, *p, out=out)
         if idx is None:
             self._feats = out.copy()
         return out
@@ -335,24 +339,16 @@ class FastSim:
             raise ValueError(f"actions must be integers in 0..{NUM_ACTIONS - 1}")
         live = ~self.done
         touch = self._physics(a, live)
-        from sim.fastsim_kernel import keeper_touch
+        from sim.fastsim_kernel import keeper_touch, step_events
 
         # The collision test (sim.rules.learner_touches_keeper, compiled) on near trials.
         keeper_touch(self.lx, self.ly, self.lyaw, self.kx, self.ky, self.kyaw,
                      _POCKET_REACH_M if self.pocket else _BOX_REACH_M, CONTACT_MARGIN_M,
                      self._touch_rects, touch)
-        touch &= live
-        collision = touch & ~self.in_contact
-        self.in_contact = touch
-        self.steps[live] += 1
-        ev = ball_event(self.bx, self.by)
-        ev = np.where(live, ev, EVENT_NONE)
-        goal = ev == EVENT_GOAL
-        out = ev == EVENT_BALL_OUT
-        timeout = live & ~goal & ~out & (self.steps >= TIMEOUT_STEPS)
-        self.done |= goal | out | timeout
-        self.bvx[self.done] = 0.0
-        self.bvy[self.done] = 0.0
+        # Contact, step count, the events of sim.rules.ball_event and the time-out (compiled).
+        goal, out, timeout, collision = (np.empty(self.n, dtype=bool) for _ in range(4))
+        step_events(live, touch, self.in_contact, self.steps, self.bx, self.by, self.bvx,
+                    self.bvy, self.done, TIMEOUT_STEPS, goal, out, timeout, collision)
         return StepResult(self.features(), goal, out, timeout, collision, self.done.copy(),
                           self.steps.copy())
 

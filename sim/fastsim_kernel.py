@@ -373,6 +373,37 @@ def physics_step(actions, live, substeps, params, mod_speed, mod_steer, arc, kee
 
 
 @_jit
+def step_events(live, touch, in_contact, steps, bx, by, bvx, bvy, done, timeout_steps, goal,
+                ball_out, timeout, collision):
+    """The events after one control period, per trial, in place (``FastSim.step``).
+
+    ``collision`` = live and ``touch`` (the robots touch) but not ``in_contact`` before, which
+    becomes the live ``touch``; a live trial counts the step in ``steps`` and ends with
+    ``goal`` / ``ball_out`` (:func:`sim.rules.ball_event`: the same comparisons) or else
+    ``timeout`` (``steps >= timeout_steps``); ``done`` gathers them, and a done trial's ball
+    stops. One compiled loop instead of a dozen numpy calls per step
+    (``tests/sim/test_fastsim.py`` checks it against the numpy formulation).
+    """
+    for i in range(live.shape[0]):
+        t = touch[i] and live[i]
+        collision[i] = t and not in_contact[i]
+        in_contact[i] = t
+        g = o = tm = False
+        if live[i]:
+            steps[i] += 1
+            g = bx[i] > GOAL_LINE_X_M + BALL_RADIUS_M and abs(by[i]) < GOAL_HALF_WIDTH_M
+            o = not g and (abs(bx[i]) > HALF_LENGTH_M + BALL_RADIUS_M
+                           or abs(by[i]) > HALF_WIDTH_M + BALL_RADIUS_M)
+            tm = not g and not o and steps[i] >= timeout_steps
+        goal[i], ball_out[i], timeout[i] = g, o, tm
+        if g or o or tm:
+            done[i] = True
+        if done[i]:
+            bvx[i] = 0.0
+            bvy[i] = 0.0
+
+
+@_jit
 def keeper_touch(lx, ly, lyaw, kx, ky, kyaw, reach, margin, rects, touch):
     """The collision test of :func:`sim.rules.learner_touches_keeper`, per trial, in place.
 

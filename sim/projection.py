@@ -631,6 +631,20 @@ def _camera_params(camera: CameraModel) -> np.ndarray:
                      BALL_RADIUS_M])
 
 
+def camera_params(camera: CameraModel) -> np.ndarray:
+    """The camera as the kernel's parameter vector (for :func:`features_into`)."""
+    return _camera_params(camera)
+
+
+def features_into(params: np.ndarray, lx, ly, lyaw, bx, by, kx, ky, kyaw, out: np.ndarray,
+                  vis: np.ndarray) -> None:
+    """:func:`project_features` without its argument handling, for callers that hold the
+    poses as C-contiguous float64 ``(N,)`` arrays (the fast simulator): ``params`` from
+    :func:`camera_params`, features into ``out`` ``(N, 20)`` float64 and visibility into
+    ``vis`` ``(N, 3)`` bool (both C-contiguous)."""
+    _features_kernel(lx, ly, lyaw, bx, by, kx, ky, kyaw, params, out, vis)
+
+
 def project_features(camera: CameraModel, learner_x, learner_y, learner_yaw, ball_x, ball_y,
                      keeper_x, keeper_y, keeper_yaw, *, return_visible: bool = False,
                      out: np.ndarray | None = None):

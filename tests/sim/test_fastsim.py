@@ -269,3 +269,40 @@ def test_compiled_collision_test_equals_the_rules_one(pocket):
     keeper_touch(lx, ly, lyaw, kx, ky, kyaw, 10.0, CONTACT_MARGIN_M, rects, got)
     assert 0.1 < want.mean() < 0.9   # both outcomes are well represented
     assert np.array_equal(got, want)
+
+
+def test_compiled_step_events_equal_the_rules_ball_event_and_the_timeout():
+    from sim.fastsim_kernel import step_events
+    from sim.field import GOAL_HALF_WIDTH_M, GOAL_LINE_X_M, HALF_LENGTH_M, HALF_WIDTH_M
+    from sim.rules import EVENT_BALL_OUT, EVENT_GOAL, EVENT_NONE, ball_event
+
+    rng = np.random.default_rng(11)
+    n = 20000
+    r = BALL_RADIUS_M
+    # around every event boundary, some exactly on it
+    bx = rng.choice([GOAL_LINE_X_M + r, HALF_LENGTH_M + r, -HALF_LENGTH_M - r, 0.0], n) \
+        + rng.choice([0.0, 1e-12, -1e-12, 0.05, -0.05], n)
+    by = rng.choice([GOAL_HALF_WIDTH_M, -GOAL_HALF_WIDTH_M, HALF_WIDTH_M + r, 0.0], n) \
+        + rng.choice([0.0, 1e-12, -1e-12, 0.05, -0.05], n)
+    live = rng.random(n) < 0.8
+    touch, in_contact = rng.random(n) < 0.5, rng.random(n) < 0.5
+    steps = rng.integers(TIMEOUT_STEPS - 3, TIMEOUT_STEPS, n)
+    done = ~live
+    bvx, bvy = rng.normal(size=n), rng.normal(size=n)
+    # the former numpy formulation of FastSim.step
+    t_ref = touch & live
+    coll_ref = t_ref & ~in_contact
+    steps_ref = steps.copy()
+    steps_ref[live] += 1
+    ev = np.where(live, ball_event(bx, by), EVENT_NONE)
+    goal_ref, out_ref = ev == EVENT_GOAL, ev == EVENT_BALL_OUT
+    tmo_ref = live & ~goal_ref & ~out_ref & (steps_ref >= TIMEOUT_STEPS)
+    done_ref = done | goal_ref | out_ref | tmo_ref
+    bvx_ref, bvy_ref = np.where(done_ref, 0.0, bvx), np.where(done_ref, 0.0, bvy)
+    outs = [np.empty(n, bool) for _ in range(4)]
+    step_events(live, touch, in_contact, steps, bx, by, bvx, bvy, done, TIMEOUT_STEPS, *outs)
+    for got, want in zip(outs + [in_contact, steps, done, bvx, bvy],
+                         [goal_ref, out_ref, tmo_ref, coll_ref, t_ref, steps_ref, done_ref,
+                          bvx_ref, bvy_ref]):
+        np.testing.assert_array_equal(got, want)
+    assert goal_ref.sum() > 100 and out_ref.sum() > 100 and tmo_ref.sum() > 100
