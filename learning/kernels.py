@@ -424,26 +424,43 @@ def lambda_targets(pend, offsets, n_trials, q_shoot, q_avoid, q_comb, relearn, n
 
 # --- one-step Q update (the paper's learner) ------------------------------------------------
 @jit
-def _grouped_update(q, s, a, t, rows, decay_of_count):
-    """:func:`batched_update` on the transitions ``rows`` (indices into ``s, a, t``): entries
-    grouped by a stable sort, so each entry's targets are summed in input order."""
+def _grouped_update(q, s, a, t, rows, decay_of_count, tot, cnt):
+    """:func:`batched_update` on the transitions ``rows`` (indices into ``s, a, t``): each
+    entry's targets summed in input order, scattered into ``tot`` / ``cnt`` (all-zero scratch
+    of at least ``q.size`` entries, left all-zero): the same sums, from 0.0 in input order, as
+    :func:`_update_groups` after a stable sort (which this replaced: no sort, no copies)."""
     na = q.shape[1]
-    m = rows.shape[0]
-    flat = np.empty(m, np.int64)
-    for j in range(m):
-        flat[j] = s[rows[j]] * na + a[rows[j]]
-    order = np.argsort(flat, kind="mergesort")
-    _update_groups(q, flat[order], t[rows[order]], decay_of_count)
+    touched = np.empty(rows.shape[0], np.int64)
+    nt = 0
+    for j in range(rows.shape[0]):
+        r = rows[j]
+        f = s[r] * na + a[r]
+        if cnt[f] == 0:
+            touched[nt] = f
+            nt += 1
+        tot[f] += t[r]
+        cnt[f] += 1
+    for i in range(nt):
+        f = touched[i]
+        c = cnt[f]
+        mean = tot[f] / c
+        decay = decay_of_count[c]
+        r, col = f // na, f % na
+        q[r, col] = decay * q[r, col] + (1.0 - decay) * mean
+        tot[f] = 0.0
+        cnt[f] = 0
 
 
 @jit
 def one_step_update(shoot_s, keeper_s, act, r_goal, r_coll, next_s, next_k, terminal, q_shoot,
-                    q_avoid, q_comb, relearn, n_keeper, gamma, decay_of_count):
+                    q_avoid, q_comb, relearn, n_keeper, gamma, decay_of_count, tot, cnt):
     """:meth:`learning.modular.ModularQ.update` in one call: the next states' values (the
     modules' greedy values; the value acted on where the transition's state relearns), the
     one-step targets ``r + gamma V`` (``r`` where terminal), then every table's batched
     update, all targets computed before any table changes. Same operations in the same order
-    as the numpy code (``tests/learning/test_kernels.py`` checks bit equality). Returns 0, or
+    as the numpy code (``tests/learning/test_kernels.py`` checks bit equality). ``tot``,
+    ``cnt``: all-zero float / int scratch of at least ``q_comb.size`` entries (left all-zero,
+    :func:`_grouped_update`). Returns 0, or
     the 1-based position among ``shoot_s, keeper_s, act, next_s, next_k`` of an index outside
     its table (then nothing was changed)."""
     m = shoot_s.shape[0]
@@ -478,8 +495,8 @@ def one_step_update(shoot_s, keeper_s, act, r_goal, r_coll, next_s, next_k, term
             t_avoid[j] = r_coll[j] + gamma * v_avoid
             t_comb[j] = r_sum + gamma * v_comb
     rows = np.arange(m)
-    _grouped_update(q_shoot, shoot_s, act, t_shoot, rows, decay_of_count)
-    _grouped_update(q_avoid, keeper_s, act, t_avoid, rows, decay_of_count)
+    _grouped_update(q_shoot, shoot_s, act, t_shoot, rows, decay_of_count, tot, cnt)
+    _grouped_update(q_avoid, keeper_s, act, t_avoid, rows, decay_of_count, tot, cnt)
     if n_rel:
         rel_rows = np.empty(n_rel, np.int64)
         i = 0
@@ -487,5 +504,5 @@ def one_step_update(shoot_s, keeper_s, act, r_goal, r_coll, next_s, next_k, term
             if relearn[comb[j]]:
                 rel_rows[i] = j
                 i += 1
-        _grouped_update(q_comb, comb, act, t_comb, rel_rows, decay_of_count)
+        _grouped_update(q_comb, comb, act, t_comb, rel_rows, decay_of_count, tot, cnt)
     return 0

@@ -139,12 +139,22 @@ class ModularQ:
         bad = kernels.one_step_update(
             *idx[:3], column(r_goal, float), column(r_collision, float), *idx[3:],
             column(terminal, bool), self.q_shoot, self.q_avoid, self.q_comb, self.relearn,
-            self.n_keeper, float(gamma), self._decay(alpha, m))
+            self.n_keeper, float(gamma), self._decay(alpha, m), *self._scratch())
         if bad:
             hi = (self.q_shoot.shape[0], self.n_keeper, self.n_actions, self.q_shoot.shape[0],
                   self.n_keeper)[bad - 1]
             raise IndexError(f"ModularQ.update: {names[bad - 1]} outside 0..{hi - 1}; "
                              "nothing was updated")
+
+    def _scratch(self) -> tuple[np.ndarray, np.ndarray]:
+        """All-zero per-entry sum and count arrays for the update kernel (it leaves them
+        zero), as large as the largest table; made again when a table grows."""
+        size = max(self.q_shoot.size, self.q_avoid.size, self.q_comb.size)
+        s = getattr(self, "_scratch_arrays", None)
+        if s is None or s[0].size < size:
+            s = (np.zeros(size), np.zeros(size, np.int64))
+            self._scratch_arrays = s
+        return s
 
     def _decay(self, alpha: float, m: int) -> np.ndarray:
         """``(1 - alpha)**k`` for ``k = 0..m`` by numpy's power (as :func:`batched_update`),
