@@ -424,6 +424,26 @@ def lambda_targets(pend, offsets, n_trials, q_shoot, q_avoid, q_comb, relearn, n
 
 # --- one-step Q update (the paper's learner) ------------------------------------------------
 @jit
+def one_step_update_rows(rows, shoot_s, keeper_s, act, r_goal, r_coll, next_s, next_k,
+                         terminal, q_shoot, q_avoid, q_comb, relearn, n_keeper, gamma,
+                         decay_of_count, tot, cnt):
+    """:func:`one_step_update` of the transitions ``rows`` of per-trial arrays (gathered
+    here, in the order of ``rows``, instead of by numpy fancy indexing in the caller);
+    ``terminal``: one flag for all of them."""
+    m = rows.shape[0]
+    g = np.empty((5, m), np.int64)
+    rg, rc = np.empty(m), np.empty(m)
+    term = np.full(m, terminal)
+    for j in range(m):
+        b = rows[j]
+        g[0, j], g[1, j], g[2, j] = shoot_s[b], keeper_s[b], act[b]
+        g[3, j], g[4, j] = next_s[b], next_k[b]
+        rg[j], rc[j] = r_goal[b], r_coll[b]
+    return one_step_update(g[0], g[1], g[2], rg, rc, g[3], g[4], term, q_shoot, q_avoid,
+                           q_comb, relearn, n_keeper, gamma, decay_of_count, tot, cnt)
+
+
+@jit
 def _grouped_update(q, s, a, t, rows, decay_of_count, tot, cnt):
     """:func:`batched_update` on the transitions ``rows`` (indices into ``s, a, t``): each
     entry's targets summed in input order, scattered into ``tot`` / ``cnt`` (all-zero scratch

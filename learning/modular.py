@@ -146,6 +146,30 @@ class ModularQ:
             raise IndexError(f"ModularQ.update: {names[bad - 1]} outside 0..{hi - 1}; "
                              "nothing was updated")
 
+    def update_rows(self, rows, shoot_s, keeper_s, action, r_goal, r_collision, next_shoot_s,
+                    next_keeper_s, terminal: bool, alpha: float = ALPHA,
+                    gamma: float = GAMMA) -> None:
+        """:meth:`update` of the transitions ``rows`` of per-trial arrays (the batched trial
+        loop's): the same as ``update(shoot_s[rows], ..., full(len(rows), terminal))``
+        without the gathers in numpy. ``rows`` and the state and action arrays int64,
+        ``r_goal``, ``r_collision`` float64, all 1-D."""
+        from learning import kernels
+
+        if not 0.0 < alpha <= 1.0:
+            raise ValueError(f"learning rate alpha must be in (0, 1], got {alpha}")
+        if len(rows) == 0:
+            return
+        bad = kernels.one_step_update_rows(
+            rows, shoot_s, keeper_s, action, r_goal, r_collision, next_shoot_s, next_keeper_s,
+            bool(terminal), self.q_shoot, self.q_avoid, self.q_comb, self.relearn,
+            self.n_keeper, float(gamma), self._decay(alpha, len(rows)), *self._scratch())
+        if bad:
+            names = ("shoot_s", "keeper_s", "action", "next_shoot_s", "next_keeper_s")
+            hi = (self.q_shoot.shape[0], self.n_keeper, self.n_actions, self.q_shoot.shape[0],
+                  self.n_keeper)[bad - 1]
+            raise IndexError(f"ModularQ.update_rows: {names[bad - 1]} outside 0..{hi - 1}; "
+                             "nothing was updated")
+
     def _scratch(self) -> tuple[np.ndarray, np.ndarray]:
         """All-zero per-entry sum and count arrays for the update kernel (it leaves them
         zero), as large as the largest table; made again when a table grows."""

@@ -402,8 +402,8 @@ def run_trials(policy: LearnedPolicy, sim: FastSim, coder: StateCoder, n_trials:
             if hist is not None:
                 hist.push(upd, prev_s, prev_k, act, r_goal, r_coll)
             else:
-                q.update(prev_s[upd], prev_k[upd], act[upd], r_goal[upd], r_coll[upd],
-                         shoot[upd], k[upd], np.zeros(nu, bool), cfg.alpha, cfg.gamma)
+                q.update_rows(upd, prev_s, prev_k, act, r_goal, r_coll, shoot, k, False,
+                              cfg.alpha, cfg.gamma)
         if nd:
             d = rows_d[:nd]
             if marking:
@@ -431,8 +431,8 @@ def run_trials(policy: LearnedPolicy, sim: FastSim, coder: StateCoder, n_trials:
             hist.finish(e)
             hist.flush(q, cfg)
         elif learn:
-            q.update(prev_s[e], prev_k[e], act[e], r_goal[e], r_coll[e], prev_s[e], prev_k[e],
-                     np.ones(len(e), bool), cfg.alpha, cfg.gamma)
+            q.update_rows(e, prev_s, prev_k, act, r_goal, r_coll, prev_s, prev_k, True,
+                          cfg.alpha, cfg.gamma)
         grow = False
         finished += len(e)
         if on_trial is not None:  # Python scalars in one go (not a numpy scalar per trial)

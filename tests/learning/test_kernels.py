@@ -264,3 +264,31 @@ def test_one_step_update_rejects_indices_outside_the_tables():
     q = ModularQ(1, 1, 1)
     with pytest.raises(IndexError, match="keeper_s outside"):
         q.update([0], [q.n_keeper], [0], [0.0], [0.0], [0], [0], [False])
+
+
+@pytest.mark.parametrize("terminal", [False, True])
+def test_update_of_rows_equals_the_update_of_the_gathered_transitions(terminal):
+    rng = np.random.default_rng(8)
+    qa, qb = ModularQ(2, 1, 2), ModularQ(2, 1, 2)
+    for q in (qa, qb):
+        r = np.random.default_rng(2)
+        q.q_shoot[:] = r.normal(size=q.q_shoot.shape)
+        q.q_avoid[:] = r.normal(size=q.q_avoid.shape)
+        q.relearn[:] = r.random(q.relearn.shape) < 0.33
+        q.q_comb[:] = r.normal(size=q.q_comb.shape)
+    n = 500  # per-trial arrays, a few hundred rows of them (repeats allowed) updated per call
+    for _ in range(20):
+        per_trial = (rng.integers(0, qa.q_shoot.shape[0], n), rng.integers(0, qa.n_keeper, n),
+                     rng.integers(0, qa.n_actions, n), rng.choice([0.0, 1.0], n),
+                     rng.choice([0.0, -0.3], n), rng.integers(0, qa.q_shoot.shape[0], n),
+                     rng.integers(0, qa.n_keeper, n))
+        rows = rng.integers(0, n, int(rng.integers(1, 300)))
+        qa.update_rows(rows, *per_trial, terminal, alpha=0.05, gamma=0.9)
+        qb.update(*(v[rows] for v in per_trial), np.full(len(rows), terminal), alpha=0.05,
+                  gamma=0.9)
+        for name in ("q_shoot", "q_avoid", "q_comb"):
+            assert np.array_equal(getattr(qa, name), getattr(qb, name)), name
+    with pytest.raises(IndexError, match="next_keeper_s outside"):
+        bad = list(per_trial)
+        bad[6] = np.full(n, qa.n_keeper)
+        qa.update_rows(rows, *bad, terminal)
