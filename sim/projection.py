@@ -503,7 +503,22 @@ def _features_kernel(lx, ly, lyaw, bx, by, kx, ky, kyaw, p, feat, vis):
                 rcv += a * fcv
                 continue
             if front:
-                k = _clip_image_rows(buf, 4, w, h, fu, fv, f)
+                # _clip_image_rows(buf, 4, w, h, fu, fv, f) written out: an
+                # inlined helper's array arguments cost atomic reference counts on every call
+                umin = vmin = np.inf
+                umax = vmax = -np.inf
+                for i in range(4):
+                    u, v = buf[_AU, i], buf[_AV, i]
+                    umin, umax = min(umin, u), max(umax, u)
+                    vmin, vmax = min(vmin, v), max(vmax, v)
+                if umax < 0.0 or umin > w or vmax < 0.0 or vmin > h:
+                    k = -1
+                elif not (umin >= 0.0 and umax <= w and vmin >= 0.0 and vmax <= h):
+                    k = _clip_image_stages(buf, 4, w, h, fu, fv, f)
+                else:
+                    for i in range(4):
+                        fu[f, i], fv[f, i] = buf[_AU, i], buf[_AV, i]
+                    k = 4
             else:
                 for j in range(4):
                     vj = _BOX_FACES[f, j]
@@ -565,7 +580,22 @@ def _features_kernel(lx, ly, lyaw, bx, by, kx, ky, kyaw, p, feat, vis):
                 if front:  # _to_pixels
                     buf[_AU, j], buf[_AV, j] = cx + fx * g0 / g2, cy + fy * g1 / g2
             if front:
-                k = _clip_image_rows(buf, 4, w, h, gu, gv, 0)
+                # _clip_image_rows(buf, 4, w, h, gu, gv, 0) written out: an
+                # inlined helper's array arguments cost atomic reference counts on every call
+                umin = vmin = np.inf
+                umax = vmax = -np.inf
+                for i in range(4):
+                    u, v = buf[_AU, i], buf[_AV, i]
+                    umin, umax = min(umin, u), max(umax, u)
+                    vmin, vmax = min(vmin, v), max(vmax, v)
+                if umax < 0.0 or umin > w or vmax < 0.0 or vmin > h:
+                    k = -1
+                elif not (umin >= 0.0 and umax <= w and vmin >= 0.0 and vmax <= h):
+                    k = _clip_image_stages(buf, 4, w, h, gu, gv, 0)
+                else:
+                    for i in range(4):
+                        gu[0, i], gv[0, i] = buf[_AU, i], buf[_AV, i]
+                    k = 4
             else:
                 k = _polygon_to_image(buf, 4, near, cx, cy, fx, fy, w, h, gu, gv, 0)
         g_area = gcu = gcv = 0.0
