@@ -235,6 +235,14 @@ class FastSim:
 
         Takes effect from the next step, also in running trials.
         """
+        if isinstance(speed, (int, float)) and not isinstance(speed, bool):  # the common case
+            if not 0.0 <= speed <= 1.0:  # (NaN fails too)
+                raise ValueError(f"keeper speed fraction must be in [0, 1], got {speed!r}")
+            if mask is None:
+                self.keeper_speed[:] = speed
+            else:
+                self.keeper_speed[np.asarray(mask, bool)] = speed
+            return
         s = np.asarray(speed, dtype=float)
         if np.any(s < 0) or np.any(s > 1) or not np.all(np.isfinite(s)):
             raise ValueError(f"keeper speed fraction must be in [0, 1], got {speed!r}")
@@ -311,7 +319,7 @@ class FastSim:
     def features(self, idx=None) -> np.ndarray:
         """The learner's camera features of every trial, ``(n, 20)`` (or of the trials
         ``idx`` only, ``(len(idx), 20)``)."""
-        from sim.projection import camera_params, features_into, project_features
+        from sim.projection import camera_params, features_into
 
         if idx is None:
             p = (self.lx, self.ly, self.lyaw, self.bx, self.by, self.kx, self.ky, self.kyaw)
@@ -319,13 +327,11 @@ class FastSim:
             p = tuple(v[idx] for v in (self.lx, self.ly, self.lyaw, self.bx, self.by, self.kx,
                                        self.ky, self.kyaw))
         out = np.empty((len(p[0]), FEATURE_DIM))
-        if all(type(v) is np.ndarray and v.dtype == np.float64 and v.ndim == 1
-               and v.flags.c_contiguous for v in p):  # the kernel directly (as always here)
-            if self._cam_params is None:
-                self._cam_params = camera_params(self.camera)
-            features_into(self._cam_params, *p, out, np.empty((len(p[0]), 3), dtype=bool))
-        else:
-            project_features(self.camera, *p, out=out)
+        # The kernel directly: the pose arrays are (n,) float64 arrays (numba would compile
+        # the kernel for any other layout or dtype they were given, with the same results).
+        if self._cam_params is None:
+            self._cam_params = camera_params(self.camera)
+        features_into(self._cam_params, *p, out, np.empty((len(p[0]), 3), dtype=bool))
         if idx is None:
             self._feats = out.copy()
         return out
@@ -335,7 +341,9 @@ class FastSim:
         a = np.asarray(actions)
         if a.shape != (self.n,):
             raise ValueError(f"actions must have shape ({self.n},), got {a.shape}")
-        if a.dtype.kind not in "iu" or a.min() < 0 or a.max() >= NUM_ACTIONS:
+        from sim.fastsim_kernel import all_in_range
+
+        if a.dtype.kind not in "iu" or not all_in_range(a, NUM_ACTIONS):
             raise ValueError(f"actions must be integers in 0..{NUM_ACTIONS - 1}")
         live = ~self.done
         touch = self._physics(a, live)

@@ -373,6 +373,15 @@ def physics_step(actions, live, substeps, params, mod_speed, mod_steer, arc, kee
 
 
 @_jit
+def all_in_range(a, hi):
+    """Every entry of the 1-D int array ``a`` is in ``0 .. hi - 1``."""
+    for i in range(a.shape[0]):
+        if not 0 <= a[i] < hi:
+            return False
+    return True
+
+
+@_jit
 def step_events(live, touch, in_contact, steps, bx, by, bvx, bvy, done, timeout_steps, goal,
                 ball_out, timeout, collision):
     """The events after one control period, per trial, in place (``FastSim.step``).

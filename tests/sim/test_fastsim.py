@@ -106,8 +106,16 @@ def test_bad_actions_and_speed_are_rejected():
         s.step(np.zeros(3, dtype=np.int64))
     with pytest.raises(ValueError, match="0..6"):
         s.step(np.array([0, 7]))
-    with pytest.raises(ValueError, match="speed"):
-        s.set_keeper_speed(1.5)
+    with pytest.raises(ValueError, match="0..6"):
+        s.step(np.array([-1, 0]))
+    for bad in (1.5, -0.1, float("nan"), float("inf"), np.array([0.5, 2.0])):
+        with pytest.raises(ValueError, match="speed"):
+            s.set_keeper_speed(bad)
+        with pytest.raises(ValueError, match="speed"):
+            s.set_keeper_speed(bad, mask=np.array([True, False]))
+    s.set_keeper_speed(1, mask=np.array([False, True]))
+    s.set_keeper_speed(np.float64(0.25), mask=np.array([True, False]))
+    assert s.keeper_speed.tolist() == [0.25, 1.0]
 
 
 def test_ball_pinned_against_a_wall_stops_the_learner_and_stays_in():
