@@ -260,48 +260,19 @@ def _cam_frame(px, py, pz, camx, camy, camz, c, s, cp, sp):
     return -l, -(sp * f + cp * dz), cp * f - sp * dz
 
 
-# Scratch rows of the kernel's (_NROWS, _MAXV) buffer (row indices, so no array views are made).
-_X, _Y, _Z, _NX, _NY, _NZ, _DIST, _AU, _AV, _BU, _BV = range(11)
-_NROWS = 11
-
-
-@numba.njit(inline="always")
-def _clip_rows(buf, ru, rv, k, axis, lim, neg, wu, wv):
-    """One Sutherland-Hodgman step against the border ``axis = lim`` (inside: ``>= lim``, or
-    ``<= lim`` when ``neg``) of the polygon in rows (ru, rv); the result goes to rows (wu, wv)
-    when it is cut. Returns (vertex count, cut?); count -1 when wholly outside."""
-    n_in = 0
-    for i in range(k):
-        d = buf[ru if axis == 0 else rv, i] - lim
-        if neg:
-            d = -d
-        buf[_DIST, i] = d
-        if d >= 0:
-            n_in += 1
-    if n_in == 0:
-        return -1, False
-    if n_in == k:
-        return k, False
-    m = 0
-    for i in range(k):
-        j = i + 1 if i + 1 < k else 0
-        di, dj = buf[_DIST, i], buf[_DIST, j]
-        ins = di >= 0
-        if ins:
-            buf[wu, m], buf[wv, m] = buf[ru, i], buf[rv, i]
-            m += 1
-        if ins != (dj >= 0):
-            t = di / (di - dj)
-            buf[wu, m] = buf[ru, i] + t * (buf[ru, j] - buf[ru, i])
-            buf[wv, m] = buf[rv, i] + t * (buf[rv, j] - buf[rv, i])
-            m += 1
-    return m, True
+# Scratch rows of the kernel's (_NROWS, _MAXV) buffer (row indices, so no array views are made):
+# working rows, then the goal's clipped polygon (_GU, _GV) and each keeper face's (_FU + f,
+# _FV + f). One array, because numba reference-counts every array argument of a helper with
+# atomic operations on each call.
+_X, _Y, _Z, _NX, _NY, _NZ, _DIST, _AU, _AV, _BU, _BV, _GU, _GV = range(13)
+_FU, _FV = 13, 19
+_NROWS = 25
 
 
 @_jit
-def _polygon_to_image(buf, k, near, cx, cy, fx, fy, w, h, ou, ov, orow):
+def _polygon_to_image(buf, k, near, cx, cy, fx, fy, w, h, ou, ov):
     """Camera-frame polygon (k vertices in rows _X, _Y, _Z of buf) -> near-plane clip ->
-    pixels -> image clip, result in ou[orow, :], ov[orow, :]. Returns its vertex count, or -1
+    pixels -> image clip, result in rows ou, ov of buf. Returns its vertex count, or -1
     when clipped away entirely."""
     n_in = 0
     for i in range(k):
@@ -333,58 +304,83 @@ def _polygon_to_image(buf, k, near, cx, cy, fx, fy, w, h, ou, ov, orow):
         z = max(buf[rz, i], 1e-9)
         buf[_AU, i] = cx + fx * buf[rx, i] / z
         buf[_AV, i] = cy + fy * buf[ry, i] / z
-    return _clip_image_rows(buf, k, w, h, ou, ov, orow)
-
-
-@numba.njit(inline="always")
-def _clip_image_rows(buf, k, w, h, ou, ov, orow):
-    """The pixel polygon in rows _AU, _AV of buf clipped to ``[0, W] x [0, H]`` (borders
-    u >= 0, u <= W, v >= 0, v <= H in this order, as clip_to_image) into ou[orow], ov[orow].
-    Returns its vertex count, or -1 when clipped away entirely."""
-    umin = vmin = np.inf
+    umin = vmin = np.inf  # the image clip's bounding-box tests (see _clip_image_stages)
     umax = vmax = -np.inf
     for i in range(k):
         u, v = buf[_AU, i], buf[_AV, i]
         umin, umax = min(umin, u), max(umax, u)
         vmin, vmax = min(vmin, v), max(vmax, v)
     if umax < 0.0 or umin > w or vmax < 0.0 or vmin > h:
-        return -1  # what the clip stage of that border finds (to rounding of earlier cuts)
+        return -1
     if not (umin >= 0.0 and umax <= w and vmin >= 0.0 and vmax <= h):
-        return _clip_image_stages(buf, k, w, h, ou, ov, orow)
+        return _clip_image_stages(buf, k, w, h, ou, ov)
     for i in range(k):
-        ou[orow, i], ov[orow, i] = buf[_AU, i], buf[_AV, i]
+        buf[ou, i], buf[ov, i] = buf[_AU, i], buf[_AV, i]
     return k
 
 
 @_jit
-def _clip_image_stages(buf, k, w, h, ou, ov, orow):
-    """The four clip stages of _clip_image_rows (not inlined: rare, and it keeps the compile
-    short), ping-ponging between rows A and B of buf."""
+def _clip_image_stages(buf, k, w, h, ou, ov):
+    """The pixel polygon in rows _AU, _AV of buf clipped to ``[0, W] x [0, H]`` (borders
+    u >= 0, u <= W, v >= 0, v <= H in this order, as clip_to_image) into rows ou, ov of buf,
+    ping-ponging between rows A and B of buf. Returns its vertex count, or -1 when clipped
+    away entirely.
+
+    Its callers first take the polygon's bounding box: wholly beyond one border, it is
+    clipped away (-1: what the clip stage of that border finds, to rounding of earlier
+    cuts); wholly inside, it is copied; only a polygon that crosses a border comes here.
+    Those tests and each Sutherland-Hodgman step are written out, not helpers: numba
+    reference-counts an inlined helper's array arguments with atomic operations on every
+    call (~30 % of the kernel's time on training scenes before)."""
     ru, rv = _AU, _AV
     for stage in range(4):
         axis = stage // 2
         lim = 0.0 if stage % 2 == 0 else (w if axis == 0 else h)
+        neg = stage % 2 == 1  # inside: >= lim, or <= lim when neg
         wu, wv = (_BU, _BV) if ru == _AU else (_AU, _AV)
-        k, cut = _clip_rows(buf, ru, rv, k, axis, lim, stage % 2 == 1, wu, wv)
-        if k < 0:
+        n_in = 0
+        for i in range(k):
+            d = buf[ru if axis == 0 else rv, i] - lim
+            if neg:
+                d = -d
+            buf[_DIST, i] = d
+            if d >= 0:
+                n_in += 1
+        if n_in == 0:
             return -1
-        if cut:
-            ru, rv = wu, wv
+        if n_in == k:
+            continue
+        m = 0  # the cut polygon into rows (wu, wv)
+        for i in range(k):
+            j = i + 1 if i + 1 < k else 0
+            di, dj = buf[_DIST, i], buf[_DIST, j]
+            ins = di >= 0
+            if ins:
+                buf[wu, m], buf[wv, m] = buf[ru, i], buf[rv, i]
+                m += 1
+            if ins != (dj >= 0):
+                t = di / (di - dj)
+                buf[wu, m] = buf[ru, i] + t * (buf[ru, j] - buf[ru, i])
+                buf[wv, m] = buf[rv, i] + t * (buf[rv, j] - buf[rv, i])
+                m += 1
+        k = m
+        ru, rv = wu, wv
     for i in range(k):
-        ou[orow, i], ov[orow, i] = buf[ru, i], buf[rv, i]
+        buf[ou, i], buf[ov, i] = buf[ru, i], buf[rv, i]
     return k
 
 
 @numba.njit(inline="always")
-def _area_centroid(us, vs, r, k):
-    """Signed shoelace area and centroid (0, 0 when the area is 0) of the k-gon in row r."""
+def _area_centroid(buf, ru, rv, k):
+    """Signed shoelace area and centroid (0, 0 when the area is 0) of the k-gon in rows ru,
+    rv of buf."""
     a = sx = sy = 0.0
     for i in range(k):
         j = i + 1 if i + 1 < k else 0
-        cr = us[r, i] * vs[r, j] - us[r, j] * vs[r, i]
+        cr = buf[ru, i] * buf[rv, j] - buf[ru, j] * buf[rv, i]
         a += cr
-        sx += (us[r, i] + us[r, j]) * cr
-        sy += (vs[r, i] + vs[r, j]) * cr
+        sx += (buf[ru, i] + buf[ru, j]) * cr
+        sy += (buf[rv, i] + buf[rv, j]) * cr
     a *= 0.5
     if a == 0.0:
         return a, 0.0, 0.0
@@ -398,8 +394,6 @@ def _features_kernel(lx, ly, lyaw, bx, by, kx, ky, kyaw, p, feat, vis):
         p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8], p[9], p[10], p[11], p[12], p[13])
     hw, hh, img_area = w / 2, h / 2, w * h
     buf = np.empty((_NROWS, _MAXV))
-    gu, gv = np.empty((1, _MAXV)), np.empty((1, _MAXV))
-    fu, fv = np.empty((6, _MAXV)), np.empty((6, _MAXV))
     fk = np.empty(6, np.int64)
     vc = np.empty((8, 5))  # camera frame x, y, z and pixel u, v (when z >= near)
     nl, nr = np.sqrt(fx * fx + cx * cx), np.sqrt(fx * fx + (cx - w) * (cx - w))
@@ -491,20 +485,19 @@ def _features_kernel(lx, ly, lyaw, bx, by, kx, ky, kyaw, p, feat, vis):
             if front and inside:  # the common case: no clipping, straight to the sums
                 for j in range(4):
                     u, v = buf[_AU, j], buf[_AV, j]
-                    fu[f, j], fv[f, j] = u, v
+                    buf[_FU + f, j], buf[_FV + f, j] = u, v
                     lo_u, hi_u = min(lo_u, u), max(hi_u, u)
                     lo_v, hi_v = min(lo_v, v), max(hi_v, v)
                 fk[f] = 4
                 any_face = True
-                a, fcu, fcv = _area_centroid(fu, fv, f, 4)
+                a, fcu, fcv = _area_centroid(buf, _FU + f, _FV + f, 4)
                 a = abs(a)
                 r_area += a
                 rcu += a * fcu
                 rcv += a * fcv
                 continue
             if front:
-                # _clip_image_rows(buf, 4, w, h, fu, fv, f) written out: an
-                # inlined helper's array arguments cost atomic reference counts on every call
+                # the image clip (bounding box first, see _clip_image_stages)
                 umin = vmin = np.inf
                 umax = vmax = -np.inf
                 for i in range(4):
@@ -514,28 +507,28 @@ def _features_kernel(lx, ly, lyaw, bx, by, kx, ky, kyaw, p, feat, vis):
                 if umax < 0.0 or umin > w or vmax < 0.0 or vmin > h:
                     k = -1
                 elif not (umin >= 0.0 and umax <= w and vmin >= 0.0 and vmax <= h):
-                    k = _clip_image_stages(buf, 4, w, h, fu, fv, f)
+                    k = _clip_image_stages(buf, 4, w, h, _FU + f, _FV + f)
                 else:
                     for i in range(4):
-                        fu[f, i], fv[f, i] = buf[_AU, i], buf[_AV, i]
+                        buf[_FU + f, i], buf[_FV + f, i] = buf[_AU, i], buf[_AV, i]
                     k = 4
             else:
                 for j in range(4):
                     vj = _BOX_FACES[f, j]
                     buf[_X, j], buf[_Y, j], buf[_Z, j] = vc[vj, 0], vc[vj, 1], vc[vj, 2]
-                k = _polygon_to_image(buf, 4, near, cx, cy, fx, fy, w, h, fu, fv, f)
+                k = _polygon_to_image(buf, 4, near, cx, cy, fx, fy, w, h, _FU + f, _FV + f)
             if k < 0:
                 continue
             fk[f] = k
             any_face = True
-            a, fcu, fcv = _area_centroid(fu, fv, f, k)
+            a, fcu, fcv = _area_centroid(buf, _FU + f, _FV + f, k)
             a = abs(a)
             r_area += a
             rcu += a * fcu
             rcv += a * fcv
             for j in range(k):
-                lo_u, hi_u = min(lo_u, fu[f, j]), max(hi_u, fu[f, j])
-                lo_v, hi_v = min(lo_v, fv[f, j]), max(hi_v, fv[f, j])
+                lo_u, hi_u = min(lo_u, buf[_FU + f, j]), max(hi_u, buf[_FU + f, j])
+                lo_v, hi_v = min(lo_v, buf[_FV + f, j]), max(hi_v, buf[_FV + f, j])
         if r_area != 0.0:
             rcu, rcv = rcu / r_area, rcv / r_area
         else:
@@ -550,7 +543,7 @@ def _features_kernel(lx, ly, lyaw, bx, by, kx, ky, kyaw, p, feat, vis):
             covered = True
             for f in range(6):
                 for j in range(fk[f]):
-                    du, dv = fu[f, j] - bcu, fv[f, j] - bcv
+                    du, dv = buf[_FU + f, j] - bcu, buf[_FV + f, j] - bcv
                     if ((du * c0 + dv * c1) / ax0) ** 2 + ((dv * c0 - du * c1) / ax1) ** 2 > 1.0:
                         covered = False
                         break
@@ -580,8 +573,7 @@ def _features_kernel(lx, ly, lyaw, bx, by, kx, ky, kyaw, p, feat, vis):
                 if front:  # _to_pixels
                     buf[_AU, j], buf[_AV, j] = cx + fx * g0 / g2, cy + fy * g1 / g2
             if front:
-                # _clip_image_rows(buf, 4, w, h, gu, gv, 0) written out: an
-                # inlined helper's array arguments cost atomic reference counts on every call
+                # the image clip (bounding box first, see _clip_image_stages)
                 umin = vmin = np.inf
                 umax = vmax = -np.inf
                 for i in range(4):
@@ -591,16 +583,16 @@ def _features_kernel(lx, ly, lyaw, bx, by, kx, ky, kyaw, p, feat, vis):
                 if umax < 0.0 or umin > w or vmax < 0.0 or vmin > h:
                     k = -1
                 elif not (umin >= 0.0 and umax <= w and vmin >= 0.0 and vmax <= h):
-                    k = _clip_image_stages(buf, 4, w, h, gu, gv, 0)
+                    k = _clip_image_stages(buf, 4, w, h, _GU, _GV)
                 else:
                     for i in range(4):
-                        gu[0, i], gv[0, i] = buf[_AU, i], buf[_AV, i]
+                        buf[_GU, i], buf[_GV, i] = buf[_AU, i], buf[_AV, i]
                     k = 4
             else:
-                k = _polygon_to_image(buf, 4, near, cx, cy, fx, fy, w, h, gu, gv, 0)
+                k = _polygon_to_image(buf, 4, near, cx, cy, fx, fy, w, h, _GU, _GV)
         g_area = gcu = gcv = 0.0
         if k >= 0:
-            g_area, gcu, gcv = _area_centroid(gu, gv, 0, k)
+            g_area, gcu, gcv = _area_centroid(buf, _GU, _GV, k)
             g_area = abs(g_area)
         g_vis = g_area >= thr
         if g_vis:
@@ -609,8 +601,8 @@ def _features_kernel(lx, ly, lyaw, bx, by, kx, ky, kyaw, p, feat, vis):
             best_s_lo, best_t_hi, best_s_hi, best_t_lo = np.inf, -np.inf, -np.inf, np.inf
             i_tl = i_tr = i_br = i_bl = 0
             for j in range(k):
-                gx, gy = (gu[0, j] - hw) / hw, (gv[0, j] - hh) / hh
-                gu[0, j], gv[0, j] = gx, gy
+                gx, gy = (buf[_GU, j] - hw) / hw, (buf[_GV, j] - hh) / hh
+                buf[_GU, j], buf[_GV, j] = gx, gy
                 sj, tj = gx + gy, gx - gy
                 if sj < best_s_lo:
                     best_s_lo, i_tl = sj, j
@@ -621,7 +613,7 @@ def _features_kernel(lx, ly, lyaw, bx, by, kx, ky, kyaw, p, feat, vis):
                 if tj < best_t_lo:
                     best_t_lo, i_bl = tj, j
             for slot, j in enumerate((i_tl, i_tr, i_br, i_bl)):
-                feat[n, 7 + 2 * slot], feat[n, 8 + 2 * slot] = gu[0, j], gv[0, j]
+                feat[n, 7 + 2 * slot], feat[n, 8 + 2 * slot] = buf[_GU, j], buf[_GV, j]
         else:
             for j in range(11):
                 feat[n, 4 + j] = 0.0
@@ -636,8 +628,8 @@ def _features_kernel(lx, ly, lyaw, bx, by, kx, ky, kyaw, p, feat, vis):
                 pos = neg = True  # all edge cross products >= -1e-9 / <= 1e-9
                 for j in range(k):
                     jn = j + 1 if j + 1 < k else 0
-                    cr = ((fu[f, jn] - fu[f, j]) * (bcv - fv[f, j])
-                          - (fv[f, jn] - fv[f, j]) * (bcu - fu[f, j]))
+                    cr = ((buf[_FU + f, jn] - buf[_FU + f, j]) * (bcv - buf[_FV + f, j])
+                          - (buf[_FV + f, jn] - buf[_FV + f, j]) * (bcu - buf[_FU + f, j]))
                     pos = pos and cr >= -1e-9
                     neg = neg and cr <= 1e-9
                 if pos or neg:
