@@ -277,6 +277,17 @@ class FastSim:
                 starts = sample_starts(self.rng, len(idx), difficulty=d, pocket=self.pocket)
             if len(starts) != len(idx):
                 raise ValueError(f"got {len(starts)} starts for {len(idx)} trials to reset")
+            fields = (starts.learner_x, starts.learner_y, starts.learner_yaw, starts.ball_x,
+                      starts.ball_y, starts.keeper_x, starts.keeper_y, starts.keeper_yaw)
+            if all(type(f) is np.ndarray and f.dtype == np.float64 and f.shape == idx.shape
+                   for f in fields):  # sampled starts: one compiled loop
+                from sim.fastsim_kernel import reset_rows
+
+                reset_rows(idx, *fields, self.lx, self.ly, self.lyaw, self.bx, self.by,
+                           self.bvx, self.bvy, self.kx, self.ky, self.kyaw, self.steer,
+                           self.keeper_steer, self._keeper_target, self.steps, self.done,
+                           self.in_contact)
+                return self._reset_features(mask, idx)
             self.lx[idx], self.ly[idx] = starts.learner_x, starts.learner_y
             self.lyaw[idx] = starts.learner_yaw
             self.bx[idx], self.by[idx] = starts.ball_x, starts.ball_y
@@ -291,6 +302,10 @@ class FastSim:
             self.in_contact[idx] = False
         elif mask is not None and len(np.asarray(mask)) != self.n:
             raise ValueError(f"mask must have shape ({self.n},), got {np.shape(mask)}")
+        return self._reset_features(mask, idx)
+
+    def _reset_features(self, mask, idx) -> np.ndarray:
+        """:meth:`reset`'s result: all features, the reset trials' projected anew."""
         if mask is None or self._feats is None:
             return self.features()
         if len(idx):  # only the reset trials moved: project just those

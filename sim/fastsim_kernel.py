@@ -373,6 +373,24 @@ def physics_step(actions, live, substeps, params, mod_speed, mod_steer, arc, kee
 
 
 @_jit
+def reset_rows(idx, lx0, ly0, lyaw0, bx0, by0, kx0, ky0, kyaw0, lx, ly, lyaw, bx, by, bvx, bvy,
+               kx, ky, kyaw, steer, ksteer, ktarget, steps, done, in_contact):
+    """Start the trials ``idx`` from the poses ``lx0 .. kyaw0`` (one per entry of ``idx``):
+    the ball at rest, the wheels straight, the step count, done and contact flags cleared
+    (:meth:`sim.fastsim.FastSim.reset`, in one loop instead of 15 numpy scatters)."""
+    for j in range(idx.shape[0]):
+        i = idx[j]
+        lx[i], ly[i], lyaw[i] = lx0[j], ly0[j], lyaw0[j]
+        bx[i], by[i], bvx[i], bvy[i] = bx0[j], by0[j], 0.0, 0.0
+        kx[i], ky[i], kyaw[i] = kx0[j], ky0[j], kyaw0[j]
+        for m in range(steer.shape[1]):
+            steer[i, m] = 0.0
+        ksteer[i] = ktarget[i] = 0.0
+        steps[i] = 0
+        done[i] = in_contact[i] = False
+
+
+@_jit
 def all_in_range(a, hi):
     """Every entry of the 1-D int array ``a`` is in ``0 .. hi - 1``."""
     for i in range(a.shape[0]):

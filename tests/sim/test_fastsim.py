@@ -314,3 +314,24 @@ def test_compiled_step_events_equal_the_rules_ball_event_and_the_timeout():
                           bvx_ref, bvy_ref]):
         np.testing.assert_array_equal(got, want)
     assert goal_ref.sum() > 100 and out_ref.sum() > 100 and tmo_ref.sum() > 100
+
+
+def test_masked_reset_of_sampled_starts_equals_the_same_starts_given_as_lists():
+    from sim.rules import Starts
+
+    a, b = FastSim(64, seed=5, keeper_speed=0.7), FastSim(64, seed=5, keeper_speed=0.7)
+    rng = np.random.default_rng(1)
+    for sim in (a, b):  # the same running trials: moved, steered, some in contact or done
+        for _ in range(30):
+            sim.step(np.random.default_rng(len(sim.steps)).integers(0, 7, 64))
+    mask = rng.random(64) < 0.4
+    starts = sample_starts(np.random.default_rng(9), int(mask.sum()))
+    a.rng = np.random.default_rng(9)
+    fa = a.reset(mask=mask)  # sampled: the compiled path
+    listed = Starts(*(getattr(starts, f).tolist() for f in Starts.__dataclass_fields__))
+    fb = b.reset(starts=listed, mask=mask)  # lists: the numpy path
+    np.testing.assert_array_equal(fa, fb)
+    for name in ("lx", "ly", "lyaw", "bx", "by", "bvx", "bvy", "kx", "ky", "kyaw", "steer",
+                 "keeper_steer", "_keeper_target", "steps", "done", "in_contact"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+    assert a.steer[~mask].any() and not a.steer[mask].any() and not a.steps[mask].any()
