@@ -18,7 +18,9 @@ trials: lambda 0.8, one-step, plain, escape in training, axis growth).
 
 Measured (10,000 trials, batch 1024, lambda 0.8, this 2-core machine): the learner's share of
 a training step fell from ~4.4 s to ~1.2 s (cProfile), a whole run from 448 k to ~840 k
-trial-steps/s; the 80,000-trial ``benchmarks/bench_learning.py`` run from 54 s to 30-33 s.
+trial-steps/s; the 80,000-trial ``benchmarks/bench_learning.py`` run from 54 s to 30-33 s
+(then, with the simulator's kernels and the one-step update's scatter, 25-26 s one-step and
+22-24 s with lambda 0.8, on one core with the other busy).
 Lessons: small jitted helpers called per entry are not inlined (a call costs more than the
 work), so hot loops are written out; slot rows 8 kB apart alias in the L1 cache, so writes go
 entry-major; fastmath stays off so that sums keep their order.

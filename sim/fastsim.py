@@ -70,9 +70,10 @@ pybullet world has to agree with them):
 Implementation: the sub-step physics runs in :func:`sim.fastsim_kernel.physics_step`, one
 numba-compiled loop over trials (numba, because the batched numpy version, ``physics="numpy"``,
 peaked at ~1.1 M trial-steps/s for the physics alone at batch 8192 after the steering slew was
-added, against ~6.8 M for the kernel; with the camera features the step then runs at ~2 M
-trial-steps/s, benchmarks/bench_fastsim.py). The numpy version stays as the oracle: a test
-checks that the two agree to 1e-9.
+added, against ~10 M for the kernel; with the camera features, the events
+(:func:`sim.fastsim_kernel.step_events`) and the resets the step runs at 2.7-3.5 M
+trial-steps/s at batch 8192, one core with the other busy, benchmarks/bench_fastsim.py). The
+numpy version stays as the oracle: a test checks that the two agree to 1e-9.
 """
 
 from __future__ import annotations

@@ -2,18 +2,21 @@
 projected through the camera model, batched over N scenes.
 
 Implementation: :func:`project_features` is one numba-compiled loop over scenes
-(``_features_kernel``; ~4-5 M scenes/s on one core, benchmarks/bench_projection.py). Numba
-rather than numpy because the numpy version (clip every polygon of every scene, then mask)
-peaked at ~0.1 M scenes/s and the fast simulator needs several million: per scene only the
-camera-facing faces are projected and only polygons that cross a border are clipped, and a
-keeper or goal whose bounding sphere lies wholly outside the view is not projected at all
-(view culling: ~200 -> ~130 ns per training scene; exact, the culled objects are the ones
-the full computation clips away). The kernel follows the numpy definition operation by
+(``_features_kernel``; 7-10 M scenes/s on one core, benchmarks/bench_projection.py; ~110 ns
+per scene of random driving, ~225 ns per scene of training, where the goal and the keeper
+are mostly in view). Numba rather than numpy because the numpy version (clip every polygon
+of every scene, then mask) peaked at ~0.1 M scenes/s and the fast simulator needs several
+million: per scene only the camera-facing faces are projected and only polygons that cross a
+border are clipped, and a keeper or goal whose bounding sphere lies wholly outside the view
+is not projected at all (view culling; exact: the culled objects are the ones the full
+computation clips away). The kernel's helpers take no array arguments but the one scratch
+buffer: numba reference-counts every array argument of a helper call with atomic operations
+(they were ~30 % of the kernel's time). The kernel follows the numpy definition operation by
 operation (same formulas, same vertex order); tests/sim/test_projection.py keeps that numpy
-implementation as the oracle and checks
-equality (1e-9 relative, identical visibility) on 22,000 scenes with every edge case. The
-compiled code is cached on disk next to this file (or not at all where that is read-only);
-the first call on a fresh install compiles for ~7-10 s, later processes load it in ~0.4 s.
+implementation as the oracle and checks equality (1e-9 relative, identical visibility) on
+22,000 scenes with every edge case. The compiled code is cached on disk next to this file
+(or not at all where that is read-only); the first call on a fresh install compiles for
+~7-10 s, later processes load it in ~0.4 s.
 :func:`project_outlines` / :func:`clip_to_image` stay numpy (drawing synthetic test images).
 
 This is THE definition of the features the learner observes. Perception (``perception/``)
