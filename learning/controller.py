@@ -3,7 +3,9 @@
 Inside: the policy's state pipeline (per-object CVA estimators -> lost flags -> quantiser,
 :class:`learning.policy.StateCoder` with batch 1) and its modular Q tables, acting greedily.
 It holds an action as training did: a new decision is taken when the discrete state changes
-or after the policy's ``hold_cap`` control periods; with the policy's ``escape`` departure
+(with the policy's ``hold_on`` departure: the state of its leading components,
+:func:`learning.policy.hold_codes`) or after the policy's ``hold_cap`` control periods; with
+the policy's ``escape`` departure
 (:func:`learning.qlearning.escape_values`) a hold-cap decision in an unchanged state does
 not re-choose the held action, as in training and :func:`learning.train.evaluate`. Call
 :meth:`LearnedController.act` once per control period (``sim.field.CONTROL_PERIOD_S``);
@@ -17,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from learning.policy import LearnedPolicy, action_codes
+from learning.policy import LearnedPolicy, action_codes, check_hold_on, hold_codes
 from learning.qlearning import escape_values, greedy
 
 
@@ -32,6 +34,8 @@ class LearnedController:
         self.epsilon = float(epsilon)
         #: hold-cap escape (:func:`learning.qlearning.escape_values`); default: as trained
         self.escape = bool(policy.meta.get("escape", False)) if escape is None else bool(escape)
+        self._hold_on = policy.meta.get("hold_on")
+        check_hold_on(self._hold_on, policy.q)  # a bad value in a policy file fails here
         self._rng = np.random.default_rng(seed)
         self._coder = policy.coder(1)
         self.reset()
@@ -72,14 +76,15 @@ class LearnedController:
         b, g, k = self._coder.codes(action_codes([self._action]), f[None, :])
         shoot = q.shoot_state(b, g)
         comb = int(q.comb_state(shoot, k)[0])
+        key = comb if self._hold_on is None else int(hold_codes(q, b, g, k, self._hold_on)[0])
         self._hold += 1
-        if comb != self._held or self._hold >= self.policy.hold_cap or self._held < 0:
+        if key != self._held or self._hold >= self.policy.hold_cap or self._held < 0:
             values = q.action_values(shoot, k)
-            if self.escape and comb == self._held:
+            if self.escape and key == self._held:
                 values = escape_values(values, [self._action], [True])
             if self.epsilon and self._rng.random() < self.epsilon:
                 self._action = int(self._rng.integers(0, values.shape[-1]))
             else:
                 self._action = int(greedy(values, self._rng)[0])
-            self._held, self._hold = comb, 0
+            self._held, self._hold = key, 0
         return self._action

@@ -189,16 +189,19 @@ def object_step(buf, i, l, wt, c, cy, dy, yoff, acc, x, u, feats, f0, last_right
 # --- decisions ----------------------------------------------------------------------------
 @jit
 def decision_rows(bc, gc, kc, n_goal, n_keeper, active, has_prev, held, hold, hold_cap,
-                  shoot, comb, rows, upd):
+                  shoot, comb, rows, upd, hc, use_hc):
     """Shooting and combined states of every row; the rows that decide now (held action
     over: first decision, discrete state changed, or the hold cap) into ``rows`` and those of
-    them that close a previous decision into ``upd``. Returns the two counts."""
+    them that close a previous decision into ``upd``. Returns the two counts. With
+    ``use_hc`` the state whose change ends a hold is the row's hold code ``hc`` (the
+    ``hold_on`` departure, :func:`learning.policy.hold_codes`), else the combined state."""
     nd, nu = 0, 0
     for b in range(bc.shape[0]):
         s = bc[b] * n_goal + gc[b]
         cb = s * n_keeper + kc[b]
         shoot[b], comb[b] = s, cb
-        if active[b] and ((not has_prev[b]) or cb != held[b] or hold[b] >= hold_cap):
+        key = hc[b] if use_hc else cb
+        if active[b] and ((not has_prev[b]) or key != held[b] or hold[b] >= hold_cap):
             rows[nd] = b
             nd += 1
             if has_prev[b]:
@@ -239,25 +242,27 @@ def mark_conflicts(rows, shoot, kc, comb, q_shoot, q_avoid, q_comb, relearn, mar
 @jit
 def choose_actions(rows, shoot, kc, comb, q_shoot, q_avoid, q_comb, relearn, escape, act,
                    has_prev, held, r_ties, r_eps, r_act, epsilon, prev_s, prev_k, hold,
-                   r_goal, r_coll):
+                   r_goal, r_coll, hc, use_hc):
     """Epsilon-greedy actions of ``rows`` on the values the robot acts on
     (:meth:`learning.modular.ModularQ.action_values`, optionally
     :func:`learning.qlearning.escape_values`, then :func:`learning.qlearning.epsilon_greedy`
     with its random numbers given: ``r_ties`` (d, A), ``r_eps`` (d,), ``r_act`` (d,));
     writes ``act[rows]`` and starts the new decision of each row (its state, the held
-    combined state, hold counter and summed rewards reset, ``has_prev``)."""
+    combined state or with ``use_hc`` its hold code ``hc``, hold counter and summed rewards
+    reset, ``has_prev``)."""
     na = q_shoot.shape[1]
     v = np.empty(na)
     for j in range(rows.shape[0]):
         b = rows[j]
         s, k, cb = shoot[b], kc[b], comb[b]
+        key = hc[b] if use_hc else cb
         if relearn[cb]:
             for a in range(na):
                 v[a] = q_comb[cb, a]
         else:
             for a in range(na):
                 v[a] = q_shoot[s, a] + q_avoid[k, a]
-        if escape and has_prev[b] and cb == held[b]:
+        if escape and has_prev[b] and key == held[b]:
             v[act[b]] = -np.inf
         best = v[0]
         for a in range(1, na):
@@ -268,7 +273,7 @@ def choose_actions(rows, shoot, kc, comb, q_shoot, q_avoid, q_comb, relearn, esc
             v[a] = (1.0 if v[a] >= lim else 0.0) * r_ties[j, a]
         greedy = _argmax_first(v)
         act[b] = r_act[j] if r_eps[j] < epsilon else greedy
-        prev_s[b], prev_k[b], held[b] = s, k, cb
+        prev_s[b], prev_k[b], held[b] = s, k, key
         hold[b] = 0
         r_goal[b] = 0.0
         r_coll[b] = 0.0

@@ -30,7 +30,7 @@ import numpy as np
 
 from learning import kernels
 from learning.modular import ModularQ
-from learning.quantiser import LostTracker, Quantiser
+from learning.quantiser import LostTracker, Quantiser, leading_code, n_codes
 from sim.kinematics import ACTION_PHI, ACTION_V
 
 FORMAT = "soccerbot.policy"
@@ -139,6 +139,65 @@ def check_dim(k: int, n: int) -> int:
     return int(k)
 
 
+def check_hold_on(hold_on, q: ModularQ) -> dict[str, int] | None:
+    """Validate the ``hold_on`` departure: ``{object: leading components}`` (objects left out
+    keep all their components), or None (the paper's: any change of the discrete state).
+
+    Returns:
+        ``{obj: keep}`` for all three objects, ``keep`` capped at the object's dimension
+        (the keeper's grows), or None.
+    """
+    if hold_on is None:
+        return None
+    if not isinstance(hold_on, dict):
+        raise ValueError(f"hold_on must be a mapping object -> components, got {hold_on!r}")
+    bad = sorted(set(hold_on) - set(OBJECTS))
+    if bad:
+        raise ValueError(f"hold_on: unknown object(s) {bad}; use {list(OBJECTS)}")
+    dims = {"ball": q.ball_dim, "goal": q.goal_dim, "keeper": q.keeper_dim}
+    out = {}
+    for obj in OBJECTS:
+        keep = hold_on.get(obj, dims[obj])
+        if isinstance(keep, bool) or not isinstance(keep, int) or keep < 0:
+            raise ValueError(f"hold_on[{obj!r}] must be an int >= 0, got {keep!r}")
+        out[obj] = min(keep, dims[obj])
+    return out
+
+
+def parse_hold_on(text: str | None) -> dict[str, int] | None:
+    """``"ball=1,goal=2"`` (a command line's ``--hold-on``) -> ``{"ball": 1, "goal": 2}``;
+    None or ``""`` -> None. The objects and counts are checked against a policy later
+    (:func:`check_hold_on`)."""
+    if not text:
+        return None
+    out = {}
+    for part in text.split(","):
+        obj, sep, val = part.partition("=")
+        obj = obj.strip()
+        if not sep or not val.strip().isdigit():
+            raise ValueError(f"--hold-on: expected OBJECT=COUNT items like 'ball=1,goal=2', "
+                             f"got {part!r}")
+        if obj not in OBJECTS:
+            raise ValueError(f"--hold-on: unknown object {obj!r}; use {list(OBJECTS)}")
+        out[obj] = int(val)
+    return out
+
+
+def hold_codes(q: ModularQ, ball_code, goal_code, keeper_code, hold_on: dict) -> np.ndarray:
+    """The state whose change ends a held action under the ``hold_on`` departure: the
+    combined code of each object's first ``hold_on[obj]`` components (lost codes kept).
+
+    Why (``learning/EXPERIMENTS.md`` section 10.6): on the quantised CVA state a change of
+    any component ends a hold, and the ball's later components change every few periods
+    while the robot pushes; that many decisions make one-step targets mostly noise.
+    """
+    keep = check_hold_on(hold_on, q)
+    lb = leading_code(ball_code, q.ball_dim, keep["ball"])
+    lg = leading_code(goal_code, q.goal_dim, keep["goal"])
+    lk = leading_code(keeper_code, q.keeper_dim, keep["keeper"])
+    return (lb * n_codes(keep["goal"]) + lg) * n_codes(keep["keeper"]) + lk
+
+
 @dataclass
 class LearnedPolicy:
     """Model + quantiser + modular Q tables + how they were learned.
@@ -148,7 +207,8 @@ class LearnedPolicy:
         quantiser: thresholds per object.
         q: the modular Q tables (its ``keeper_dim`` is the policy's keeper dimension).
         hold_cap: longest an action is held while the discrete state does not change (steps).
-        meta: free-form JSON-able settings (mode, seed, speed reached, ...).
+        meta: free-form JSON-able settings (mode, seed, speed reached, ...); ``hold_on``
+            (see :func:`hold_codes`), ``escape`` and ``pocket`` say how it acts.
     """
 
     models: dict

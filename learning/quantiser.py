@@ -108,6 +108,26 @@ def object_code(x: np.ndarray, thresholds: np.ndarray, lost: np.ndarray | None =
     return code.astype(np.int64)
 
 
+def leading_code(code: np.ndarray, k: int, keep: int) -> np.ndarray:
+    """The code of the first ``keep`` components from a code of ``k`` components.
+
+    The first component is the most significant digit, so this is the parent code of
+    :func:`grow_code_map` applied ``k - keep`` times: visible ``c -> c // 3**(k - keep)``,
+    lost left / right -> the lost codes ``3**keep`` / ``3**keep + 1``.
+
+    Args:
+        code: ``(B,)`` codes in ``0 .. 3**k + 1``.
+        k: components of ``code``.
+        keep: ``0 <= keep <= k``.
+    """
+    if not 0 <= keep <= k:
+        raise ValueError(f"keep must be in 0..{k}, got {keep}")
+    code = np.asarray(code, dtype=np.int64)
+    base = N_PARTITIONS**k
+    return np.where(code >= base, code - base + N_PARTITIONS**keep,
+                    code // N_PARTITIONS ** (k - keep)).astype(np.int64)
+
+
 def grow_code_map(k: int) -> np.ndarray:
     """For each code with ``k + 1`` components, the code with ``k`` it refines.
 

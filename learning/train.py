@@ -37,6 +37,12 @@ Learning protocol (decisions; LEARNING-NOTES explains why each matters):
       greedy table never settles (each update demotes the action just tried and failed), so
       the frozen last table scores well below the training rate and swings between
       snapshots (``learning/EXPERIMENTS.md`` section 8).
+    * Named departure ``hold_on`` (e.g. ``{"ball": 1, "goal": 2}``): a held action ends
+      when the bins of the first ``hold_on[obj]`` components of an object change (or its
+      lost code, or the hold cap), not on any change of the discrete state; the Q tables
+      stay on the full state. Stored in the policy's meta, applied by :func:`evaluate` and
+      :class:`learning.controller.LearnedController`. Why and what it does:
+      ``learning/EXPERIMENTS.md`` section 10.6.
     * Named departure ``escape``: a decision forced by the hold cap in an unchanged state
       does not re-choose the held action (:func:`learning.qlearning.escape_values`); stored
       in the policy's meta and applied by :func:`evaluate` and
@@ -62,7 +68,15 @@ import numpy as np
 from learning import kernels
 from learning.curriculum import ComplexityScheduler, EasyMissions
 from learning.modular import ModularQ
-from learning.policy import OBJECTS, LearnedPolicy, StateCoder, action_codes, check_dim
+from learning.policy import (
+    OBJECTS,
+    LearnedPolicy,
+    StateCoder,
+    action_codes,
+    check_dim,
+    check_hold_on,
+    hold_codes,
+)
 from learning.qlearning import (
     ALPHA,
     EPSILON,
@@ -227,6 +241,9 @@ class TrainConfig:
     escape: bool = False  #: departure: hold-cap re-decision, same state, skips the held action
     eval_escape: bool = False  #: the policy acts with ``escape`` when frozen (not in training)
     pocket: bool = False  #: the world: flat bumper (default) or the ball pocket (``FastSim``)
+    #: departure: ``{object: leading components}`` whose change ends a held action (objects
+    #: left out: all); None = any change of the discrete state (the paper's group)
+    hold_on: dict | None = None
 
 
 @dataclass
@@ -393,10 +410,15 @@ def run_trials(policy: LearnedPolicy, sim: FastSim, coder: StateCoder, n_trials:
     if not 0.0 <= cfg.epsilon <= 1.0:
         raise ValueError(f"epsilon must be in [0, 1], got {cfg.epsilon}")
     marking = learn and not q.plain
+    hold_on = policy.meta.get("hold_on")
+    hc = comb  # the hold codes (used only with hold_on)
     while finished < n_trials:
         bc, gc, k = coder.codes(u_prev, feats)
+        if hold_on is not None:
+            hc = hold_codes(q, bc, gc, k, hold_on)
         nd, nu = kernels.decision_rows(bc, gc, k, q.n_goal, q.n_keeper, active, has_prev,
-                                       held, hold, cfg.hold_cap, shoot, comb, rows_d, rows_u)
+                                       held, hold, cfg.hold_cap, shoot, comb, rows_d, rows_u,
+                                       hc, hold_on is not None)
         if learn and nu:
             upd = rows_u[:nu]
             if hist is not None:
@@ -416,7 +438,7 @@ def run_trials(policy: LearnedPolicy, sim: FastSim, coder: StateCoder, n_trials:
             kernels.choose_actions(d, shoot, k, comb, q.q_shoot, q.q_avoid, q.q_comb,
                                    q.relearn, bool(cfg.escape), act, has_prev, held, r_ties,
                                    r_eps, r_act, float(cfg.epsilon), prev_s, prev_k, hold,
-                                   r_goal, r_coll)
+                                   r_goal, r_coll, hc, hold_on is not None)
         res = sim.step(act)
         n_active, n_ended = kernels.after_step(
             active, res.goal, res.ball_out, res.timeout, res.collision, hold, r_goal, r_coll,
@@ -471,6 +493,13 @@ def run_trials(policy: LearnedPolicy, sim: FastSim, coder: StateCoder, n_trials:
     return steps
 
 
+def _hold_on(hold_on, q: ModularQ) -> dict | None:
+    """``cfg.hold_on`` checked and stored as given (objects left out keep all their
+    components, also after the keeper's axis grows)."""
+    check_hold_on(hold_on, q)
+    return None if hold_on is None else {o: int(v) for o, v in hold_on.items()}
+
+
 def train(models: dict, quantiser: Quantiser, cfg: TrainConfig, progress=None,
           eval_trials: int = 2000) -> RunResult:
     """One training run (see the module docstring). ``progress(row)`` is called per bin."""
@@ -484,7 +513,7 @@ def train(models: dict, quantiser: Quantiser, cfg: TrainConfig, progress=None,
     policy = LearnedPolicy(models, quantiser, q, cfg.hold_cap,
                            {"mode": cfg.mode, "seed": cfg.seed,
                             "escape": bool(cfg.escape or cfg.eval_escape),
-                            "pocket": bool(cfg.pocket)})
+                            "pocket": bool(cfg.pocket), "hold_on": _hold_on(cfg.hold_on, q)})
     sched = ComplexityScheduler(cfg.mode, cfg.dim, models["keeper"].order, cfg.speed,
                                 max_speed=cfg.max_speed, **cfg.scheduler)
     lem = EasyMissions(tuple(cfg.lem_levels)) if cfg.lem else None

@@ -36,6 +36,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--lam", type=float, default=None,
                    help="departure: offline lambda-returns with this lambda (default: the "
                         "paper's one-step Q-learning)")
+    p.add_argument("--hold-on", default=None,
+                   help="departure: leading components whose change ends a held action, "
+                        "e.g. 'ball=1,goal=2' (default: any change of the discrete state)")
+    p.add_argument("--lem-levels", default=None,
+                   help="easy-mission start difficulties, comma-separated "
+                        "(default 0,0.25,0.5,0.75,1)")
     p.add_argument("--out", required=True, help="run folder for result.json and policy.npz")
     p.set_defaults(func=run)
 
@@ -48,9 +54,18 @@ def _bar(row: dict, total: int) -> str:
             f"speed {row['speed']:.1f} dim {row['dim']} start {row['difficulty']:.2f}")
 
 
+def _levels(text: str) -> tuple[float, ...]:
+    try:
+        return tuple(float(x) for x in text.split(","))
+    except ValueError:
+        raise ValueError(f"--lem-levels: expected comma-separated numbers like "
+                         f"'0,0.5,1', got {text!r}") from None
+
+
 def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
+    from learning.policy import parse_hold_on
     from learning.train import TrainConfig, build_model, load_model, save_model, train
 
     if args.trials < 1:
@@ -63,9 +78,12 @@ def run(args: argparse.Namespace) -> int:
             save_model(model, *build_model(seed=args.seed, starts=args.identify_starts,
                                            thresholds=args.thresholds, pocket=args.pocket))
         models, quantiser = load_model(model)
+        levels = {} if args.lem_levels is None else {
+            "lem_levels": _levels(args.lem_levels)}
         cfg = TrainConfig(mode=args.mode, dim=args.dim, trials=args.trials, seed=args.seed,
                           batch=args.batch, max_speed=args.max_speed, lem=not args.no_lem,
-                          learner=args.learner, lam=args.lam, pocket=args.pocket)
+                          learner=args.learner, lam=args.lam, pocket=args.pocket,
+                          hold_on=parse_hold_on(args.hold_on), **levels)
         result = train(models, quantiser, cfg,
                        progress=lambda row: print(_bar(row, args.trials), end="", flush=True))
     except ValueError as err:

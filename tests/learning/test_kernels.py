@@ -144,7 +144,7 @@ def test_decision_kernels_match_modular_q_and_epsilon_greedy(escape):
     rg, rc = np.ones(n), np.ones(n)
     kernels.choose_actions(d, shoot, k, comb, q.q_shoot, q.q_avoid, q.q_comb, q.relearn,
                            escape, got, hp, hd, r_ties, r_eps, r_act, 0.3, ps, pk, hold, rg,
-                           rc)
+                           rc, comb, False)
     assert np.array_equal(got[d], want)
     assert np.array_equal(ps[d], shoot[d]) and np.array_equal(pk[d], k[d])
     assert np.array_equal(hd[d], comb[d]) and hp[d].all() and not hold[d].any()

@@ -10,6 +10,7 @@ from learning.quantiser import (
     bins,
     fit_thresholds,
     grow_code_map,
+    leading_code,
     n_codes,
     object_code,
 )
@@ -83,3 +84,14 @@ def test_kmeans_thresholds_give_a_rare_far_cluster_its_own_bin():
 def test_fit_thresholds_rejects_an_unknown_rule():
     with pytest.raises(ValueError, match="unknown threshold rule 'median'.*tercile"):
         fit_thresholds(np.zeros((10, 1)), "median")
+
+
+def test_leading_code_is_the_code_of_the_first_components():
+    th = np.array([[-1.0, 1.0], [-1.0, 1.0], [-1.0, 1.0]])
+    x = np.random.default_rng(1).normal(size=(200, 3)) * 2
+    lost = np.random.default_rng(2).integers(0, 3, 200)
+    full = object_code(x, th, lost)
+    for keep in (0, 1, 2, 3):
+        assert np.array_equal(leading_code(full, 3, keep), object_code(x[:, :keep], th, lost))
+    with pytest.raises(ValueError, match="keep must be in 0..3"):
+        leading_code(full, 3, 4)

@@ -1,0 +1,83 @@
+"""The hold_on departure: which state's change ends a held action."""
+
+import numpy as np
+import pytest
+
+from learning.controller import LearnedController
+from learning.modular import ModularQ
+from learning.policy import check_hold_on, hold_codes, parse_hold_on
+from learning.train import TrainConfig, build_model, evaluate, train
+
+
+def _codes(q, n, seed=0):
+    rng = np.random.default_rng(seed)
+    return (rng.integers(0, q.n_ball, n), rng.integers(0, q.n_goal, n),
+            rng.integers(0, q.n_keeper, n))
+
+
+def test_hold_codes_with_every_component_are_the_combined_state():
+    q = ModularQ(4, 2, 3)
+    b, g, k = _codes(q, 500)
+    want = q.comb_state(q.shoot_state(b, g), k)
+    assert np.array_equal(hold_codes(q, b, g, k, {}), want)
+    assert np.array_equal(hold_codes(q, b, g, k, {"ball": 4, "goal": 2, "keeper": 9}), want)
+
+
+def test_hold_codes_ignore_the_later_components_only():
+    q = ModularQ(4, 2, 1)
+    b = np.array([0, 26, 27, 81, 82])  # first digit 0, 0, 1; lost left, lost right
+    g = np.zeros(5, np.int64)
+    k = np.zeros(5, np.int64)
+    h = hold_codes(q, b, g, k, {"ball": 1})
+    assert h[0] == h[1] and len({h[1], h[2], h[3], h[4]}) == 4
+
+
+def test_hold_on_is_parsed_and_checked_with_clear_errors():
+    assert parse_hold_on("ball=1, goal=2") == {"ball": 1, "goal": 2}
+    assert parse_hold_on("") is None
+    with pytest.raises(ValueError, match="OBJECT=COUNT"):
+        parse_hold_on("ball:1")
+    with pytest.raises(ValueError, match="unknown object 'bal'"):
+        parse_hold_on("bal=1")
+    q = ModularQ(4, 2, 1)
+    assert check_hold_on({"ball": 1, "keeper": 3}, q) == {"ball": 1, "goal": 2, "keeper": 1}
+    with pytest.raises(ValueError, match=r"hold_on\['goal'\] must be an int >= 0"):
+        check_hold_on({"goal": -1}, q)
+    with pytest.raises(ValueError, match="unknown object"):
+        check_hold_on({"net": 1}, q)
+
+
+@pytest.fixture(scope="module")
+def small_model():
+    return build_model(seed=0, n_trials=96, steps=150)
+
+
+def test_a_policy_trained_with_hold_on_keeps_it_and_decides_less_often(small_model):
+    cfg = TrainConfig(trials=200, max_speed=0.0, batch=100, lem_levels=(0.0,),
+                      hold_on={"ball": 0, "goal": 0, "keeper": 0})
+    res = train(*small_model, cfg, eval_trials=0)
+    assert res.policy.meta["hold_on"] == {"ball": 0, "goal": 0, "keeper": 0}
+    pol = res.policy
+    rng = np.random.default_rng(1)
+    pol.q.q_shoot[:] = rng.random(pol.q.q_shoot.shape)  # a new action at (nearly) every decision
+    from sim.fastsim import FastSim
+
+    sim = FastSim(1, seed=4)
+    f, feats = sim.reset(difficulty=0.0), []
+    for _ in range(150):
+        feats.append(f[0].copy())
+        f = sim.step(rng.integers(0, 7, 1)).features
+    switches = {}
+    for hold_on in (None, {"ball": 0, "goal": 0, "keeper": 0}):
+        pol.meta["hold_on"] = hold_on
+        ctl = LearnedController(pol)
+        acts = [ctl.act(x, i) for i, x in enumerate(feats)]
+        switches[str(hold_on)] = int(np.count_nonzero(np.diff(acts)))
+    assert switches[str({"ball": 0, "goal": 0, "keeper": 0})] < switches["None"]
+    ev = evaluate(pol, 100, difficulty=0.0, seed=2)  # evaluate reads it from the meta too
+    assert 0.0 <= ev["success"] <= 1.0
+
+
+def test_training_rejects_a_bad_hold_on(small_model):
+    with pytest.raises(ValueError, match="unknown object"):
+        train(*small_model, TrainConfig(trials=10, hold_on={"wall": 1}), eval_trials=0)
