@@ -5,7 +5,7 @@ trials, <= 30 s per run.
 ``python benchmarks/bench_learning.py [--trials N] [--learner modular|plain] [--lam L]
 [--alpha A] [--escape] [--model FOLDER] [--png PATH] [--pocket] [--identify-starts
 full|mixed] [--thresholds tercile|kmeans] [--hold-on ball=1,goal=2] [--lem-levels
-0,0.1,...,1]``. The curve's training bins are at the
+0,0.1,...,1] [--lem-max-trials N] [--alpha-end A]``. The curve's training bins are at the
 easy-missions start difficulty of the moment (shown); the dots are frozen-policy evaluations
 (10 % random actions) from the FULL start distribution, every ``--eval-every`` trials. The PNG
 goes to ``benchmarks/out/learning_curve.png`` by default.
@@ -80,6 +80,10 @@ def main() -> None:
     ap.add_argument("--lem-levels", default=None,
                     help="easy-mission start difficulties, e.g. '0,0.1,0.2,...,1' "
                          "(default: 0,0.25,0.5,0.75,1)")
+    ap.add_argument("--alpha-end", type=float, default=None,
+                    help="departure: learning rate falling linearly to this over the run")
+    ap.add_argument("--lem-max-trials", type=int, default=4000,
+                    help="easy missions: trials at a level before moving on anyway")
     ap.add_argument("--png", default="benchmarks/out/learning_curve.png")
     args = ap.parse_args()
     t0 = time.perf_counter()
@@ -95,7 +99,8 @@ def main() -> None:
     cfg = TrainConfig(trials=args.trials, max_speed=0.0, dim=args.dim, learner=args.learner,
                       lam=args.lam, batch=args.batch, seed=args.seed,
                       eval_every=args.eval_every, eval_escape=args.escape, pocket=args.pocket,
-                      hold_on=parse_hold_on(args.hold_on),
+                      hold_on=parse_hold_on(args.hold_on), alpha_end=args.alpha_end,
+                      lem_max_trials=args.lem_max_trials,
                       **({} if args.lem_levels is None else
                          {"lem_levels": tuple(float(x) for x in args.lem_levels.split(","))}),
                       **({} if args.alpha is None else {"alpha": args.alpha}))
@@ -118,7 +123,7 @@ def main() -> None:
           f"({res.steps / res.wall_s:,.0f} steps/s); target <= 30 s for 80,000")
     print(f"final evaluation (full starts, 10 % random): {res.evaluation}")
     title = (f"{args.learner} Q, lam={args.lam}, alpha={cfg.alpha}, escape={args.escape}, "
-             f"hold_on={args.hold_on}, pocket={args.pocket}, "
+             f"alpha_end={args.alpha_end},\nhold_on={args.hold_on}, pocket={args.pocket}, "
              f"dim {args.dim}, keeper "
              f"speed 0, seed {args.seed}: final {100 * res.evaluation['success']:.1f}% "
              "from full starts")

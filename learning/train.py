@@ -43,6 +43,9 @@ Learning protocol (decisions; LEARNING-NOTES explains why each matters):
       stay on the full state. Stored in the policy's meta, applied by :func:`evaluate` and
       :class:`learning.controller.LearnedController`. Why and what it does:
       ``learning/EXPERIMENTS.md`` section 10.6.
+    * Named departure ``alpha_end``: the learning rate falls linearly from ``alpha`` to
+      ``alpha_end`` over the run's finished trials (section 10.6: a constant 0.05 keeps
+      the greedy table moving once it is good).
     * Named departure ``escape``: a decision forced by the hold cap in an unchanged state
       does not re-choose the held action (:func:`learning.qlearning.escape_values`); stored
       in the policy's meta and applied by :func:`evaluate` and
@@ -60,7 +63,7 @@ from __future__ import annotations
 import copy
 import json
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -244,6 +247,10 @@ class TrainConfig:
     #: departure: ``{object: leading components}`` whose change ends a held action (objects
     #: left out: all); None = any change of the discrete state (the paper's group)
     hold_on: dict | None = None
+    #: departure: the learning rate falls linearly from ``alpha`` to this over the run's
+    #: trials (None = constant ``alpha``, the paper's)
+    alpha_end: float | None = None
+    lem_max_trials: int = 4000  #: easy missions: trials at a level before moving on anyway
 
 
 @dataclass
@@ -516,7 +523,10 @@ def train(models: dict, quantiser: Quantiser, cfg: TrainConfig, progress=None,
                             "pocket": bool(cfg.pocket), "hold_on": _hold_on(cfg.hold_on, q)})
     sched = ComplexityScheduler(cfg.mode, cfg.dim, models["keeper"].order, cfg.speed,
                                 max_speed=cfg.max_speed, **cfg.scheduler)
-    lem = EasyMissions(tuple(cfg.lem_levels)) if cfg.lem else None
+    lem = EasyMissions(tuple(cfg.lem_levels), max_trials=cfg.lem_max_trials) if cfg.lem else None
+    if cfg.alpha_end is not None and not 0.0 <= cfg.alpha_end <= 1.0:
+        raise ValueError(f"alpha_end must be in [0, 1], got {cfg.alpha_end}")
+    run_cfg = replace(cfg)  #: what run_trials reads; its alpha follows the schedule
     bins = _Bins()
     evals: list[dict] = []
     n_done = [0]
@@ -525,6 +535,9 @@ def train(models: dict, quantiser: Quantiser, cfg: TrainConfig, progress=None,
 
     def on_trial(serial, success, collided, speed, difficulty):
         n_done[0] += 1
+        if cfg.alpha_end is not None:
+            run_cfg.alpha = cfg.alpha + (cfg.alpha_end - cfg.alpha) * min(
+                1.0, n_done[0] / cfg.trials)
         if cfg.eval_every and n_done[0] % cfg.eval_every == 0:
             te = time.perf_counter()
             ev = evaluate(policy, cfg.eval_trials, speed=sched.speed,
@@ -556,7 +569,7 @@ def train(models: dict, quantiser: Quantiser, cfg: TrainConfig, progress=None,
     in_start_order = StartOrder(schedule)
     sim = FastSim(cfg.batch, seed=int(rng.integers(2**31)), pocket=cfg.pocket)
     coder = StateCoder(models, quantiser, cfg.dim, cfg.batch)
-    steps = run_trials(policy, sim, coder, cfg.trials, rng, cfg, True, on_trial,
+    steps = run_trials(policy, sim, coder, cfg.trials, rng, run_cfg, True, on_trial,
                        difficulty=lambda: lem.difficulty if lem else 1.0,
                        speed=lambda: sched.speed)
     wall = time.perf_counter() - t0 - eval_wall[0]  # training only

@@ -81,3 +81,21 @@ def test_a_policy_trained_with_hold_on_keeps_it_and_decides_less_often(small_mod
 def test_training_rejects_a_bad_hold_on(small_model):
     with pytest.raises(ValueError, match="unknown object"):
         train(*small_model, TrainConfig(trials=10, hold_on={"wall": 1}), eval_trials=0)
+
+
+def test_alpha_schedule_changes_the_tables_and_leaves_the_config_alone(small_model):
+    base = dict(trials=300, max_speed=0.0, batch=100, lem_levels=(0.0,), seed=1)
+    const = train(*small_model, TrainConfig(**base), eval_trials=0)
+    cfg = TrainConfig(**base, alpha_end=0.0)
+    falling = train(*small_model, cfg, eval_trials=0)
+    assert cfg.alpha == 0.05 and falling.config["alpha_end"] == 0.0
+    assert not np.array_equal(const.policy.q.q_shoot, falling.policy.q.q_shoot)
+    with pytest.raises(ValueError, match="alpha_end must be in"):
+        train(*small_model, TrainConfig(**base | {"alpha_end": 2.0}), eval_trials=0)
+
+
+def test_easy_missions_move_on_after_lem_max_trials(small_model):
+    cfg = TrainConfig(trials=500, max_speed=0.0, batch=100, lem_levels=(0.0, 1.0),
+                      lem_max_trials=150)
+    res = train(*small_model, cfg, eval_trials=0)
+    assert res.lem_changes[1] == (150, 1.0)
