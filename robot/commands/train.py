@@ -44,8 +44,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "(default 0,0.25,0.5,0.75,1)")
     p.add_argument("--lem-max-trials", type=int, default=4000,
                    help="easy missions: trials at a level before moving on anyway")
+    p.add_argument("--alpha", type=float, default=0.05, help="learning rate (the paper's 0.05)")
     p.add_argument("--alpha-end", type=float, default=None,
-                   help="departure: learning rate falling linearly from 0.05 to this")
+                   help="departure: learning rate falling linearly from --alpha to this")
     p.add_argument("--out", required=True, help="run folder for result.json and policy.npz")
     p.set_defaults(func=run)
 
@@ -87,7 +88,8 @@ def run(args: argparse.Namespace) -> int:
         cfg = TrainConfig(mode=args.mode, dim=args.dim, trials=args.trials, seed=args.seed,
                           batch=args.batch, max_speed=args.max_speed, lem=not args.no_lem,
                           learner=args.learner, lam=args.lam, pocket=args.pocket,
-                          hold_on=parse_hold_on(args.hold_on), alpha_end=args.alpha_end,
+                          hold_on=parse_hold_on(args.hold_on), alpha=args.alpha,
+                          alpha_end=args.alpha_end,
                           lem_max_trials=args.lem_max_trials, **levels)
         result = train(models, quantiser, cfg,
                        progress=lambda row: print(_bar(row, args.trials), end="", flush=True))
