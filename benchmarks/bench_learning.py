@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from learning.policy import parse_hold_on
+from learning.options import add_setup_options, config_kwargs, identify_kwargs
 from learning.train import TrainConfig, build_model, load_model, save_model, train
 
 
@@ -61,7 +61,6 @@ def main() -> None:
     ap.add_argument("--trials", type=int, default=80_000)
     ap.add_argument("--learner", default="modular", choices=("modular", "plain"))
     ap.add_argument("--lam", type=float, default=None)
-    ap.add_argument("--alpha", type=float, default=None, help="learning rate (default 0.05)")
     ap.add_argument("--dim", type=int, default=4)
     ap.add_argument("--batch", type=int, default=1024)
     ap.add_argument("--seed", type=int, default=0)
@@ -69,41 +68,22 @@ def main() -> None:
     ap.add_argument("--escape", action="store_true",
                     help="evaluate the frozen policy with the hold-cap escape (eval_escape)")
     ap.add_argument("--model", default=None, help="model folder (built and saved if missing)")
-    ap.add_argument("--pocket", action="store_true", help="the ball-pocket world (identify too)")
-    ap.add_argument("--identify-starts", default="full", choices=("full", "mixed"),
-                    help="where the identification explores from (learning.train.build_model)")
-    ap.add_argument("--thresholds", default="tercile", choices=("tercile", "kmeans"),
-                    help="the quantiser's threshold rule")
-    ap.add_argument("--hold-on", default=None,
-                    help="departure: leading components whose change ends a hold, "
-                         "e.g. 'ball=1,goal=2' (default: any change of the discrete state)")
-    ap.add_argument("--lem-levels", default=None,
-                    help="easy-mission start difficulties, e.g. '0,0.1,0.2,...,1' "
-                         "(default: 0,0.25,0.5,0.75,1)")
-    ap.add_argument("--alpha-end", type=float, default=None,
-                    help="departure: learning rate falling linearly to this over the run")
-    ap.add_argument("--lem-max-trials", type=int, default=4000,
-                    help="easy missions: trials at a level before moving on anyway")
+    add_setup_options(ap)
     ap.add_argument("--png", default="benchmarks/out/learning_curve.png")
     args = ap.parse_args()
     t0 = time.perf_counter()
     if args.model and Path(args.model).exists():
         models, quantiser = load_model(args.model)
     else:
-        models, quantiser = build_model(seed=0, starts=args.identify_starts,
-                                        thresholds=args.thresholds, pocket=args.pocket)
+        models, quantiser = build_model(seed=0, **identify_kwargs(args))
         if args.model:
             save_model(args.model, models, quantiser)
     print(f"model: orders { {o: m.order for o, m in models.items()} } "
           f"({time.perf_counter() - t0:.1f} s)")
     cfg = TrainConfig(trials=args.trials, max_speed=0.0, dim=args.dim, learner=args.learner,
                       lam=args.lam, batch=args.batch, seed=args.seed,
-                      eval_every=args.eval_every, eval_escape=args.escape, pocket=args.pocket,
-                      hold_on=parse_hold_on(args.hold_on), alpha_end=args.alpha_end,
-                      lem_max_trials=args.lem_max_trials,
-                      **({} if args.lem_levels is None else
-                         {"lem_levels": tuple(float(x) for x in args.lem_levels.split(","))}),
-                      **({} if args.alpha is None else {"alpha": args.alpha}))
+                      eval_every=args.eval_every, eval_escape=args.escape,
+                      **config_kwargs(args))
     acc = []
 
     def progress(row):

@@ -11,19 +11,14 @@ from __future__ import annotations
 import argparse
 import sys
 
+from learning.options import add_setup_options, config_kwargs, identify_kwargs
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("train", help="train the shooting policy on the fast simulator")
     p.add_argument("--model", required=True, help="model folder (see --identify)")
     p.add_argument("--identify", action="store_true",
                    help="build the model folder from exploration data if it does not exist")
-    p.add_argument("--identify-starts", choices=("full", "mixed"), default="full",
-                   help="with --identify: explore from the full starts (default) or from the "
-                        "easy-mission starts too")
-    p.add_argument("--thresholds", choices=("tercile", "kmeans"), default="tercile",
-                   help="with --identify: the quantiser's threshold rule")
-    p.add_argument("--pocket", action="store_true",
-                   help="the ball-pocket world (for --identify and the training run)")
     p.add_argument("--mode", choices=("fixed", "proposed"), default="fixed")
     p.add_argument("--dim", type=int, default=1, help="(starting) keeper state dimension")
     p.add_argument("--trials", type=int, default=80_000)
@@ -36,17 +31,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--lam", type=float, default=None,
                    help="departure: offline lambda-returns with this lambda (default: the "
                         "paper's one-step Q-learning)")
-    p.add_argument("--hold-on", default=None,
-                   help="departure: leading components whose change ends a held action, "
-                        "e.g. 'ball=1,goal=2' (default: any change of the discrete state)")
-    p.add_argument("--lem-levels", default=None,
-                   help="easy-mission start difficulties, comma-separated "
-                        "(default 0,0.25,0.5,0.75,1)")
-    p.add_argument("--lem-max-trials", type=int, default=4000,
-                   help="easy missions: trials at a level before moving on anyway")
-    p.add_argument("--alpha", type=float, default=0.05, help="learning rate (the paper's 0.05)")
-    p.add_argument("--alpha-end", type=float, default=None,
-                   help="departure: learning rate falling linearly from --alpha to this")
+    add_setup_options(p)
     p.add_argument("--out", required=True, help="run folder for result.json and policy.npz")
     p.set_defaults(func=run)
 
@@ -59,18 +44,9 @@ def _bar(row: dict, total: int) -> str:
             f"speed {row['speed']:.1f} dim {row['dim']} start {row['difficulty']:.2f}")
 
 
-def _levels(text: str) -> tuple[float, ...]:
-    try:
-        return tuple(float(x) for x in text.split(","))
-    except ValueError:
-        raise ValueError(f"--lem-levels: expected comma-separated numbers like "
-                         f"'0,0.5,1', got {text!r}") from None
-
-
 def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from learning.policy import parse_hold_on
     from learning.train import TrainConfig, build_model, load_model, save_model, train
 
     if args.trials < 1:
@@ -80,17 +56,11 @@ def run(args: argparse.Namespace) -> int:
     try:
         if not model.exists() and args.identify:
             print(f"identifying the model from exploration data -> {model}", flush=True)
-            save_model(model, *build_model(seed=args.seed, starts=args.identify_starts,
-                                           thresholds=args.thresholds, pocket=args.pocket))
+            save_model(model, *build_model(seed=args.seed, **identify_kwargs(args)))
         models, quantiser = load_model(model)
-        levels = {} if args.lem_levels is None else {
-            "lem_levels": _levels(args.lem_levels)}
         cfg = TrainConfig(mode=args.mode, dim=args.dim, trials=args.trials, seed=args.seed,
                           batch=args.batch, max_speed=args.max_speed, lem=not args.no_lem,
-                          learner=args.learner, lam=args.lam, pocket=args.pocket,
-                          hold_on=parse_hold_on(args.hold_on), alpha=args.alpha,
-                          alpha_end=args.alpha_end,
-                          lem_max_trials=args.lem_max_trials, **levels)
+                          learner=args.learner, lam=args.lam, **config_kwargs(args))
         result = train(models, quantiser, cfg,
                        progress=lambda row: print(_bar(row, args.trials), end="", flush=True))
     except ValueError as err:
