@@ -108,7 +108,9 @@ def pybullet_trials(policy_path: str, speed: float, difficulty: float, n: int, s
              "frames": 0, "code_mismatch": 0,
              "vis_mismatch": dict.fromkeys(BLOCKS, 0), "abs_err": dict.fromkeys(BLOCKS, 0.0),
              "err_frames": dict.fromkeys(BLOCKS, 0)}
-    with PybulletWorld(WorldConfig(keeper_speed=speed, seed=seed, difficulty=difficulty)) as w:
+    pocket = bool(ctrl.policy.meta.get("pocket", False))  # the world it was trained for
+    with PybulletWorld(WorldConfig(keeper_speed=speed, seed=seed, difficulty=difficulty,
+                                   learner_pocket=pocket)) as w:
         for _ in range(n):
             w.reset()
             ctrl.reset()

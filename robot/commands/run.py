@@ -103,9 +103,18 @@ def build_controller(cfg):
     except ImportError as err:
         raise ConfigError(f"the learned controller is not available ({err})") from err
     try:
-        return LearnedController.load(path)
+        ctrl = LearnedController.load(path)
     except (OSError, ValueError, KeyError) as err:
         raise ConfigError(f"controller policy file {path} cannot be loaded: {err}") from err
+    trained_pocket = bool(ctrl.policy.meta.get("pocket", False))
+    if cfg.sim is not None and trained_pocket != bool(cfg.sim.learner_pocket):
+        raise ConfigError(
+            f"controller policy file {path} was trained "
+            f"{'with' if trained_pocket else 'without'} the ball pocket, but [sim] "
+            f"learner_pocket = {str(bool(cfg.sim.learner_pocket)).lower()}; set "
+            f"learner_pocket = {str(trained_pocket).lower()} in the config or use a policy "
+            "trained for this world")
+    return ctrl
 
 
 def _create(device, kind: str, world, extra: dict | None = None):

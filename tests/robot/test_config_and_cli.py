@@ -121,3 +121,22 @@ def test_cli_fake_devices_on_wall_clock_run_and_exit_0(tmp_path, capfd):
     assert code == 0, err
     assert "motors stopped" in out and "compute per cycle" in out
     assert (tmp_path / "r.mcap").stat().st_size > 0
+
+
+def test_a_pocket_policy_in_a_flat_sim_world_is_a_config_error(tmp_path):
+    import tomllib
+
+    from learning.train import TrainConfig, build_model, train
+    from robot.commands.run import build_controller
+
+    models, quantiser = build_model(seed=0, n_trials=96, steps=150, pocket=True)
+    res = train(models, quantiser, TrainConfig(trials=50, batch=50, max_speed=0.0,
+                                               lem_levels=(0.0,), pocket=True), eval_trials=0)
+    policy = res.policy.save(tmp_path / "policy.npz")
+    data = tomllib.loads((CONFIGS / "sim.toml").read_text())
+    data["controller"] = {"kind": "learned", "policy": str(policy)}
+    flat = config_from_dict(data, base_dir=CONFIGS)
+    with pytest.raises(ConfigError, match="with the ball pocket.*set learner_pocket = true"):
+        build_controller(flat)
+    data["sim"] = dict(data.get("sim", {}), learner_pocket=True)
+    assert build_controller(config_from_dict(data, base_dir=CONFIGS)).policy.meta["pocket"]
