@@ -190,8 +190,11 @@ def hold_codes(q: ModularQ, ball_code, goal_code, keeper_code, hold_on: dict) ->
     Why (``learning/EXPERIMENTS.md`` section 10.6): on the quantised CVA state a change of
     any component ends a hold, and the ball's later components change every few periods
     while the robot pushes; that many decisions make one-step targets mostly noise.
+    ``hold_on`` is checked once by the caller (:func:`check_hold_on`), not per step here;
+    each count is capped at the object's current dimension (the keeper's grows).
     """
-    keep = check_hold_on(hold_on, q)
+    keep = {"ball": q.ball_dim, "goal": q.goal_dim, "keeper": q.keeper_dim}
+    keep = {obj: min(int(hold_on.get(obj, dim)), dim) for obj, dim in keep.items()}
     lb = leading_code(ball_code, q.ball_dim, keep["ball"])
     lg = leading_code(goal_code, q.goal_dim, keep["goal"])
     lk = leading_code(keeper_code, q.keeper_dim, keep["keeper"])

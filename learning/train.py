@@ -418,6 +418,7 @@ def run_trials(policy: LearnedPolicy, sim: FastSim, coder: StateCoder, n_trials:
         raise ValueError(f"epsilon must be in [0, 1], got {cfg.epsilon}")
     marking = learn and not q.plain
     hold_on = policy.meta.get("hold_on")
+    check_hold_on(hold_on, q)  # once: a bad value in a loaded policy's meta fails here
     hc = comb  # the hold codes (used only with hold_on)
     while finished < n_trials:
         bc, gc, k = coder.codes(u_prev, feats)
@@ -487,8 +488,9 @@ def run_trials(policy: LearnedPolicy, sim: FastSim, coder: StateCoder, n_trials:
             mask[restart] = True
             sim.set_keeper_speed(speed(), mask=mask)
             trial_speed[restart] = speed()
-            trial_diff[restart] = difficulty()
-            feats = sim.reset(mask=mask, difficulty=float(trial_diff[restart[0]]))
+            d_now = difficulty()
+            trial_diff[restart] = d_now
+            feats = sim.reset(mask=mask, difficulty=d_now)
             coder.reset(mask)
             u_prev[restart] = 0.0
             act[restart] = 0
