@@ -4,11 +4,14 @@ trials, <= 30 s per run.
 
 ``python benchmarks/bench_learning.py [--trials N] [--learner modular|plain] [--lam L]
 [--alpha A] [--escape] [--model FOLDER] [--png PATH] [--pocket] [--identify-starts
-full|mixed] [--thresholds tercile|kmeans] [--hold-on ball=1,goal=2] [--lem-levels
-0,0.1,...,1] [--lem-max-trials N] [--alpha-end A]``. The curve's training bins are at the
-easy-missions start difficulty of the moment (shown); the dots are frozen-policy evaluations
-(10 % random actions) from the FULL start distribution, every ``--eval-every`` trials. The PNG
-goes to ``benchmarks/out/learning_curve.png`` by default.
+full|mixed] [--identify-trials N] [--thresholds tercile|kmeans] [--hold-on ball=1,goal=2]
+[--lem-levels 0,0.1,...,1] [--lem-max-trials N] [--alpha-end A]``. Without options: the
+paper-faithful set-up (about 2 %). ``python benchmarks/bench_learning.py
+@configs/best-setup.args --seed S`` reads the best set-up's options from that file
+(``learning/EXPERIMENTS.md`` section 10.8: 64-69 % on six seeds). The curve's training bins
+are at the easy-missions start difficulty of the moment (shown); the dots are frozen-policy
+evaluations (10 % random actions) from the FULL start distribution, every ``--eval-every``
+trials. The PNG goes to ``benchmarks/out/learning_curve.png`` by default.
 """
 
 from __future__ import annotations
@@ -36,8 +39,9 @@ def plot(res, path: Path, title: str) -> None:
     d = np.array([r["difficulty"] for r in b])
     k = 10
 
-    def smooth(x):
-        return np.convolve(x, np.ones(k) / k, mode="same") if len(x) > k else x
+    def smooth(x):  # centred mean; at the ends over the bins there are (no zero padding)
+        w = np.ones(k)
+        return np.convolve(x, w, mode="same") / np.convolve(np.ones(len(x)), w, mode="same")
 
     fig, ax = plt.subplots(figsize=(9, 4.5))
     ax.plot(t, 100 * smooth(s), label="shoot (training, per 100, smoothed over 1000)")
@@ -57,7 +61,7 @@ def plot(res, path: Path, title: str) -> None:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser()
+    ap = argparse.ArgumentParser(fromfile_prefix_chars="@")  # @configs/best-setup.args
     ap.add_argument("--trials", type=int, default=80_000)
     ap.add_argument("--learner", default="modular", choices=("modular", "plain"))
     ap.add_argument("--lam", type=float, default=None)
@@ -103,7 +107,9 @@ def main() -> None:
           f"({res.steps / res.wall_s:,.0f} steps/s); target <= 30 s for 80,000")
     print(f"final evaluation (full starts, 10 % random): {res.evaluation}")
     title = (f"{args.learner} Q, lam={args.lam}, alpha={cfg.alpha}, escape={args.escape}, "
-             f"alpha_end={args.alpha_end},\nhold_on={args.hold_on}, pocket={args.pocket}, "
+             f"alpha_end={args.alpha_end}, identification {args.identify_starts} starts "
+             f"x {args.identify_trials or 'default'} trials,\nhold_on={args.hold_on}, "
+             f"pocket={args.pocket}, "
              f"dim {args.dim}, keeper "
              f"speed 0, seed {args.seed}: final {100 * res.evaluation['success']:.1f}% "
              "from full starts")

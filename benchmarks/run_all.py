@@ -10,6 +10,10 @@ import time
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
+#: benchmarks run more than once, with these argument lists (default: once, no arguments).
+#: bench_learning: the paper-faithful defaults, then the best set-up beside them (issue 7).
+RUNS = {"bench_learning": ([], ["@configs/best-setup.args",
+                                "--png", "benchmarks/out/learning_curve_best.png"])}
 
 
 def main(argv: list[str]) -> int:
@@ -18,12 +22,14 @@ def main(argv: list[str]) -> int:
         scripts = [s for s in scripts if any(a in s.stem for a in argv)]
     failed = []
     for script in scripts:
-        print(f"\n=== {script.stem} ===", flush=True)
-        t0 = time.perf_counter()
-        rc = subprocess.call([sys.executable, str(script)], cwd=HERE.parent)
-        print(f"--- {script.stem}: exit {rc}, {time.perf_counter() - t0:.1f} s", flush=True)
-        if rc:
-            failed.append(script.stem)
+        for extra in RUNS.get(script.stem, ([],)):
+            name = " ".join([script.stem, *extra[:1]])
+            print(f"\n=== {name} ===", flush=True)
+            t0 = time.perf_counter()
+            rc = subprocess.call([sys.executable, str(script), *extra], cwd=HERE.parent)
+            print(f"--- {name}: exit {rc}, {time.perf_counter() - t0:.1f} s", flush=True)
+            if rc:
+                failed.append(name)
     if failed:
         print(f"\nfailed: {', '.join(failed)}")
     return 1 if failed else 0

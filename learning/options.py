@@ -20,6 +20,9 @@ def add_setup_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--identify-starts", choices=("full", "mixed"), default="full",
                    help="where the identification explores from: the full starts (default) "
                         "or the easy-mission starts too (learning.train.build_model)")
+    p.add_argument("--identify-trials", type=int, default=None,
+                   help="exploration trials for the identification (default: build_model's, "
+                        "600; the best set-up uses 2000, learning/EXPERIMENTS.md 10.8)")
     p.add_argument("--thresholds", choices=RULES, default="tercile",
                    help="the quantiser's threshold rule (default tercile)")
     p.add_argument("--hold-on", default=None,
@@ -37,8 +40,11 @@ def add_setup_options(p: argparse.ArgumentParser) -> None:
 
 
 def identify_kwargs(args: argparse.Namespace) -> dict:
-    return {"starts": args.identify_starts, "thresholds": args.thresholds,
-            "pocket": args.pocket}
+    out = {"starts": args.identify_starts, "thresholds": args.thresholds,
+           "pocket": args.pocket}
+    if args.identify_trials is not None:
+        out["n_trials"] = args.identify_trials
+    return out
 
 
 def config_kwargs(args: argparse.Namespace) -> dict:

@@ -200,12 +200,19 @@ def build_model(seed: int = 0, n_trials: int = 600, steps: int = 200, starts: st
     bearing on full-start data, 0.95 on mixed; ``learning/EXPERIMENTS.md`` sections 9-10).
     The keeper runs at full speed either way, as in the paper. ``thresholds``: the
     quantiser's rule (:data:`learning.quantiser.RULES`). ``pocket``: explore in the
-    ball-pocket world.
+    ball-pocket world. ``n_trials``: exploration trials of ``steps`` periods each; with
+    ``starts="mixed"`` in the pocket world, 2,000 instead of 600 lifts what the discrete
+    state can hold from the full starts from 63.5 % to 69-72 % (identification seeds 0-2;
+    ``learning/EXPERIMENTS.md`` section 10.8).
     """
     if starts not in IDENTIFY_STARTS:
         raise ValueError(f"unknown identification starts {starts!r}; use one of "
                          f"{sorted(IDENTIFY_STARTS)}")
     levels = IDENTIFY_STARTS[starts]
+    if n_trials < len(levels):
+        raise ValueError(f"identification needs at least one exploration trial per start "
+                         f"level ({len(levels)} for starts={starts!r}), got n_trials={n_trials};"
+                         f" use a few hundred")
     if len(levels) == 1:
         a, f, v = collect_exploration(n_trials, steps, seed, pocket=pocket)
     else:

@@ -6,15 +6,17 @@ A diagnostic, not a training path. For each world (flat bumper, ball pocket) it 
   without its goal memory, from the easiest (d = 0) and the full (d = 1) starts;
 * that controller distilled onto the learner's discrete state
   (:func:`learning.diagnose.distill`: its majority action per state, keeper dimension 1)
-  for three identifications (:func:`learning.train.build_model`): the default (full starts,
-  tercile thresholds), ``starts="mixed"``, and ``starts="mixed"`` with the 3-means rule.
+  for the identifications in :data:`IDENTIFICATIONS` (:func:`learning.train.build_model`):
+  the default (full starts, tercile thresholds, 600 exploration trials), ``starts="mixed"``,
+  ``starts="mixed"`` with the 3-means rule, and that on 2,000 exploration trials for three
+  identification seeds.
 
 The distilled table is a lower bound on the best policy the state holds: the ceiling a
 tabular learner on it could reach. All rates with 10 % random actions, keeper speed 0.
 
 ``python -m learning.experiments.state_ceiling [--trials 1000] [--out FILE]`` prints one
 line per measurement and writes them to a JSON file (default
-``learning/experiments/state_ceiling.json``); about 3 minutes on this machine.
+``learning/experiments/state_ceiling.json``); about 4 minutes on this machine.
 """
 
 from __future__ import annotations
@@ -27,7 +29,10 @@ from pathlib import Path
 from learning.diagnose import distill, rollout
 from learning.train import build_model, evaluate
 
-IDENTIFICATIONS = (("full", "tercile"), ("mixed", "tercile"), ("mixed", "kmeans"))
+#: (starts, threshold rule, exploration trials, identification seed)
+IDENTIFICATIONS = (("full", "tercile", 600, 0), ("mixed", "tercile", 600, 0),
+                   ("mixed", "kmeans", 600, 0), ("mixed", "kmeans", 2000, 0),
+                   ("mixed", "kmeans", 2000, 1), ("mixed", "kmeans", 2000, 2))
 DIFFICULTIES = (0.0, 0.5, 1.0)
 
 
@@ -48,17 +53,19 @@ def main(argv=None) -> None:
                              "difficulty": d, "success": r["goal"]})
                 print(f"{world}: expert, goal memory {memory}, d {d}: {100 * r['goal']:.1f} %",
                       flush=True)
-        for starts, rule in IDENTIFICATIONS:
-            models, quantiser = build_model(seed=0, starts=starts, thresholds=rule,
-                                            pocket=pocket)
+        for starts, rule, n_id, id_seed in IDENTIFICATIONS:
+            models, quantiser = build_model(seed=id_seed, n_trials=n_id, starts=starts,
+                                            thresholds=rule, pocket=pocket)
             pol, agree = distill(models, quantiser, args.trials, keeper_dim=1,
                                  difficulties=DIFFICULTIES, pocket=pocket)
             ev = {d: evaluate(pol, args.trials, difficulty=d, seed=11)["success"]
                   for d in DIFFICULTIES}
             rows.append({"world": world, "what": "distilled", "starts": starts,
-                         "thresholds": rule, "agreement": agree,
+                         "thresholds": rule, "identify_trials": n_id,
+                         "identify_seed": id_seed, "agreement": agree,
                          "success": {str(d): v for d, v in ev.items()}})
-            print(f"{world}: distilled, identification {starts}/{rule}: agreement "
+            print(f"{world}: distilled, identification {starts}/{rule}/{n_id} trials/seed "
+                  f"{id_seed}: agreement "
                   f"{agree:.3f}, success d 0/0.5/1 "
                   + " / ".join(f"{100 * v:.1f}" for v in ev.values()) + " %", flush=True)
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)

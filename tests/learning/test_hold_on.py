@@ -102,13 +102,14 @@ def test_easy_missions_move_on_after_lem_max_trials(small_model):
 
 
 def test_short_seeded_run_with_the_departures_learns_to_score_from_the_full_starts():
-    """Loose bound for the set-up of learning/EXPERIMENTS.md section 10.7 (the paper's
+    """Loose bound for the best set-up of learning/EXPERIMENTS.md section 10.8 (the paper's
     one-step modular learner with hold_on, a falling learning rate, 11 easy-mission levels,
-    the pocket world, mixed identification), cut to 15,000 trials: from the FULL starts the
-    frozen policy (10 % random actions) scores clearly more than the untrained table.
-    Measured on seeds 0-5: 15, 18, 10, 4.8, 23, 18 % trained against 1 % untrained (seed 3 is
-    the one that would fail this bound); the 80,000-trial figure is bench_learning's."""
-    models, quantiser = build_model(seed=0, starts="mixed", thresholds="kmeans", pocket=True)
+    the pocket world, mixed identification on 2,000 exploration trials), cut to 15,000
+    trials: from the FULL starts the frozen policy (10 % random actions) scores clearly more
+    than the untrained table. Measured on seeds 0-5: 47, 27, 39, 35, 20, 33 % trained
+    against 1 % untrained; the 80,000-trial figure is bench_learning's."""
+    models, quantiser = build_model(seed=0, n_trials=2000, starts="mixed", thresholds="kmeans",
+                                    pocket=True)
     hold = {"ball": 1, "goal": 2, "keeper": 1}
     cfg = TrainConfig(dim=1, trials=15_000, seed=1, max_speed=0.0, pocket=True, hold_on=hold,
                       lem_levels=tuple(round(0.1 * i, 1) for i in range(11)),
@@ -118,4 +119,4 @@ def test_short_seeded_run_with_the_departures_learns_to_score_from_the_full_star
     fresh = type(res.policy)(models, quantiser, ModularQ(4, 2, 1), 20,
                              {"pocket": True, "hold_on": hold})
     untrained = evaluate(fresh, 500, seed=9)["success"]
-    assert trained > untrained + 0.08
+    assert trained > untrained + 0.15

@@ -27,6 +27,8 @@ def test_build_model_rejects_unknown_starts_and_rules():
         build_model(n_trials=6, steps=40, starts="easy")
     with pytest.raises(ValueError, match="threshold rule 'median'"):
         build_model(seed=0, n_trials=96, steps=150, thresholds="median")
+    with pytest.raises(ValueError, match="one exploration trial per start level"):
+        build_model(n_trials=2, steps=40, starts="mixed")
 
 
 def test_a_pocket_run_is_evaluated_in_the_pocket_world(mixed_model):
