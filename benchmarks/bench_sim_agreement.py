@@ -7,8 +7,9 @@ events in a rollout), the per-event confusion, the distribution of the largest p
 over the first 1 s (learner position and heading, keeper, ball) and the fraction of rollouts
 within the stated tolerance ``POSE_TOLERANCE``.
 
-Usage: ``python benchmarks/bench_sim_agreement.py [N] [SEED]`` (defaults 1000, 0). Takes a few
-minutes: the pybullet world runs the rollouts one after another.
+Usage: ``python benchmarks/bench_sim_agreement.py [N] [SEED] [--pocket]`` (defaults 1000, 0;
+``--pocket``: both worlds with the learner's ball pocket, the world of the best learning
+set-up). Takes a few minutes: the pybullet world runs the rollouts one after another.
 """
 
 from __future__ import annotations
@@ -27,13 +28,15 @@ PERCENTILES = (50, 90, 95, 99, 100)
 
 
 def main(argv: list[str]) -> int:
+    pocket = "--pocket" in argv
+    argv = [a for a in argv if a != "--pocket"]
     n = int(argv[0]) if argv else 1000
     seed = int(argv[1]) if len(argv) > 1 else 0
     r = ag.make_rollouts(np.random.default_rng(seed), n)
     t0 = time.perf_counter()
-    fast = ag.run_fast(r)
+    fast = ag.run_fast(r, pocket=pocket)
     t_fast = time.perf_counter() - t0
-    worlds = ag.make_worlds()
+    worlds = ag.make_worlds(pocket=pocket)
     try:
         t0 = time.perf_counter()
         world = ag.run_world(worlds, r)
@@ -42,7 +45,8 @@ def main(argv: list[str]) -> int:
         for w in worlds.values():
             w.close()
     agree = ag.event_agreement(world, fast)
-    print(f"{n} rollouts (seed {seed}), {r.steps.sum() / 10:.0f} simulated s; "
+    print(f"{'pocket' if pocket else 'flat-bumper'} world: "
+          f"{n} rollouts (seed {seed}), {r.steps.sum() / 10:.0f} simulated s; "
           f"pybullet {t_world:.1f} s, fastsim (batched) {t_fast:.2f} s")
     print(f"event agreement: {100 * agree.mean():.1f} % (target >= 95 %)")
     for ks in ag.KEEPER_SPEEDS:

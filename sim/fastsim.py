@@ -34,12 +34,14 @@ pybullet world has to agree with them):
   ball in front of the bumper through about 0.5 rad of a full-lock turn (a flat bumper
   loses it sideways at once); a turn held much longer throws it out of the 0.1 m deep
   pocket in both simulators. ``pocket=False`` (the default) is the flat-bumper world,
-  unchanged. Why off: with the pocket the hand-written feature controller scores 73-81 %
-  from the full starts (flat: 39-51 %) and the expert distilled onto the discrete state
-  52-70 % (flat: 22-30 %), but the tabular learners do worse, not better (one-step and
-  lambda runs from the easy starts learn on 1-2 of 4 seeds; learning/EXPERIMENTS.md
-  section 9), the learner's heading agrees with pybullet in 94.5 % of rollouts (flat
-  96.3 %, target 95 %) and the guides cost throughput. It stays as the switch to build on.
+  unchanged (the paper-faithful default). With the pocket the hand-written feature
+  controller scores 80 % from the full starts (flat: 48 %), the discrete state holds 69-71 %
+  (flat: 43-46 %), and the paper's learner with the named set-up ``configs/best-setup.args``
+  reaches 64-69 % (learning/EXPERIMENTS.md section 10.8). Agreement with pybullet
+  (``bench_sim_agreement --pocket``, 1,000 rollouts, seed 0): events 96.1 % (target 95 %);
+  within the pose tolerances: learner 95.2 %, heading 94.5 %, keeper 97.1 %, ball 92.6 %
+  (flat: 96-98 % each). The tail is the guides' contacts: pybullet turns a robot whose
+  guide strikes the keeper or a wall, this simulator blocks it.
 * Robots are clamped inside the walls (their footprint's extent along x and y); the goal
   mouth is a wall for robots (their chassis is taller than the goal's opening is wide open to
   them only in pybullet if it fits; here it never does).
