@@ -40,8 +40,9 @@ pybullet world has to agree with them):
   reaches 64-69 % (learning/EXPERIMENTS.md section 10.8). Agreement with pybullet
   (``bench_sim_agreement --pocket``, 1,000 rollouts, seed 0): events 96.1 % (target 95 %);
   within the pose tolerances: learner 95.2 %, heading 94.5 %, keeper 97.1 %, ball 92.6 %
-  (flat: 96-98 % each). The tail is the guides' contacts: pybullet turns a robot whose
-  guide strikes the keeper or a wall, this simulator blocks it.
+  (flat: 96-98 % each). Of the 55 rollouts whose heading is out of tolerance, 41 have a
+  collision with the keeper (flat: 22 of 37): robot-robot contact is resolved differently
+  (pybullet pushes and turns, this simulator blocks); of the 74 whose ball is out, 25 do.
 * Robots are clamped inside the walls (their footprint's extent along x and y); the goal
   mouth is a wall for robots (their chassis is taller than the goal's opening is wide open to
   them only in pybullet if it fits; here it never does).
