@@ -44,10 +44,16 @@ MAX_STEER_RAD = math.radians(30.0)  #: the learner's steering angle for phi = +-
 MODULE_STEER_LIMIT_RAD = math.pi / 2  #: what a steering joint can reach (keeper crabs)
 STEER_RATE_RPS = 6.0  #: steering motor rate limit (both simulators slew the modules at it)
 #: The learner's ball pocket: two guides at the chassis' front corners, flush with its sides,
-#: from the front bumper face forward, with the chassis box's vertical extent (the keeper has
-#: none). Inner width ROBOT_WIDTH_M - 2 * POCKET_GUIDE_THICKNESS_M = 0.26 m for a 0.20 m ball.
+#: from the front bumper face forward, from the chassis' underside up (the keeper has none).
+#: Inner width ROBOT_WIDTH_M - 2 * POCKET_GUIDE_THICKNESS_M = 0.26 m for a 0.20 m ball.
 POCKET_GUIDE_LENGTH_M = 0.10  #: along the heading, forward of the bumper face
 POCKET_GUIDE_THICKNESS_M = 0.02  #: across the heading
+#: Up to 0.11 m above the ground: above the ball's centre (0.10 m, where it touches them) and
+#: below the camera's line of sight over the bumper's top edge, so that the camera does not
+#: see them. Full-height guides (0.15 m) showed at the image's bottom corners and hid the
+#: goal's and the keeper's lower corners there (closed loop in pybullet: the goal's
+#: bottom-left y off by 0.67 on average over three trials).
+POCKET_GUIDE_HEIGHT_M = 0.08
 #: Wheel-module positions in the robot frame (x forward, y left), MODULE_NAMES order.
 MODULE_POSITIONS_M: tuple[tuple[float, float], ...] = (
     (+WHEELBASE_M / 2, +TRACK_M / 2),

@@ -16,9 +16,10 @@ Structure (link frames):
       positive rotation rolls the wheel forward (rim speed = rate * WHEEL_RADIUS_M).
     * the learner's only (``pocket=True``), after the modules (so the module joints keep
       their indices 0..7): ``guide_left`` and ``guide_right``, fixed links carrying a box
-      ``POCKET_GUIDE_LENGTH_M x POCKET_GUIDE_THICKNESS_M x ROBOT_HEIGHT_M`` each, from the
-      front bumper face forward at the chassis' front corners, flush with its sides, with the
-      chassis box's vertical extent (:data:`sim.rules.POCKET_GUIDES`): the ball pocket. Fixed
+      ``POCKET_GUIDE_LENGTH_M x POCKET_GUIDE_THICKNESS_M x POCKET_GUIDE_HEIGHT_M`` each, from
+      the front bumper face forward at the chassis' front corners, flush with its sides and
+      its underside (:data:`sim.rules.POCKET_GUIDES`; low enough for the camera not to see
+      them, :data:`sim.field.POCKET_GUIDE_HEIGHT_M`): the ball pocket. Fixed
       links, not extra shapes of the chassis link, so contacts say which part touched.
 
 Colours are not in the file: the world sets them per robot at load time.
@@ -31,6 +32,7 @@ from pathlib import Path
 from sim.field import (
     MODULE_POSITIONS_M,
     MODULE_STEER_LIMIT_RAD,
+    POCKET_GUIDE_HEIGHT_M,
     POCKET_GUIDE_LENGTH_M,
     POCKET_GUIDE_THICKNESS_M,
     ROBOT_CLEARANCE_M,
@@ -96,8 +98,9 @@ def _module(name: str, x: float, y: float) -> str:
 
 
 def _guide(name: str, side: float) -> str:
-    gl, gt, h = POCKET_GUIDE_LENGTH_M, POCKET_GUIDE_THICKNESS_M, ROBOT_HEIGHT_M
+    gl, gt, h = POCKET_GUIDE_LENGTH_M, POCKET_GUIDE_THICKNESS_M, POCKET_GUIDE_HEIGHT_M
     x, y = ROBOT_LENGTH_M / 2 + gl / 2, side * (ROBOT_WIDTH_M / 2 - gt / 2)
+    z = ROBOT_CLEARANCE_M + h / 2 - CHASSIS_CENTRE_Z_M  # underside flush with the chassis'
     box = f'<box size="{gl:.6g} {gt:.6g} {h:.6g}"/>'
     return f"""
   <link name="{name}">
@@ -108,7 +111,7 @@ def _guide(name: str, side: float) -> str:
   </link>
   <joint name="{name}" type="fixed">
     <parent link="chassis"/><child link="{name}"/>
-    <origin xyz="{x:.6g} {y:.6g} 0" rpy="0 0 0"/>
+    <origin xyz="{x:.6g} {y:.6g} {z:.6g}" rpy="0 0 0"/>
   </joint>"""
 
 

@@ -30,8 +30,8 @@ Decisions (the fast simulator is checked against this world, so motion is simple
   loads ``sim/data/learner4ws.urdf``: two guide links fixed at the chassis' front corners
   (the keeper has none). Their
   ball contact is the bumper's (``CHASSIS_FRICTION``, restitution 0); they are coloured
-  ``COLOR_WHEEL`` because the learner's camera sees them at the bottom corners of its frame
-  (perception ignores that colour; the features of a ball in the pocket are unchanged).
+  ``COLOR_WHEEL``; they are low enough (:data:`sim.field.POCKET_GUIDE_HEIGHT_M`) for the
+  learner's camera not to see them over its bumper.
   Contacts of a guide with the keeper's chassis are collisions, as the chassis' are.
 * **Events** are checked after every physics step, in :mod:`sim.rules` precedence: ``goal``,
   ``ball_out`` (terminal), ``collision`` (pybullet contact points between the learner's
@@ -168,6 +168,25 @@ class WorldConfig:
             raise ValueError(f"trial_timeout_s must be positive, got {self.trial_timeout_s}")
 
 
+#: the ball's render mesh: segments around and from pole to pole (see ``_build_ball``)
+BALL_MESH_SEGMENTS = (48, 24)
+
+
+def _uv_sphere(n_around: int, n_down: int) -> tuple[list, list]:
+    """A unit UV sphere: vertices (also its outward normals) and triangle indices."""
+    verts = [[math.sin(math.pi * j / n_down) * math.cos(2 * math.pi * i / n_around),
+              math.sin(math.pi * j / n_down) * math.sin(2 * math.pi * i / n_around),
+              math.cos(math.pi * j / n_down)]
+             for j in range(n_down + 1) for i in range(n_around)]
+    tris = []
+    for j in range(n_down):
+        for i in range(n_around):
+            a, b = j * n_around + i, j * n_around + (i + 1) % n_around
+            c, d = b + n_around, a + n_around
+            tris += [a, d, c, a, c, b]
+    return verts, tris
+
+
 def _yaw_quat(yaw: float) -> tuple[float, float, float, float]:
     return (0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2))
 
@@ -302,7 +321,14 @@ class PybulletWorld:
     def _build_ball(self) -> int:
         p = self._p
         col = p.createCollisionShape(p.GEOM_SPHERE, radius=BALL_RADIUS_M)
-        vis = p.createVisualShape(p.GEOM_SPHERE, radius=BALL_RADIUS_M, rgbaColor=(*COLOR_BALL, 1))
+        # Rendered as a fine UV sphere, not GEOM_SPHERE: TinyRenderer draws GEOM_SPHERE as a
+        # coarse polyhedron whose outline lies inside the true silhouette, so perception saw a
+        # close ball too small and too high (at the bumper: area 0.273 against the analytic
+        # 0.320, y 0.42 against 0.51). With this mesh the error is below 0.003 at every range;
+        # the render time is unchanged (21 ms at 320x240). The collision shape stays a sphere.
+        verts, tris = _uv_sphere(*BALL_MESH_SEGMENTS)
+        vis = p.createVisualShape(p.GEOM_MESH, vertices=verts, indices=tris, normals=verts,
+                                  meshScale=[BALL_RADIUS_M] * 3, rgbaColor=(*COLOR_BALL, 1))
         body = p.createMultiBody(BALL_MASS_KG, col, vis, basePosition=(1, 0, BALL_RADIUS_M))
         p.changeDynamics(body, -1, lateralFriction=BALL_LATERAL_FRICTION,
                          rollingFriction=BALL_ROLLING_FRICTION,

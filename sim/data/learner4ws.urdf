@@ -113,22 +113,22 @@
   </joint>
   <link name="guide_left">
     <inertial><mass value="0.05"/>
-      <inertia ixx="9.54167e-05" ixy="0" ixz="0" iyy="0.000135417" iyz="0" izz="4.33333e-05"/></inertial>
-    <visual><geometry><box size="0.1 0.02 0.15"/></geometry></visual>
-    <collision><geometry><box size="0.1 0.02 0.15"/></geometry></collision>
+      <inertia ixx="2.83333e-05" ixy="0" ixz="0" iyy="6.83333e-05" iyz="0" izz="4.33333e-05"/></inertial>
+    <visual><geometry><box size="0.1 0.02 0.08"/></geometry></visual>
+    <collision><geometry><box size="0.1 0.02 0.08"/></geometry></collision>
   </link>
   <joint name="guide_left" type="fixed">
     <parent link="chassis"/><child link="guide_left"/>
-    <origin xyz="0.25 0.14 0" rpy="0 0 0"/>
+    <origin xyz="0.25 0.14 -0.035" rpy="0 0 0"/>
   </joint>
   <link name="guide_right">
     <inertial><mass value="0.05"/>
-      <inertia ixx="9.54167e-05" ixy="0" ixz="0" iyy="0.000135417" iyz="0" izz="4.33333e-05"/></inertial>
-    <visual><geometry><box size="0.1 0.02 0.15"/></geometry></visual>
-    <collision><geometry><box size="0.1 0.02 0.15"/></geometry></collision>
+      <inertia ixx="2.83333e-05" ixy="0" ixz="0" iyy="6.83333e-05" iyz="0" izz="4.33333e-05"/></inertial>
+    <visual><geometry><box size="0.1 0.02 0.08"/></geometry></visual>
+    <collision><geometry><box size="0.1 0.02 0.08"/></geometry></collision>
   </link>
   <joint name="guide_right" type="fixed">
     <parent link="chassis"/><child link="guide_right"/>
-    <origin xyz="0.25 -0.14 0" rpy="0 0 0"/>
+    <origin xyz="0.25 -0.14 -0.035" rpy="0 0 0"/>
   </joint>
 </robot>
