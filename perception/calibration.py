@@ -5,7 +5,7 @@ A calibration is a JSON file (the default, for the simulator's colours in ``sim/
 is ``perception/data/colors.json``)::
 
     {"hfov_deg": 80.0, "camera_height_m": 0.25, "camera_pitch_deg": 22.0,
-     "ball_radius_m": 0.10,
+     "ball_radius_m": 0.10, "goal_height_m": 0.30,
      "objects": {"ball":  [{"h": [3, 19], "s": [120, 255], "v": [60, 255]}],
                  "goal":  [...], "robot": [...]}}
 
@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 
 OBJECTS = ("ball", "goal", "robot")
-_SCALARS = ("hfov_deg", "camera_height_m", "camera_pitch_deg", "ball_radius_m")
+_SCALARS = ("hfov_deg", "camera_height_m", "camera_pitch_deg", "ball_radius_m", "goal_height_m")
 DEFAULT_PATH = Path(__file__).resolve().parent / "data" / "colors.json"
 
 
@@ -95,6 +95,8 @@ class Calibration:
         camera_height_m, camera_pitch_deg: the camera's height above the ground and downward
             tilt; with ``ball_radius_m`` they fix the size of a ball resting on the ground, so
             a ball cut by the border or an occluder is fitted from its direction alone.
+        goal_height_m: height of the goal's mouth; with the camera's height and pitch it
+            places a bottom corner of the mouth hidden behind the ball below its top corner.
     """
 
     ball: tuple[HsvRange, ...]
@@ -104,6 +106,7 @@ class Calibration:
     camera_height_m: float = 0.25
     camera_pitch_deg: float = 22.0
     ball_radius_m: float = 0.10
+    goal_height_m: float = 0.30
     _bounds: dict = field(default_factory=dict, compare=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -112,6 +115,8 @@ class Calibration:
         if not 0 < self.ball_radius_m < self.camera_height_m:
             raise ValueError("need 0 < ball_radius_m < camera_height_m, got "
                              f"{self.ball_radius_m} and {self.camera_height_m}")
+        if not self.goal_height_m > 0:
+            raise ValueError(f"goal_height_m must be > 0, got {self.goal_height_m}")
         if not -90.0 < self.camera_pitch_deg < 90.0:
             raise ValueError(f"camera_pitch_deg must be in (-90, 90), got "
                              f"{self.camera_pitch_deg}")

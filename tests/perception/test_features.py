@@ -175,3 +175,26 @@ def test_random_blobs_never_raise_or_give_nan():
         assert np.isfinite(v).all()
         assert f.ball_visible == bool(v[0] > 0) and f.goal_visible == bool(v[4] > 0)
         assert f.robot_visible == bool(v[15] > 0)
+
+
+def test_goal_bottom_hidden_by_the_ball_and_the_keeper_is_recovered():
+    # Ball (left) and keeper (right) hide the goal's whole bottom edge, so the posts do not
+    # meet below them: the bottom corners come from the top corners and the mouth's height.
+    sc = {k: np.array([v]) for k, v in zip(S.KEYS, (2.6, 1.2, -1.02, 2.9, 0.83, 2.75, 0.56,
+                                                      math.pi))}
+    _, goal, _ = proj.project_features(CAM, *S.scene_args(sc))
+    assert S.occlusion(CAM, sc)[0, 1] > 0.3  # much of the goal is hidden
+    f = extract_features(S.synthetic_image(CAM, sc, 0))
+    err = np.hypot(*((f.goal[3:] - goal[0, 3:]).reshape(4, 2) * [160, 120]).T)
+    assert err.max() <= 3.0, err  # (62.9 px at the bottom-left without the recovery)
+    assert f.goal[0] == pytest.approx(goal[0, 0], rel=0.1)
+
+
+def test_calibration_carries_the_mouth_height():
+    from sim.field import GOAL_HEIGHT_M
+
+    assert default_calibration().goal_height_m == pytest.approx(GOAL_HEIGHT_M)
+    with pytest.raises(ValueError, match="goal_height_m must be > 0"):
+        default_calibration().__class__(ball=default_calibration().ball,
+                                        goal=default_calibration().goal,
+                                        robot=default_calibration().robot, goal_height_m=0.0)
