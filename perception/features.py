@@ -455,20 +455,18 @@ def _recover_bottom(poly: np.ndarray, w: int, h: int, occluder: np.ndarray, f: f
 
     Where the ball and the keeper hide the whole bottom edge, the posts do not meet below
     them, so :func:`_cut_corners` cannot extend them: each top corner (off the image border)
-    gives its bottom corner by :func:`_below`, which is added if it lies in the image, under
-    occluder pixels and outside the polygon. Measured on 1,101 closed-loop frames in the
+    gives its bottom corner by :func:`_below`, which is added if it lies in the image and
+    under occluder pixels. Measured on 1,101 closed-loop frames in the
     pybullet pocket world: the goal's discrete state disagreed with the analytic features'
     in 28.1 % of the frames without this, 6.5 % with it."""
     s, t = poly[:, 0] + poly[:, 1], poly[:, 0] - poly[:, 1]
     extra = []
-    for top in (poly[np.argmin(s)], poly[np.argmax(t)]):
+    for top in (poly[s.argmin()].tolist(), poly[t.argmax()].tolist()):
         if min(top[0], top[1], w - top[0], h - top[1]) <= 2.01:
             continue  # a corner cut by the border is not the mouth's corner
         b = _below(top, w, h, f, mouth)
-        if b is None or not (0.0 <= b[0] <= w and 0.0 <= b[1] <= h):
-            continue
-        if _hidden(b, occluder) and cv2.pointPolygonTest(
-                poly.astype(np.float32), (float(b[0]), float(b[1])), False) < 0:
+        # (one inside the polygon would leave the hull as it is)
+        if b is not None and 0.0 <= b[0] <= w and 0.0 <= b[1] <= h and _hidden(b, occluder):
             extra.append(b)
     if not extra:
         return poly
