@@ -198,3 +198,23 @@ def test_calibration_carries_the_mouth_height():
         default_calibration().__class__(ball=default_calibration().ball,
                                         goal=default_calibration().goal,
                                         robot=default_calibration().robot, goal_height_m=0.0)
+
+
+def test_rendered_ball_at_the_bumper_has_its_true_size():
+    """The pybullet ball is drawn as a fine sphere: TinyRenderer's GEOM_SPHERE polyhedron lay
+    inside the silhouette, and a ball at the bumper came out 15 % too small (area 0.273
+    against 0.320)."""
+    pytest.importorskip("pybullet", reason="rendering needs the 'sim' extra (pybullet)")
+    from sim.field import ROBOT_LENGTH_M
+    from sim.world import PybulletWorld, WorldConfig
+
+    with PybulletWorld(WorldConfig(learner_pocket=True)) as world:
+        world.reset()
+        world.place(learner=(0.0, 0.0, 0.0), ball=(ROBOT_LENGTH_M / 2 + BALL_RADIUS_M, 0.0),
+                    keeper=(-3.0, 1.5, 0.0))
+        f = extract_features(world.render(CAM))
+        truth = proj.project_features(CAM, 0.0, 0.0, 0.0, ROBOT_LENGTH_M / 2 + BALL_RADIUS_M,
+                                      0.0, -3.0, 1.5, 0.0)[0]
+    assert f.ball_visible
+    assert f.ball[0] == pytest.approx(truth[0, 0], rel=0.02)
+    np.testing.assert_allclose(f.ball[1:], truth[0, 1:], atol=0.01)
