@@ -193,11 +193,10 @@ def test_goal_bottom_hidden_by_the_ball_and_the_keeper_is_recovered():
 def test_calibration_carries_the_mouth_height():
     from sim.field import GOAL_HEIGHT_M
 
-    assert default_calibration().goal_height_m == pytest.approx(GOAL_HEIGHT_M)
+    cal = default_calibration()
+    assert cal.goal_height_m == pytest.approx(GOAL_HEIGHT_M)
     with pytest.raises(ValueError, match="goal_height_m must be > 0"):
-        default_calibration().__class__(ball=default_calibration().ball,
-                                        goal=default_calibration().goal,
-                                        robot=default_calibration().robot, goal_height_m=0.0)
+        type(cal)(ball=cal.ball, goal=cal.goal, robot=cal.robot, goal_height_m=0.0)
 
 
 def test_rendered_ball_at_the_bumper_has_its_true_size():
