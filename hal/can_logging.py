@@ -42,6 +42,11 @@ class CanRecorder:
             raise FileNotFoundError(f"cannot record CAN to {self.path}: folder "
                                     f"{self.path.parent} does not exist")
         kwargs = {"channel": channel} if self.path.suffix == ".log" else {}
+        #: BLF numbers its channels (16 bits) and python-can takes the number from a channel
+        #: name's trailing digits: a bus named like "test-...a123456" could not be written
+        #: (every received frame failed to encode). One recorder records one bus, so BLF
+        #: frames are written without their name, on the writer's channel 1.
+        self._strip_channel = self.path.suffix.lower() == ".blf"
         self._writer = can.Logger(str(self.path), **kwargs)
         self._queue: queue.Queue[can.Message | None] = queue.Queue(maxsize=queue_size)
         self.dropped = 0
@@ -61,6 +66,8 @@ class CanRecorder:
             return
         frame = copy.copy(frame)
         frame.is_rx = rx
+        if self._strip_channel:
+            frame.channel = None
         if not frame.timestamp:
             frame.timestamp = time.time()
         try:

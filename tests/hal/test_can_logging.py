@@ -93,3 +93,20 @@ def test_recorder_drops_and_counts_when_its_queue_is_full(tmp_path):
 def test_recorder_into_a_missing_folder_says_so(tmp_path):
     with pytest.raises(FileNotFoundError, match="does not exist"):
         CanRecorder(tmp_path / "nope" / "x.log")
+
+
+def test_blf_records_frames_from_a_bus_whose_name_ends_in_a_large_number(tmp_path):
+    """BLF channels are 16-bit numbers taken from a name's trailing digits; frames received
+    on a bus named like a test's uuid channel ("test-...a123456") failed to encode and were
+    lost (the flaky BLF case of the drive test)."""
+    import can
+
+    path = tmp_path / "big.blf"
+    with CanRecorder(path) as rec:
+        for rx in (True, False):
+            rec.record(can.Message(arbitration_id=0x21, data=b"\x01\x02", is_extended_id=False,
+                                   channel="test-ab123456", timestamp=time.time()), rx=rx)
+    assert rec.errors == 0, rec.last_error
+    frames = list(read_log(path))
+    assert [f.is_rx for f in frames] == [True, False]
+    assert all(bytes(f.data) == b"\x01\x02" for f in frames)
