@@ -433,7 +433,7 @@ def lambda_targets(pend, offsets, n_trials, q_shoot, q_avoid, q_comb, relearn, n
 @jit
 def one_step_update_rows(rows, shoot_s, keeper_s, act, r_goal, r_coll, next_s, next_k,
                          terminal, q_shoot, q_avoid, q_comb, relearn, n_keeper, gamma,
-                         decay_of_count, tot, cnt):
+                         decay_of_count, tot, cnt, consistent=False):
     """:func:`one_step_update` of the transitions ``rows`` of per-trial arrays (gathered
     here, in the order of ``rows``, instead of by numpy fancy indexing in the caller);
     ``terminal``: one flag for all of them."""
@@ -447,7 +447,8 @@ def one_step_update_rows(rows, shoot_s, keeper_s, act, r_goal, r_coll, next_s, n
         g[3, j], g[4, j] = next_s[b], next_k[b]
         rg[j], rc[j] = r_goal[b], r_coll[b]
     return one_step_update(g[0], g[1], g[2], rg, rc, g[3], g[4], term, q_shoot, q_avoid,
-                           q_comb, relearn, n_keeper, gamma, decay_of_count, tot, cnt)
+                           q_comb, relearn, n_keeper, gamma, decay_of_count, tot, cnt,
+                           consistent)
 
 
 @jit
@@ -480,7 +481,8 @@ def _grouped_update(q, s, a, t, rows, decay_of_count, tot, cnt):
 
 @jit
 def one_step_update(shoot_s, keeper_s, act, r_goal, r_coll, next_s, next_k, terminal, q_shoot,
-                    q_avoid, q_comb, relearn, n_keeper, gamma, decay_of_count, tot, cnt):
+                    q_avoid, q_comb, relearn, n_keeper, gamma, decay_of_count, tot, cnt,
+                    consistent=False):
     """:meth:`learning.modular.ModularQ.update` in one call: the next states' values (the
     modules' greedy values; the value acted on where the transition's state relearns), the
     one-step targets ``r + gamma V`` (``r`` where terminal), then every table's batched
@@ -489,7 +491,11 @@ def one_step_update(shoot_s, keeper_s, act, r_goal, r_coll, next_s, next_k, term
     ``cnt``: all-zero float / int scratch of at least ``q_comb.size`` entries (left all-zero,
     :func:`_grouped_update`). Returns 0, or
     the 1-based position among ``shoot_s, keeper_s, act, next_s, next_k`` of an index outside
-    its table (then nothing was changed)."""
+    its table (then nothing was changed).
+
+    ``consistent``: the consistent Bellman operator (Bellemare et al., AAAI 2016): where a
+    module's next state is its state, the target bootstraps from the action taken,
+    ``gamma Q(s, a)``, instead of ``gamma max_b Q(s, b)``."""
     m = shoot_s.shape[0]
     na, ns_, nk_ = q_shoot.shape[1], q_shoot.shape[0], q_avoid.shape[0]
     for j in range(m):  # every index checked before any table changes; 1-based culprit
@@ -509,11 +515,18 @@ def one_step_update(shoot_s, keeper_s, act, r_goal, r_coll, next_s, next_k, term
     for j in range(m):
         comb[j] = shoot_s[j] * n_keeper + keeper_s[j]
         ns, nk = next_s[j], next_k[j]
-        v_shoot, v_avoid = _max_row(q_shoot, ns), _max_row(q_avoid, nk)
+        same_s = consistent and ns == shoot_s[j]
+        same_k = consistent and nk == keeper_s[j]
+        a = act[j]
+        v_shoot = q_shoot[ns, a] if same_s else _max_row(q_shoot, ns)
+        v_avoid = q_avoid[nk, a] if same_k else _max_row(q_avoid, nk)
         v_comb = 0.0
         if relearn[comb[j]]:
             n_rel += 1
-            v_comb = _acted_value(q_shoot, q_avoid, q_comb, relearn, ns, nk, n_keeper)
+            if same_s and same_k:
+                v_comb = q_comb[comb[j], a]
+            else:
+                v_comb = _acted_value(q_shoot, q_avoid, q_comb, relearn, ns, nk, n_keeper)
         r_sum = r_goal[j] + r_coll[j]
         if terminal[j]:
             t_shoot[j], t_avoid[j], t_comb[j] = r_goal[j] + 0.0, r_coll[j] + 0.0, r_sum + 0.0

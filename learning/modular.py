@@ -112,7 +112,8 @@ class ModularQ:
 
     # --- learning --------------------------------------------------------------------------
     def update(self, shoot_s, keeper_s, action, r_goal, r_collision, next_shoot_s,
-               next_keeper_s, terminal, alpha: float = ALPHA, gamma: float = GAMMA) -> None:
+               next_keeper_s, terminal, alpha: float = ALPHA, gamma: float = GAMMA,
+               consistent: bool = False) -> None:
         """One batched Q step of every module from ``B`` transitions (decision to decision).
 
         All targets are computed from the tables before any of them changes. Runs as one
@@ -121,8 +122,8 @@ class ModularQ:
         """
         from learning import kernels
 
-        if not 0.0 < alpha <= 1.0:
-            raise ValueError(f"learning rate alpha must be in (0, 1], got {alpha}")
+        if not 0.0 <= alpha <= 1.0:
+            raise ValueError(f"learning rate alpha must be in [0, 1], got {alpha}")
         names = ("shoot_s", "keeper_s", "action", "next_shoot_s", "next_keeper_s")
         idx = [np.asarray(v, np.int64).reshape(-1) for v in (shoot_s, keeper_s, action,
                                                              next_shoot_s, next_keeper_s)]
@@ -139,7 +140,8 @@ class ModularQ:
         bad = kernels.one_step_update(
             *idx[:3], column(r_goal, float), column(r_collision, float), *idx[3:],
             column(terminal, bool), self.q_shoot, self.q_avoid, self.q_comb, self.relearn,
-            self.n_keeper, float(gamma), self._decay(alpha, m), *self._scratch())
+            self.n_keeper, float(gamma), self._decay(alpha, m), *self._scratch(),
+            bool(consistent))
         if bad:
             hi = (self.q_shoot.shape[0], self.n_keeper, self.n_actions, self.q_shoot.shape[0],
                   self.n_keeper)[bad - 1]
@@ -148,21 +150,22 @@ class ModularQ:
 
     def update_rows(self, rows, shoot_s, keeper_s, action, r_goal, r_collision, next_shoot_s,
                     next_keeper_s, terminal: bool, alpha: float = ALPHA,
-                    gamma: float = GAMMA) -> None:
+                    gamma: float = GAMMA, consistent: bool = False) -> None:
         """:meth:`update` of the transitions ``rows`` of per-trial arrays (the batched trial
         loop's): the same as ``update(shoot_s[rows], ..., full(len(rows), terminal))``
         without the gathers in numpy. ``rows`` and the state and action arrays int64,
         ``r_goal``, ``r_collision`` float64, all 1-D."""
         from learning import kernels
 
-        if not 0.0 < alpha <= 1.0:
-            raise ValueError(f"learning rate alpha must be in (0, 1], got {alpha}")
-        if len(rows) == 0:
+        if not 0.0 <= alpha <= 1.0:
+            raise ValueError(f"learning rate alpha must be in [0, 1], got {alpha}")
+        if len(rows) == 0 or alpha == 0.0:  # a learning rate of 0 leaves the tables as they are
             return
         bad = kernels.one_step_update_rows(
             rows, shoot_s, keeper_s, action, r_goal, r_collision, next_shoot_s, next_keeper_s,
             bool(terminal), self.q_shoot, self.q_avoid, self.q_comb, self.relearn,
-            self.n_keeper, float(gamma), self._decay(alpha, len(rows)), *self._scratch())
+            self.n_keeper, float(gamma), self._decay(alpha, len(rows)), *self._scratch(),
+            bool(consistent))
         if bad:
             names = ("shoot_s", "keeper_s", "action", "next_shoot_s", "next_keeper_s")
             hi = (self.q_shoot.shape[0], self.n_keeper, self.n_actions, self.q_shoot.shape[0],

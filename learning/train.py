@@ -70,7 +70,7 @@ import numpy as np
 
 from learning import kernels
 from learning.curriculum import ComplexityScheduler, EasyMissions
-from learning.modular import ModularQ
+from learning.modular import CONFLICT_MARGIN, ModularQ
 from learning.policy import (
     OBJECTS,
     LearnedPolicy,
@@ -99,7 +99,7 @@ MAX_ORDERS = {"ball": 4, "goal": 2, "keeper": 4}
 # --- identification ----------------------------------------------------------------------------
 def collect_exploration(n_trials: int, steps: int, seed: int, keeper_speed: float = 1.0,
                         mean_hold: float = 4.0, batch: int = 512, difficulty: float = 1.0,
-                        pocket: bool = False):
+                        pocket: bool = False, keeper: str = "box"):
     """Roll out exploring actions (uniform random, each held a geometric number of steps of
     mean ``mean_hold``) in the fast simulator, from starts of the given ``difficulty``
     (:func:`sim.rules.sample_starts`), in the flat-bumper world or with the ball ``pocket``.
@@ -115,7 +115,7 @@ def collect_exploration(n_trials: int, steps: int, seed: int, keeper_speed: floa
     for start in range(0, n_trials, batch):
         n = min(batch, n_trials - start)
         sim = FastSim(n, keeper_speed=keeper_speed, seed=int(rng.integers(2**31)),
-                      difficulty=difficulty, pocket=pocket)
+                      difficulty=difficulty, pocket=pocket, keeper=keeper)
         f = sim.reset()
         a = rng.integers(0, NUM_ACTIONS, n)
         A, F, V = np.zeros((n, steps), np.int64), np.zeros((n, steps, 20)), np.zeros(
@@ -190,7 +190,7 @@ IDENTIFY_STARTS = {"full": (1.0,), "mixed": (0.0, 0.5, 1.0)}
 
 
 def build_model(seed: int = 0, n_trials: int = 600, steps: int = 200, starts: str = "full",
-                thresholds: str = "tercile", pocket: bool = False):
+                thresholds: str = "tercile", pocket: bool = False, keeper: str = "box"):
     """Exploration at keeper speed 1.0 -> models + quantiser (the paper's step 1-2).
 
     ``starts``: ``"full"`` (the default) explores from the full start distribution;
@@ -214,10 +214,11 @@ def build_model(seed: int = 0, n_trials: int = 600, steps: int = 200, starts: st
                          f"level ({len(levels)} for starts={starts!r}), got n_trials={n_trials};"
                          f" use a few hundred")
     if len(levels) == 1:
-        a, f, v = collect_exploration(n_trials, steps, seed, pocket=pocket)
+        a, f, v = collect_exploration(n_trials, steps, seed, pocket=pocket, keeper=keeper)
     else:
         parts = [collect_exploration(n_trials // len(levels), steps, seed + 1 + i,
-                                     difficulty=d, pocket=pocket) for i, d in enumerate(levels)]
+                                     difficulty=d, pocket=pocket, keeper=keeper)
+                 for i, d in enumerate(levels)]
         a, f, v = (np.concatenate([p[i] for p in parts]) for i in range(3))
     models = identify_models(a, f, v)
     return models, fit_quantiser(models, a, f, v, thresholds)
@@ -251,13 +252,26 @@ class TrainConfig:
     escape: bool = False  #: departure: hold-cap re-decision, same state, skips the held action
     eval_escape: bool = False  #: the policy acts with ``escape`` when frozen (not in training)
     pocket: bool = False  #: the world: flat bumper (default) or the ball pocket (``FastSim``)
+    keeper: str = "box"  #: the world: the keeper's rule (:data:`sim.keeper.KEEPER_RULES`)
     #: departure: ``{object: leading components}`` whose change ends a held action (objects
     #: left out: all); None = any change of the discrete state (the paper's group)
     hold_on: dict | None = None
     #: departure: the learning rate falls linearly from ``alpha`` to this over the run's
     #: trials (None = constant ``alpha``, the paper's)
     alpha_end: float | None = None
+    #: with ``alpha_end``: the fall starts again from ``alpha`` at every change of keeper
+    #: speed or dimension and lasts ``alpha_span`` trials (None: the run's remaining trials)
+    alpha_restart: bool = False
+    #: with ``alpha_end``: trials over which the learning rate falls (None: the whole run, or
+    #: with ``alpha_restart`` what remains of it at each change)
+    alpha_span: int | None = None
     lem_max_trials: int = 4000  #: easy missions: trials at a level before moving on anyway
+    reward_collision: float = REWARD_COLLISION  #: reward on entering a contact (the paper's)
+    #: the coordination's conflict margin (:class:`learning.modular.ModularQ`)
+    conflict_margin: float = CONFLICT_MARGIN
+    #: departure: the consistent Bellman operator (a module whose state did not change
+    #: bootstraps from the action taken, not the best one; ``kernels.one_step_update``)
+    consistent: bool = False
 
 
 @dataclass
@@ -440,7 +454,7 @@ def run_trials(policy: LearnedPolicy, sim: FastSim, coder: StateCoder, n_trials:
                 hist.push(upd, prev_s, prev_k, act, r_goal, r_coll)
             else:
                 q.update_rows(upd, prev_s, prev_k, act, r_goal, r_coll, shoot, k, False,
-                              cfg.alpha, cfg.gamma)
+                              cfg.alpha, cfg.gamma, cfg.consistent)
         if nd:
             d = rows_d[:nd]
             if marking:
@@ -457,7 +471,8 @@ def run_trials(policy: LearnedPolicy, sim: FastSim, coder: StateCoder, n_trials:
         res = sim.step(act)
         n_active, n_ended = kernels.after_step(
             active, res.goal, res.ball_out, res.timeout, res.collision, hold, r_goal, r_coll,
-            collided, act, ACTION_V, ACTION_PHI, u_prev, ended, REWARD_GOAL, REWARD_COLLISION)
+            collided, act, ACTION_V, ACTION_PHI, u_prev, ended, REWARD_GOAL,
+            float(cfg.reward_collision))
         steps += n_active
         feats = res.features
         if not n_ended:
@@ -525,11 +540,12 @@ def train(models: dict, quantiser: Quantiser, cfg: TrainConfig, progress=None,
     if cfg.learner not in ("modular", "plain"):
         raise ValueError(f"learner must be 'modular' or 'plain', got {cfg.learner!r}")
     q = ModularQ(models["ball"].order, models["goal"].order, cfg.dim,
-                 plain=cfg.learner == "plain")
+                 margin=cfg.conflict_margin, plain=cfg.learner == "plain")
     policy = LearnedPolicy(models, quantiser, q, cfg.hold_cap,
                            {"mode": cfg.mode, "seed": cfg.seed,
                             "escape": bool(cfg.escape or cfg.eval_escape),
-                            "pocket": bool(cfg.pocket), "hold_on": _hold_on(cfg.hold_on, q)})
+                            "pocket": bool(cfg.pocket), "keeper": cfg.keeper,
+                            "hold_on": _hold_on(cfg.hold_on, q)})
     sched = ComplexityScheduler(cfg.mode, cfg.dim, models["keeper"].order, cfg.speed,
                                 max_speed=cfg.max_speed, **cfg.scheduler)
     lem = EasyMissions(tuple(cfg.lem_levels), max_trials=cfg.lem_max_trials) if cfg.lem else None
@@ -539,6 +555,7 @@ def train(models: dict, quantiser: Quantiser, cfg: TrainConfig, progress=None,
     bins = _Bins()
     evals: list[dict] = []
     n_done = [0]
+    fall = [0, cfg.alpha_span or cfg.trials]  #: (trial the learning rate's fall began, span)
     eval_wall = [0.0]
     best: list = [-1.0, None]  #: (success, ModularQ) of the best periodic evaluation
 
@@ -546,7 +563,7 @@ def train(models: dict, quantiser: Quantiser, cfg: TrainConfig, progress=None,
         n_done[0] += 1
         if cfg.alpha_end is not None:
             run_cfg.alpha = cfg.alpha + (cfg.alpha_end - cfg.alpha) * min(
-                1.0, n_done[0] / cfg.trials)
+                1.0, (n_done[0] - fall[0]) / max(fall[1], 1))
         if cfg.eval_every and n_done[0] % cfg.eval_every == 0:
             te = time.perf_counter()
             ev = evaluate(policy, cfg.eval_trials, speed=sched.speed,
@@ -569,6 +586,9 @@ def train(models: dict, quantiser: Quantiser, cfg: TrainConfig, progress=None,
         if speed != sched.speed or (lem is not None and difficulty != lem.difficulty):
             return None
         ch = sched.record(success)
+        if ch is not None and cfg.alpha_restart:
+            fall[0] = n_done[0]
+            fall[1] = cfg.alpha_span or max(cfg.trials - n_done[0], 1)
         if ch is not None and ch.reason == "stuck->axis":
             if not cfg.carry_values:
                 q.reset_values()
@@ -576,7 +596,7 @@ def train(models: dict, quantiser: Quantiser, cfg: TrainConfig, progress=None,
         return None
 
     in_start_order = StartOrder(schedule)
-    sim = FastSim(cfg.batch, seed=int(rng.integers(2**31)), pocket=cfg.pocket)
+    sim = FastSim(cfg.batch, seed=int(rng.integers(2**31)), pocket=cfg.pocket, keeper=cfg.keeper)
     coder = StateCoder(models, quantiser, cfg.dim, cfg.batch)
     steps = run_trials(policy, sim, coder, cfg.trials, rng, run_cfg, True, on_trial,
                        difficulty=lambda: lem.difficulty if lem else 1.0,
@@ -610,7 +630,8 @@ def evaluate(policy: LearnedPolicy, n_trials: int, speed: float = 0.0, seed: int
     outcomes = []
     batch = min(batch, n_trials)
     sim = FastSim(batch, seed=int(rng.integers(2**31)),
-                  pocket=bool(policy.meta.get("pocket", False)))
+                  pocket=bool(policy.meta.get("pocket", False)),
+                  keeper=str(policy.meta.get("keeper", "box")))
     coder = policy.coder(batch)
     run_trials(policy, sim, coder, n_trials, rng, cfg, False,
                lambda i, s, c, sp, di: outcomes.append((s, c)), difficulty=lambda: difficulty,

@@ -99,7 +99,7 @@ from sim.field import (
     STEER_RATE_RPS,
     TRIAL_TIMEOUT_S,
 )
-from sim.keeper import keeper_velocity
+from sim.keeper import keeper_rule_edges, keeper_velocity
 from sim.kinematics import ACTION_PHI, ACTION_V, NUM_ACTIONS, action_to_modules, modules_to_twist
 from sim.rules import (
     CHASSIS_RECT,
@@ -194,7 +194,8 @@ class FastSim:
 
     def __init__(self, n: int, keeper_speed=0.0, seed: int = 0,
                  camera: CameraModel = DEFAULT_CAMERA, substeps: int = SUBSTEPS,
-                 difficulty: float = 1.0, physics: str = "numba", pocket: bool = False) -> None:
+                 difficulty: float = 1.0, physics: str = "numba", pocket: bool = False,
+                 keeper: str = "box") -> None:
         if int(n) < 1:
             raise ValueError(f"batch size n must be >= 1, got {n}")
         if int(substeps) < 1:
@@ -204,6 +205,9 @@ class FastSim:
         self.n = int(n)
         self.physics = physics
         self.pocket = bool(pocket)
+        self.keeper = keeper
+        #: the keeper's rule as ``(front_x, wait_x)`` (:data:`sim.keeper.KEEPER_RULES`)
+        self._keeper_rule = keeper_rule_edges(keeper)
         #: the learner's rectangles (chassis, then the guides), CHASSIS_RECT layout
         self._learner_rects = (CHASSIS_RECT, *POCKET_GUIDES) if self.pocket else (CHASSIS_RECT,)
         self._touch_rects = np.array(self._learner_rects, dtype=float)
@@ -215,7 +219,7 @@ class FastSim:
         self._dt = CONTROL_PERIOD_S / self.substeps
         self._params = np.array([self._dt, STEER_RATE_RPS * self._dt, BALL_ROLL_DECEL_MPS2,
                                  WALL_RESTITUTION, BUMPER_RESTITUTION, BUMPER_GRIP,
-                                 KEEPER_RESTITUTION, float(self.pocket)])
+                                 KEEPER_RESTITUTION, float(self.pocket), *self._keeper_rule])
         self._arcs: np.ndarray | None = None  #: numba kernel's settled-steering arcs
         z = np.zeros(self.n)
         self.steer = np.zeros((self.n, 4))  #: learner's module steering angles, rad
@@ -462,7 +466,8 @@ class FastSim:
     def _keeper_motion(self, live, rdt):
         """The keeper's world velocity over the sub-step (its steering slewed), ``(n,)`` x 2."""
         moving = live & (self.keeper_speed > 0)
-        kvx, kvy = keeper_velocity(self.kx, self.ky, self.bx, self.by, self.keeper_speed)
+        kvx, kvy = keeper_velocity(self.kx, self.ky, self.bx, self.by, self.keeper_speed,
+                                   self._keeper_rule)
         c, s = np.cos(self.kyaw), np.sin(self.kyaw)
         vx, vy = c * kvx + s * kvy, -s * kvx + c * kvy  # body frame
         speed = np.where(moving, np.hypot(vx, vy), 0.0)

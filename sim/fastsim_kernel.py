@@ -39,7 +39,7 @@ from sim.field import (
     ROBOT_WIDTH_M,
     VMAX_MPS,
 )
-from sim.keeper import GUARD_X_MAX_M, GUARD_X_MIN_M, GUARD_Y_MAX_M, KEEPER_GAIN_PER_S
+from sim.keeper import GUARD_X_MAX_M, GUARD_Y_MAX_M, KEEPER_GAIN_PER_S
 from sim.numba_jit import jit
 from sim.rules import CONTACT_MARGIN_M, POCKET_GUIDES
 
@@ -58,7 +58,8 @@ _POS_NORM = float(_POS[:, 0] @ _POS[:, 0] + _POS[:, 1] @ _POS[:, 1])
 
 #: Layout of the ``params`` vector of :func:`physics_step`.
 PARAM_NAMES = ("dt", "steer_step", "roll_decel", "wall_restitution", "bumper_restitution",
-               "bumper_grip", "keeper_restitution", "pocket_guides")
+               "bumper_grip", "keeper_restitution", "pocket_guides", "guard_front_x",
+               "guard_wait_x")
 
 
 _jit = jit
@@ -244,6 +245,7 @@ def physics_step(actions, live, substeps, params, mod_speed, mod_steer, arc, kee
                                                     params[3], params[4], params[5],
                                                     params[6])
     pocket = params[7] != 0
+    front_x, wait_x = params[8], params[9]  # the keeper's rule (sim.keeper.KEEPER_RULES)
     fwd = _GL if pocket else 0.0  # the learner's footprint reaches this far past the bumper
     nrect = 3 if pocket else 1  # the learner's rectangles: chassis, then the guides
     # Contact reaches (centre distance within which a rectangle can touch the ball), once.
@@ -290,7 +292,7 @@ def physics_step(actions, live, substeps, params, mod_speed, mod_steer, arc, kee
             # Keeper: crab toward the clamped ball, along its slewed wheels.
             kvx = kvy = 0.0
             if vmax > 0:
-                tx = _clip(bx[i], GUARD_X_MIN_M, GUARD_X_MAX_M)
+                tx = _clip(bx[i], front_x, GUARD_X_MAX_M) if bx[i] >= front_x else wait_x
                 ty = _clip(by[i], -GUARD_Y_MAX_M, GUARD_Y_MAX_M)
                 kvx, kvy = KEEPER_GAIN_PER_S * (tx - kx[i]), KEEPER_GAIN_PER_S * (ty - ky[i])
                 norm = math.hypot(kvx, kvy)

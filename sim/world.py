@@ -80,7 +80,13 @@ from sim.field import (
     WALL_THICKNESS_M,
     WHEEL_RADIUS_M,
 )
-from sim.keeper import GUARD_X_MAX_M, KEEPER_YAW_RAD, keeper_velocity, world_to_body
+from sim.keeper import (
+    GUARD_X_MAX_M,
+    KEEPER_YAW_RAD,
+    keeper_rule_edges,
+    keeper_velocity,
+    world_to_body,
+)
 from sim.kinematics import modules_to_twist, twist_to_modules
 from sim.rules import EVENT_BALL_OUT, EVENT_GOAL, ball_event, sample_starts
 from sim.urdf import (
@@ -140,6 +146,8 @@ class WorldConfig:
         learner_pocket: the learner carries its ball-pocket guides (``sim/data/learner4ws.urdf``;
             the fast simulator's ``FastSim(pocket=...)``); ``False`` (default, see
             :mod:`sim.fastsim` for why): the flat bumper alone.
+        keeper_rule: how the keeper chases the ball (:data:`sim.keeper.KEEPER_RULES`; the
+            fast simulator's ``FastSim(keeper=...)``).
     """
 
     keeper_speed: float = 0.0
@@ -150,8 +158,10 @@ class WorldConfig:
     keeper_update_steps: int = 4
     drive_model: str = "odometry"
     learner_pocket: bool = False
+    keeper_rule: str = "box"
 
     def __post_init__(self) -> None:
+        keeper_rule_edges(self.keeper_rule)  # an unknown rule: a ValueError naming the valid ones
         if not 0.0 <= self.keeper_speed <= 1.0:
             raise ValueError(
                 f"keeper_speed is a fraction of vmax in [0, 1], got {self.keeper_speed}")
@@ -510,7 +520,8 @@ class PybulletWorld:
     def _keeper_behaviour(self) -> None:
         kx, ky, kyaw = self._pose("keeper")
         bx, by, _ = self._p.getBasePositionAndOrientation(self._ball)[0]
-        vxw, vyw = keeper_velocity(kx, ky, bx, by, self.config.keeper_speed)
+        vxw, vyw = keeper_velocity(kx, ky, bx, by, self.config.keeper_speed,
+                                   keeper_rule_edges(self.config.keeper_rule))
         vx, vy = world_to_body(vxw, vyw, kyaw)
         speed, steer = twist_to_modules(vx, vy, 0.0, hold_steer_rad=self._targets["keeper"][1])
         self.apply_module_command("keeper", speed, steer)
