@@ -1,17 +1,15 @@
-"""One training run at keeper speed 0: wall time, the learning curve and the success rate
-measured from the full start distribution. Targets (issue 7): success > 60 % within 80,000
-trials, <= 30 s per run.
+"""One training run of a learner set-up (``--profile``, default ``best``): its wall time, its
+learning curve and the final policy's success from the full start distribution.
 
-``python benchmarks/bench_learning.py [--trials N] [--learner modular|plain] [--lam L]
-[--alpha A] [--escape] [--model FOLDER] [--png PATH] [--pocket] [--identify-starts
-full|mixed] [--identify-trials N] [--thresholds tercile|kmeans] [--hold-on ball=1,goal=2]
-[--lem-levels 0,0.1,...,1] [--lem-max-trials N] [--alpha-end A]``. Without options: the
-paper-faithful set-up (about 2 %). ``python benchmarks/bench_learning.py
-@configs/best-setup.args --seed S`` reads the best set-up's options from that file
-(``learning/EXPERIMENTS.md`` section 10.8: 64-69 % on six seeds). The curve's training bins
-are at the easy-missions start difficulty of the moment (shown); the dots are frozen-policy
-evaluations (10 % random actions) from the FULL start distribution, every ``--eval-every``
-trials. The PNG goes to ``benchmarks/out/learning_curve.png`` by default.
+``python benchmarks/bench_learning.py [--profile best|paper|FILE] [--seed S] [profile
+overrides, see learning/options.py] [--model FOLDER] [--eval-every N] [--png PATH]``. Every
+setting is the profile's unless an option overrides it; nothing is set here in code. The seed
+selects the model too: each seed identifies its own model from its own exploration (a
+``--model`` folder is reused when it exists). Targets: one 80,000-trial run <= 25 s (target
+10 s). The curve's training bins are at the easy-missions start difficulty of the moment
+(shown); the dots are frozen-policy evaluations (10 % random actions) from the FULL start
+distribution at the keeper speed of the moment, every ``--eval-every`` trials. The PNG goes to
+``benchmarks/out/learning_curve_<profile>.png`` by default.
 """
 
 from __future__ import annotations
@@ -22,8 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
-from learning.options import add_setup_options, config_kwargs, identify_kwargs
-from learning.train import TrainConfig, build_model, load_model, save_model, train
+from learning.options import add_profile_options, profile_from_args
+from learning.train import build_model, load_model, save_model, train
 
 
 def plot(res, path: Path, title: str) -> None:
@@ -60,34 +58,29 @@ def plot(res, path: Path, title: str) -> None:
     fig.savefig(path, dpi=90, bbox_inches="tight")
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(fromfile_prefix_chars="@")  # @configs/best-setup.args
-    ap.add_argument("--trials", type=int, default=80_000)
-    ap.add_argument("--learner", default="modular", choices=("modular", "plain"))
-    ap.add_argument("--lam", type=float, default=None)
-    ap.add_argument("--dim", type=int, default=4)
-    ap.add_argument("--batch", type=int, default=1024)
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser()
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--eval-every", type=int, default=10_000)
-    ap.add_argument("--escape", action="store_true",
-                    help="evaluate the frozen policy with the hold-cap escape (eval_escape)")
     ap.add_argument("--model", default=None, help="model folder (built and saved if missing)")
-    add_setup_options(ap)
-    ap.add_argument("--png", default="benchmarks/out/learning_curve.png")
-    args = ap.parse_args()
+    ap.add_argument("--png", default=None)
+    add_profile_options(ap)
+    return ap
+
+
+def main() -> None:
+    args = build_parser().parse_args()
+    profile = profile_from_args(args)
     t0 = time.perf_counter()
     if args.model and Path(args.model).exists():
         models, quantiser = load_model(args.model)
     else:
-        models, quantiser = build_model(seed=0, **identify_kwargs(args))
+        models, quantiser = build_model(seed=args.seed, **profile.identify_kwargs())
         if args.model:
             save_model(args.model, models, quantiser)
-    print(f"model: orders { {o: m.order for o, m in models.items()} } "
-          f"({time.perf_counter() - t0:.1f} s)")
-    cfg = TrainConfig(trials=args.trials, max_speed=0.0, dim=args.dim, learner=args.learner,
-                      lam=args.lam, batch=args.batch, seed=args.seed,
-                      eval_every=args.eval_every, eval_escape=args.escape,
-                      **config_kwargs(args))
+    print(f"profile {profile.name}; model of seed {args.seed}: orders "
+          f"{ {o: m.order for o, m in models.items()} } ({time.perf_counter() - t0:.1f} s)")
+    cfg = profile.train_config(args.seed, eval_every=args.eval_every)
     acc = []
 
     def progress(row):
@@ -97,24 +90,26 @@ def main() -> None:
             s = sum(r["success"] for r in last) / 20
             c = sum(r["collision"] for r in last) / 20
             print(f"trial {row['trial']:6d}: success {100 * s:5.1f}% collision {100 * c:5.1f}%"
-                  f" start difficulty {row['difficulty']:.2f}", flush=True)
+                  f" start difficulty {row['difficulty']:.2f} speed {row['speed']:.1f} "
+                  f"dim {row['dim']}", flush=True)
 
     res = train(models, quantiser, cfg, progress=progress)
     for e in res.evals:
-        print(f"eval at trial {e['trial']}: full starts, 10 % random: success "
-              f"{100 * e['success']:.1f}% collision {100 * e['collision']:.1f}%")
-    print(f"run: {args.trials} trials, {res.steps} steps, {res.wall_s:.1f} s training "
-          f"({res.steps / res.wall_s:,.0f} steps/s); target <= 30 s for 80,000")
-    print(f"final evaluation (full starts, 10 % random): {res.evaluation}")
-    title = (f"{args.learner} Q, lam={args.lam}, alpha={cfg.alpha}, escape={args.escape}, "
-             f"alpha_end={args.alpha_end}, identification {args.identify_starts} starts "
-             f"x {args.identify_trials or 'default'} trials,\nhold_on={args.hold_on}, "
-             f"pocket={args.pocket}, "
-             f"dim {args.dim}, keeper "
-             f"speed 0, seed {args.seed}: final {100 * res.evaluation['success']:.1f}% "
-             "from full starts")
-    plot(res, Path(args.png), title)
-    print(f"curve: {args.png}")
+        print(f"eval at trial {e['trial']}: full starts, 10 % random, keeper speed "
+              f"{e['speed']:.1f}: "
+              f"success {100 * e['success']:.1f}% collision {100 * e['collision']:.1f}%")
+    print(f"run: {cfg.trials} trials, {res.steps} steps, {res.wall_s:.1f} s training "
+          f"({res.steps / res.wall_s:,.0f} steps/s); target <= 25 s (10 s) for 80,000")
+    for c in res.changes[1:]:
+        print(f"  change at trial {c['trial']}: speed {c['speed']:.1f} dim {c['dim']} "
+              f"({c['reason']})")
+    ev = res.evaluation
+    print(f"final evaluation (full starts, keeper speed {ev['speed']:.1f}, 10 % random): "
+          f"success {100 * ev['success']:.1f}% collision {100 * ev['collision']:.1f}%")
+    png = Path(args.png or f"benchmarks/out/learning_curve_{profile.name}.png")
+    plot(res, png, f"profile {profile.name}, seed {args.seed}: {cfg.mode} from dim {cfg.dim}, "
+                   f"final speed {ev['speed']:.1f}, {100 * ev['success']:.1f}% from full starts")
+    print(f"curve: {png}")
 
 
 if __name__ == "__main__":

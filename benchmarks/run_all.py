@@ -11,9 +11,8 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 #: benchmarks run more than once, with these argument lists (default: once, no arguments).
-#: bench_learning: the paper-faithful defaults, then the best set-up beside them (issue 7).
-RUNS = {"bench_learning": ([], ["@configs/best-setup.args",
-                                "--png", "benchmarks/out/learning_curve_best.png"])}
+#: bench_learning: the main set-up (profile "best"), then the paper-faithful one beside it.
+RUNS = {"bench_learning": (["--profile", "best"], ["--profile", "paper"])}
 
 
 def main(argv: list[str]) -> int:
@@ -23,7 +22,7 @@ def main(argv: list[str]) -> int:
     failed = []
     for script in scripts:
         for extra in RUNS.get(script.stem, ([],)):
-            name = " ".join([script.stem, *extra[:1]])
+            name = " ".join([script.stem, *extra[:2]])
             print(f"\n=== {name} ===", flush=True)
             t0 = time.perf_counter()
             rc = subprocess.call([sys.executable, str(script), *extra], cwd=HERE.parent)

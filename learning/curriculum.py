@@ -85,6 +85,7 @@ class ComplexityScheduler:
         self.trials = 0
         self.finished = False
         self.changes: list[Change] = [Change(0, self.speed, self.dim, "start")]
+        self._at = 0
         self._new_level()
 
     def _new_level(self) -> None:
@@ -98,9 +99,15 @@ class ComplexityScheduler:
         """Success rate over the current window (nan before any trial at this setting)."""
         return self._hits / len(self._recent) if self._recent else float("nan")
 
-    def record(self, success: bool) -> Change | None:
-        """Feed one finished trial; returns the change it triggered, if any."""
+    def record(self, success: bool, trial: int | None = None) -> Change | None:
+        """Feed one finished trial; returns the change it triggered, if any.
+
+        ``trial``: the run's trial count to log a change at (the count of the run's bins,
+        which includes trials the scheduler is not fed, e.g. easy missions); default the
+        trials fed to this scheduler.
+        """
         self.trials += 1
+        self._at = self.trials if trial is None else int(trial)
         _push(self, success)
         self._since_change += 1
         if self.finished or self._since_change < self.window:
@@ -127,7 +134,7 @@ class ComplexityScheduler:
         return self._log(reason)
 
     def _log(self, reason: str) -> Change:
-        ch = Change(self.trials, self.speed, self.dim, reason)
+        ch = Change(self._at, self.speed, self.dim, reason)
         self.changes.append(ch)
         self._new_level()
         return ch
@@ -157,8 +164,9 @@ class EasyMissions:
     def done(self) -> bool:
         return self.level == len(self.levels) - 1
 
-    def record(self, success: bool) -> bool:
-        """Feed one finished trial; True when the difficulty rose."""
+    def record(self, success: bool, trial: int | None = None) -> bool:
+        """Feed one finished trial; True when the difficulty rose (logged at ``trial``, the
+        run's trial count, default the trials fed here)."""
         self.trials += 1
         if self.done:
             return False
@@ -168,7 +176,7 @@ class EasyMissions:
         if (full and self._hits / self.window >= self.criterion) or \
                 self._at_level >= self.max_trials:
             self.level += 1
-            self.changes.append((self.trials, self.difficulty))
+            self.changes.append((self.trials if trial is None else int(trial), self.difficulty))
             self._recent.clear()
             self._hits = 0
             self._at_level = 0

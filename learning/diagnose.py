@@ -2,12 +2,9 @@
 
 Used for the lab notebook (``learning/EXPERIMENTS.md``); nothing in training depends on it.
 
-* :func:`feature_expert` - a hand-written controller on the raw camera features (chase the
-  ball, then push it towards the goal's image centroid; search towards the side an object
-  was lost on; with ``goal_right`` given, a ball on the bumper with the goal out of view is
-  turned towards the side the goal was last seen on, the memory the learner's lost-left /
-  lost-right goal codes carry). It tells how shootable the world and the start
-  distribution are.
+* :func:`rollout` - the hand-written controller on the raw camera features
+  (:func:`learning.baselines.feature_expert`). It tells how shootable the world and the
+  start distribution are.
 * :func:`distill` - the expert's actions tabulated on the learner's discrete state (majority
   action per state over the expert's own rollouts), turned into a greedy table policy: how
   much of the expert the quantised CVA state can express.
@@ -23,29 +20,10 @@ import sys
 
 import numpy as np
 
+from learning.baselines import feature_expert
 from learning.modular import ModularQ
 from learning.policy import FEATURE_SLICES, OBJECTS, LearnedPolicy, StateCoder, action_codes
 from sim.fastsim import FastSim
-
-#: ball lower in the image than this (normalised y) = on or at the bumper
-NEAR_BALL_Y = 0.25
-
-
-def feature_expert(features: np.ndarray, last_right: np.ndarray,
-                   goal_right: np.ndarray | None = None) -> np.ndarray:
-    """Actions ``(B,)`` of the hand-written controller from features ``(B, 20)`` and, per
-    trial, whether the ball (``last_right``) and the goal (``goal_right``; None = no goal
-    memory: push straight on) were last seen right of the image centre."""
-    f = np.asarray(features, float)
-    bvis, gvis = f[:, 0] > 0, f[:, 4] > 0
-    bx, by, gx = f[:, 1], f[:, 2], f[:, 5]
-    act = np.where(last_right, 3, 2)  # ball out of view: turn towards where it was
-    near = bvis & (by > NEAR_BALL_Y)
-    far = bvis & ~near
-    act = np.where(far, np.where(bx < -0.15, 2, np.where(bx > 0.15, 3, 1)), act)
-    tgt = np.where(gvis, gx, bx if goal_right is None else np.where(goal_right, 1.0, -1.0))
-    act = np.where(near, np.where(tgt < -0.2, 2, np.where(tgt > 0.2, 3, 1)), act)
-    return act.astype(np.int64)
 
 
 def rollout(n: int, difficulty: float = 1.0, seed: int = 0, epsilon: float = 0.0,

@@ -266,6 +266,7 @@ class TrainConfig:
     #: with ``alpha_restart`` what remains of it at each change)
     alpha_span: int | None = None
     lem_max_trials: int = 4000  #: easy missions: trials at a level before moving on anyway
+    profile: str = ""  #: the learner set-up this run is a run of (:mod:`learning.profile`)
     reward_collision: float = REWARD_COLLISION  #: reward on entering a contact (the paper's)
     #: the coordination's conflict margin (:class:`learning.modular.ModularQ`)
     conflict_margin: float = CONFLICT_MARGIN
@@ -545,6 +546,7 @@ def train(models: dict, quantiser: Quantiser, cfg: TrainConfig, progress=None,
                            {"mode": cfg.mode, "seed": cfg.seed,
                             "escape": bool(cfg.escape or cfg.eval_escape),
                             "pocket": bool(cfg.pocket), "keeper": cfg.keeper,
+                            "profile": cfg.profile,
                             "hold_on": _hold_on(cfg.hold_on, q)})
     sched = ComplexityScheduler(cfg.mode, cfg.dim, models["keeper"].order, cfg.speed,
                                 max_speed=cfg.max_speed, **cfg.scheduler)
@@ -576,16 +578,19 @@ def train(models: dict, quantiser: Quantiser, cfg: TrainConfig, progress=None,
         if progress is not None:
             for row in rows:
                 progress(row)
-        return "grow" if "grow" in in_start_order.add(serial, success, speed, difficulty) else None
+        return "grow" if "grow" in in_start_order.add(serial, serial, success, speed,
+                                                       difficulty) else None
 
-    def schedule(success, speed, difficulty):
+    def schedule(serial, success, speed, difficulty):
+        # Changes are logged at the run's trial count in start order (serial + 1 trials have
+        # then finished), the count the bins use.
         if lem is not None and not lem.done:
             if difficulty == lem.difficulty:  # trials started before a change do not count
-                lem.record(success)
+                lem.record(success, trial=serial + 1)
             return None
         if speed != sched.speed or (lem is not None and difficulty != lem.difficulty):
             return None
-        ch = sched.record(success)
+        ch = sched.record(success, trial=serial + 1)
         if ch is not None and cfg.alpha_restart:
             fall[0] = n_done[0]
             fall[1] = cfg.alpha_span or max(cfg.trials - n_done[0], 1)

@@ -34,7 +34,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="soccerbot",
         description="Vision-based 4WS soccer robot that learns to shoot past a goalkeeper.",
-        fromfile_prefix_chars="@",  # soccerbot train @configs/best-setup.args ...
+        fromfile_prefix_chars="@",  # soccerbot train @FILE reads options from FILE
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for name in COMMAND_MODULES:

@@ -2,14 +2,18 @@
 
 Everything the sweep knows about the learner's API is in this module:
 
-* :func:`identify_seed` - exploration at full keeper speed + CVA identification + quantiser
-  (``learning.train.build_model``), returned as the model folder's files (bytes), so that a
+* :func:`identify_seed` - the seed's own exploration at full keeper speed + CVA
+  identification + quantiser (``learning.train.build_model`` with the profile's
+  ``[identify]`` and ``[world]``), returned as the model folder's files (bytes), so that a
   run on another machine (a Ray worker) needs no shared file system;
-* :func:`train_run` - one training run (``learning.train.train``) on those model files,
-  returned as a run record in the sweep's own schema (:data:`RUN_SCHEMA`) plus the learned
-  policy's file bytes.
+* :func:`train_run` - one training run (``learning.train.train``, its config from the
+  profile and the variant) on those model files, then the final frozen policy's evaluation
+  grid, returned as a run record in the sweep's own schema (:data:`RUN_SCHEMA`) plus the
+  learned policy's file bytes;
+* :func:`baseline_run` - the same evaluation grid for the controllers that learn nothing
+  (:mod:`learning.baselines`), one record per seed.
 
-Both are plain functions of picklable arguments, so any executor can run them. If the
+All are plain functions of picklable arguments, so any executor can run them. If the
 learner's API changes, this is the only file to adapt.
 """
 
@@ -20,10 +24,11 @@ import tempfile
 import time
 from pathlib import Path
 
-from learning.reproduce.plan import RunSpec
+from learning.reproduce.plan import TARGET_DIFFICULTY, EvalPlan, RunSpec
 
 RUN_SCHEMA = "soccerbot.reproduce.run"
-RUN_VERSION = 1
+BASELINE_SCHEMA = "soccerbot.reproduce.baselines"
+RUN_VERSION = 2
 BIN_KEYS = ("trial", "success", "collision", "speed", "dim", "difficulty")
 
 
@@ -38,22 +43,29 @@ def _write_folder(files: dict[str, bytes], folder: Path) -> Path:
     return folder
 
 
-def identify_seed(seed: int, n_trials: int, steps: int) -> dict:
+def _profile(d: dict):
+    from learning.profile import Profile
+
+    return Profile.from_dict(d, name=d.get("name"))
+
+
+def identify_seed(seed: int, profile: dict) -> dict:
     """Exploration at keeper speed 1.0 and identification for one seed.
 
     Returns:
-        ``{"seed", "files": {name: bytes}, "orders": {obj: n}, "wall_s"}``; ``files`` is a
-        model folder (``learning.train.save_model``).
+        ``{"seed", "files": {name: bytes}, "orders": {obj: n}, "fingerprint", "wall_s"}``;
+        ``files`` is a model folder (``learning.train.save_model``).
     """
+    from learning.policy import model_fingerprint
     from learning.train import build_model, save_model
 
     t0 = time.perf_counter()
-    models, quantiser = build_model(seed=seed, n_trials=n_trials, steps=steps)
+    models, quantiser = build_model(seed=seed, **_profile(profile).identify_kwargs())
     with tempfile.TemporaryDirectory() as tmp:
         files = _folder_bytes(save_model(Path(tmp) / "model", models, quantiser))
     return {"seed": int(seed), "files": files,
             "orders": {o: int(m.order) for o, m in models.items()},
-            "wall_s": time.perf_counter() - t0}
+            "fingerprint": model_fingerprint(models), "wall_s": time.perf_counter() - t0}
 
 
 def load_model_files(files: dict[str, bytes]):
@@ -76,14 +88,21 @@ def _bins(rows: list[dict]) -> dict[str, list]:
     return out
 
 
-def _finite(d: dict) -> dict:
-    """JSON has no NaN: replace non-finite floats by None."""
-    return {k: (None if isinstance(v, float) and not math.isfinite(v) else v)
-            for k, v in d.items()}
+def _grid(evaluate_one, ev: EvalPlan, epsilon: float, seed: int) -> list[dict]:
+    """One row per (keeper speed, mode): ``evaluate_one(speed, epsilon, seed)`` -> rates.
+    The same seed per speed for every policy and baseline of a sweep seed (common starts)."""
+    rows = []
+    for i, speed in enumerate(ev.speeds):
+        for mode, eps in (("greedy", 0.0), ("epsilon", epsilon)):
+            r = evaluate_one(float(speed), eps, 7919 * (seed + 1) + 31 * i)
+            rows.append({"keeper_speed": float(speed), "mode": mode, "epsilon": float(eps),
+                         "success": float(r["success"]), "collision": float(r["collision"]),
+                         "trials": int(r["trials"])})
+    return rows
 
 
 def train_run(spec: RunSpec, model_files: dict[str, bytes], progress=None) -> dict:
-    """One training run of the sweep.
+    """One training run of the sweep, then its final policy's evaluation grid.
 
     Args:
         spec: the run.
@@ -93,46 +112,70 @@ def train_run(spec: RunSpec, model_files: dict[str, bytes], progress=None) -> di
     Returns:
         ``{"record": run record (JSON-able, :data:`RUN_SCHEMA`), "policy": bytes}``.
     """
-    from learning.reproduce.plan import lem_levels
-    from learning.train import TrainConfig, evaluate, train
+    from learning.policy import model_fingerprint
+    from learning.train import evaluate, train
 
     models, quantiser = load_model_files(model_files)
-    s = spec.settings
-    # Without easy missions every start is at the target difficulty: one level, done at once.
-    levels = lem_levels(spec.difficulty) if spec.lem else (float(spec.difficulty),)
-    cfg = TrainConfig(mode=s["mode"], dim=s["dim"], trials=spec.trials, seed=spec.seed,
-                      batch=spec.batch, lem=True, lem_levels=levels,
-                      carry_values=s["carry_values"], scheduler=dict(spec.scheduler))
+    profile = _profile(spec.profile)
+    cfg = profile.train_config(spec.seed, trials=spec.trials, **spec.settings)
 
     def on_bin(row: dict) -> None:
         if progress is not None:
             progress(spec.run_id, int(row["trial"]))
 
     result = train(models, quantiser, cfg, progress=on_bin, eval_trials=0)
-    final_speed = float(result.bins[-1]["speed"]) if result.bins else 0.0
-    evaluation = {}
-    if spec.eval_trials and result.policy is not None:
-        evaluation = evaluate(result.policy, spec.eval_trials, speed=round(final_speed, 1),
-                              seed=spec.seed + 1, difficulty=spec.difficulty)
+    ev = spec.evaluation if isinstance(spec.evaluation, EvalPlan) else EvalPlan(
+        tuple(spec.evaluation["speeds"]), int(spec.evaluation["trials"]))
+    t0 = time.perf_counter()
+    grid = _grid(lambda s, e, sd: evaluate(result.policy, ev.trials, speed=s, seed=sd,
+                                           epsilon=e, difficulty=TARGET_DIFFICULTY),
+                 ev, cfg.epsilon, spec.seed)
     record = {
         "schema": RUN_SCHEMA, "version": RUN_VERSION, "run_id": spec.run_id,
-        "seed": spec.seed, "variant": spec.variant, "mode": s["mode"], "dim_start": s["dim"],
-        "carry_values": s["carry_values"], "trials": spec.trials,
-        "target_difficulty": float(spec.difficulty), "bins": _bins(result.bins),
+        "seed": spec.seed, "variant": spec.variant, "mode": cfg.mode, "dim_start": cfg.dim,
+        "carry_values": cfg.carry_values, "trials": spec.trials,
+        "target_difficulty": TARGET_DIFFICULTY, "profile": profile.name,
+        "bins": _bins(result.bins),
         "changes": [dict(c) for c in result.changes],
         "lem_changes": [list(c) for c in result.lem_changes],
-        "evaluation": _finite(dict(evaluation)),
+        "final": {"speed": float(result.policy.meta.get("speed", 0.0)),
+                  "dim": int(result.policy.q.keeper_dim)},
+        "evaluation": grid, "eval_wall_s": time.perf_counter() - t0,
         "wall_s": float(result.wall_s), "steps": int(result.steps),
         "model_orders": {o: int(m.order) for o, m in models.items()},
+        "model_fingerprint": model_fingerprint(models),
         "spec": spec.to_dict(), "learner_config": _jsonable(result.config),
     }
-    policy = b""
-    if result.policy is not None:
-        with tempfile.TemporaryDirectory() as tmp:
-            path = Path(tmp) / "policy.npz"
-            result.policy.save(path)
-            policy = path.read_bytes()
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "policy.npz"
+        result.policy.save(path)
+        policy = path.read_bytes()
     return {"record": record, "policy": policy}
+
+
+def baseline_run(seed: int, profile: dict, evaluation: EvalPlan, controllers) -> dict:
+    """The evaluation grid of the controllers that learn nothing, for one seed (the same
+    speeds, trials and seeds as the learned policies' grids)."""
+    from learning.baselines import evaluate_controller
+
+    prof = _profile(profile)
+    ev = evaluation if isinstance(evaluation, EvalPlan) else EvalPlan(
+        tuple(evaluation["speeds"]), int(evaluation["trials"]))
+    t0 = time.perf_counter()
+    grids = {}
+    for name in controllers:
+        grids[name] = _grid(lambda s, e, sd, name=name: evaluate_controller(
+            name, ev.trials, speed=s, seed=sd, epsilon=e, difficulty=TARGET_DIFFICULTY,
+            pocket=prof.world.pocket, keeper=prof.world.keeper),
+            ev, prof.learner.epsilon, seed)
+    return {"schema": BASELINE_SCHEMA, "version": RUN_VERSION, "seed": int(seed),
+            "profile": prof.name, "evaluation": grids, "wall_s": time.perf_counter() - t0}
+
+
+def _finite(d: dict) -> dict:
+    """JSON has no NaN: replace non-finite floats by None."""
+    return {k: (None if isinstance(v, float) and not math.isfinite(v) else v)
+            for k, v in d.items()}
 
 
 def _jsonable(obj):

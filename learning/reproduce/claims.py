@@ -2,8 +2,13 @@
 
 Every verdict is ``reproduced``, ``partly`` or ``not``, with the numbers behind it and the
 rule that turned them into the verdict (thresholds below; conventions in
-:mod:`learning.reproduce.results`). A claim whose data is missing (e.g. no run reached the
-speed it is about) is ``not`` with the reason "not testable: ...".
+:mod:`learning.reproduce.results`). A claim whose data are missing or too short (a variant
+that was not run, runs that never left the easy missions, no run that reached the speed the
+claim is about) is ``no data``, with the reason; it is never ``partly``.
+
+C3 and C4 are about keeper speed, so besides the rates of the speed schedule's bins they
+get a direct measurement: the fixed-k runs' final policies evaluated at every keeper speed
+(the runs' evaluation grids, with the learner's exploration, as the curves are).
 """
 
 from __future__ import annotations
@@ -14,6 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from learning.reproduce.results import (
+    SMOOTH_BINS,
     Run,
     axis_changes,
     best_success,
@@ -37,7 +43,8 @@ C7_PERF_GAP = 0.10  #: C7 "almost the same performance": best success within thi
 C7_LEVEL_CAP = 0.5  #: the proposed schedule leaves a speed at 50 %, so the level is capped
 SPEED_TOL = 0.05  #: C5: an axis added "at 0.2 vmax" = within this of it
 
-VERDICTS = ("reproduced", "partly", "not")
+NO_DATA = "no data"
+VERDICTS = ("reproduced", "partly", "not", NO_DATA)
 
 
 @dataclass
@@ -100,8 +107,12 @@ def c1(groups) -> Claim:
             f"{_pct(C1_LEVEL[1])} and they differ by at most {_pct(C1_SPREAD)}; partly if one "
             "of the two holds")
     text = "Fixed k = 1..4: the best shooting success is about 80 %, whatever k."
-    if len(means) < 4 or not all(math.isfinite(m) for m in means.values()):
-        return Claim("C1", text, "not", rule, nums, "not testable: a fixed-k variant is missing")
+    missing = [f"fixed-k{k}" for k in range(1, 5) if k not in means]
+    if missing:
+        return Claim("C1", text, NO_DATA, rule, nums, f"{', '.join(missing)} not run")
+    short = [f"fixed-k{k}" for k, m in means.items() if not math.isfinite(m)]
+    if short:
+        return Claim("C1", text, NO_DATA, rule, nums, _too_short(short, groups))
     spread = max(means.values()) - min(means.values())
     level = all(C1_LEVEL[0] <= m <= C1_LEVEL[1] for m in means.values())
     nums.append(("spread of the four means (max - min)", _pct(spread)))
@@ -118,8 +129,12 @@ def c2(groups) -> Claim:
             f"is positive with one-sided p < {ALPHA} and the mean for k = 4 exceeds k = 1's; "
             "partly if the correlation is positive")
     bests = [_mean([best_success(r) for r in groups.get(f"fixed-k{k}", [])]) for k in range(1, 5)]
-    if not all(math.isfinite(b) for b in bests):
-        return Claim("C2", text, "not", rule, [], "not testable: a fixed-k variant is missing")
+    missing = [f"fixed-k{k}" for k in range(1, 5) if not groups.get(f"fixed-k{k}")]
+    if missing:
+        return Claim("C2", text, NO_DATA, rule, [], f"{', '.join(missing)} not run")
+    short = [f"fixed-k{k}" for k, b in zip(range(1, 5), bests) if not math.isfinite(b)]
+    if short:
+        return Claim("C2", text, NO_DATA, rule, [], _too_short(short, groups))
     level = LEVEL_FRACTION * min(bests)
     ks, ts, nums = [], [], [("level", _pct(level))]
     means = {}
@@ -132,7 +147,8 @@ def c2(groups) -> Claim:
         nums.append((f"trials to the level, k = {k}, per seed",
                      _trials([_censor(r, x) for r, x in zip(runs, t)])))
     if len(set(ts)) < 2:
-        return Claim("C2", text, "not", rule, nums, "every run reached the level in the same bin")
+        return Claim("C2", text, NO_DATA, rule, nums,
+                     "every run reached the level in the same bin: nothing to order")
     rho, p2 = spearmanr(ks, ts)
     p = p2 / 2 if rho > 0 else 1 - p2 / 2
     nums.append(("Spearman rho (k vs trials), one-sided p", f"{rho:.2f}, p = {p:.3g}"))
@@ -145,14 +161,47 @@ def _fixed_runs(groups) -> list[Run]:
     return [r for k in range(1, 5) for r in groups.get(f"fixed-k{k}", [])]
 
 
+def _grid_by_speed(runs: list[Run], mode: str = "epsilon") -> dict[float, tuple[float, float, int]]:
+    """``{speed: (mean success, mean collision, runs)}`` of the final-policy grids of the runs
+    that left the easy missions."""
+    acc: dict[float, list] = {}
+    for r in runs:
+        if not r.left_easy_missions:
+            continue
+        for row in r.evaluation:
+            if row["mode"] == mode:
+                acc.setdefault(round(float(row["keeper_speed"]), 1), []).append(
+                    (float(row["success"]), float(row["collision"])))
+    return {s: (float(np.mean([v[0] for v in vs])), float(np.mean([v[1] for v in vs])), len(vs))
+            for s, vs in sorted(acc.items())}
+
+
+def _combine(cid: str, text: str, rule: str, nums, parts: dict[str, str | None]) -> Claim:
+    """A verdict from two measurements, each "ok", "partly", "not" or None (no data):
+    reproduced if every measured part is ok, partly if one is ok or partly, no data if
+    neither was measured."""
+    measured = {k: v for k, v in parts.items() if v is not None}
+    if not measured:
+        return Claim(cid, text, NO_DATA, rule, nums,
+                     "; ".join(f"{k}: no data" for k in parts))
+    note = "; ".join(f"{k}: no data" for k, v in parts.items() if v is None)
+    if all(v == "ok" for v in measured.values()) and len(measured) == len(parts):
+        return Claim(cid, text, "reproduced", rule, nums, note)
+    if any(v in ("ok", "partly") for v in measured.values()):
+        return Claim(cid, text, "partly", rule, nums, note)
+    return Claim(cid, text, "not", rule, nums, note)
+
+
 def c3(groups) -> Claim:
     from scipy.stats import wilcoxon
 
     text = "Shooting success gets worse when the goalkeeper speed exceeds 0.2 vmax."
-    rule = ("per fixed-k run: best settled success at speeds <= 0.2 vmax minus best settled "
-            f"success at speeds > 0.2 vmax; reproduced if the mean drop is >= {_pct(C3_DROP)} "
-            f"and a one-sided Wilcoxon signed-rank test gives p < {ALPHA}; partly if the mean "
-            "drop is > 0")
+    rule = ("(bins) per fixed-k run: best settled success at speeds <= 0.2 vmax minus best "
+            "settled success at speeds > 0.2 vmax, ok if the mean drop is >= "
+            f"{_pct(C3_DROP)} and a one-sided Wilcoxon signed-rank test gives p < {ALPHA}; "
+            "(direct) the fixed-k final policies evaluated at every speed, mean success at "
+            f"0.3-0.5 vmax at least {_pct(C3_DROP)} below the mean at 0-0.2 vmax; reproduced "
+            "if both are ok, partly if one is or a drop is > 0")
     lows, highs = [], []
     for r in _fixed_runs(groups):
         st = settled_by_speed(r)
@@ -161,20 +210,30 @@ def c3(groups) -> Claim:
         if lo and hi:
             lows.append(max(lo))
             highs.append(max(hi))
-    nums = [("fixed-k runs that reached a speed above 0.2 vmax",
+    nums = [("(bins) fixed-k runs that reached a speed above 0.2 vmax",
              f"{len(lows)} of {len(_fixed_runs(groups))}")]
-    if not lows:
-        return Claim("C3", text, "not", rule, nums,
-                     "not testable: no fixed-k run reached a speed above 0.2 vmax")
-    drop = np.array(lows) - np.array(highs)
-    nums += [("settled success at <= 0.2 vmax (mean [95 % CI])", _ci(lows)),
-             ("settled success at > 0.2 vmax", _ci(highs)), ("mean drop", _pct(drop.mean()))]
-    p = float(wilcoxon(drop, alternative="greater").pvalue) if np.any(drop != 0) and len(
-        drop) > 1 else float("nan")
-    nums.append(("Wilcoxon signed-rank, one-sided p", f"{p:.3g}"))
-    if drop.mean() >= C3_DROP and p < ALPHA:
-        return Claim("C3", text, "reproduced", rule, nums)
-    return Claim("C3", text, "partly" if drop.mean() > 0 else "not", rule, nums)
+    bins = None
+    if lows:
+        drop = np.array(lows) - np.array(highs)
+        nums += [("(bins) settled success at <= 0.2 vmax (mean [95 % CI])", _ci(lows)),
+                 ("(bins) settled success at > 0.2 vmax", _ci(highs)),
+                 ("(bins) mean drop", _pct(drop.mean()))]
+        p = float(wilcoxon(drop, alternative="greater").pvalue) if np.any(drop != 0) and len(
+            drop) > 1 else float("nan")
+        nums.append(("(bins) Wilcoxon signed-rank, one-sided p", f"{p:.3g}"))
+        bins = "ok" if drop.mean() >= C3_DROP and p < ALPHA else (
+            "partly" if drop.mean() > 0 else "not")
+    table = _grid_by_speed(_fixed_runs(groups))
+    low = [v[0] for sp, v in table.items() if sp <= 0.2 + 1e-9]
+    high = [v[0] for sp, v in table.items() if 0.3 - 1e-9 <= sp <= 0.5 + 1e-9]
+    direct = None
+    if low and high:
+        d = float(np.mean(low) - np.mean(high))
+        nums += [(f"(direct) {sp:.1f} vmax: success / collision, with exploration ({n} runs)",
+                  f"{_pct(a)} / {_pct(c)}") for sp, (a, c, n) in table.items()]
+        nums.append(("(direct) mean success at 0-0.2 minus at 0.3-0.5 vmax", _pct(d)))
+        direct = "ok" if d >= C3_DROP else ("partly" if d > 0 else "not")
+    return _combine("C3", text, rule, nums, {"bins": bins, "direct": direct})
 
 
 def speed_table(runs: list[Run]) -> dict[float, tuple[float, float, int]]:
@@ -189,22 +248,28 @@ def speed_table(runs: list[Run]) -> dict[float, tuple[float, float, int]]:
 
 def c4(groups) -> Claim:
     text = "The collision rate exceeds the shooting success rate when the speed exceeds 0.4 vmax."
-    rule = ("mean settled rates per speed over the fixed-k runs; reproduced if collision > "
+    rule = ("(bins) mean settled rates per speed over the fixed-k runs, ok if collision > "
             "success at every speed reached above 0.4 vmax and collision < success at every "
-            "speed up to 0.3 vmax; partly if collision > success at some speed above 0.4 vmax")
+            "speed up to 0.3 vmax, partly if collision > success at some speed above 0.4 "
+            "vmax; (direct) the same test on the fixed-k final policies evaluated at every "
+            "speed (with exploration); reproduced if both are ok, partly if one is partly")
     table = speed_table(_fixed_runs(groups))
-    nums = [(f"{s:.1f} vmax: success / collision ({n} runs)", f"{_pct(a)} / {_pct(c)}")
+    nums = [(f"(bins) {s:.1f} vmax: success / collision ({n} runs)", f"{_pct(a)} / {_pct(c)}")
             for s, (a, c, n) in table.items()]
-    high = {s: v for s, v in table.items() if s > 0.4 + 1e-9}
-    low = {s: v for s, v in table.items() if s <= 0.3 + 1e-9}
-    if not high:
-        return Claim("C4", text, "not", rule, nums,
-                     "not testable: no fixed-k run reached a speed above 0.4 vmax")
-    above = [c > a for a, c, _ in high.values()]
-    below = all(c < a for a, c, _ in low.values())
-    if all(above) and below:
-        return Claim("C4", text, "reproduced", rule, nums)
-    return Claim("C4", text, "partly" if any(above) else "not", rule, nums)
+
+    def test(t):
+        high = {s: v for s, v in t.items() if s > 0.4 + 1e-9}
+        low = {s: v for s, v in t.items() if s <= 0.3 + 1e-9}
+        if not high:
+            return None
+        above = [c > a for a, c, _ in high.values()]
+        below = all(c < a for a, c, _ in low.values())
+        return "ok" if all(above) and below else ("partly" if any(above) else "not")
+
+    grid = _grid_by_speed(_fixed_runs(groups))
+    nums += [(f"(direct) {s:.1f} vmax: success / collision ({n} runs)", f"{_pct(a)} / {_pct(c)}")
+             for s, (a, c, n) in grid.items()]
+    return _combine("C4", text, rule, nums, {"bins": test(table), "direct": test(grid)})
 
 
 def c5(groups) -> Claim:
@@ -227,7 +292,8 @@ def c5(groups) -> Claim:
         nums.append((f"fixed runs, settled success at {s} vmax: k = {k} vs k > {k}",
                      f"{_pct(t.get(s, (math.nan,))[0])} vs {_pct(big.get(s, (math.nan,))[0])}"))
     if not at[2]:
-        return Claim("C5", text, "not", rule, nums, "not testable: no proposed run added an axis")
+        return Claim("C5", text, NO_DATA, rule, nums,
+                     "no proposed run added an axis" if runs else "proposed not run")
     m12 = float(np.median(at[2]))
     m23 = float(np.median(at[3])) if at[3] else math.nan
     ok12, ok23 = abs(m12 - 0.2) <= SPEED_TOL, abs(m23 - 0.3) <= SPEED_TOL
@@ -262,7 +328,7 @@ def c6(groups) -> Claim:
             f"same fraction), per seed; reproduced if the mean is >= {_pct(C6_MARGIN)} and its "
             "95 % CI is above 0; partly if the mean is > 0")
     if not runs:
-        return Claim("C6", text, "not", rule, [], "not testable: no fixed-k4 runs")
+        return Claim("C6", text, NO_DATA, rule, [], "fixed-k4 not run")
     diffs, succ, coll, wins = [], [], [], []
     for r in runs:
         lo, hi = c6_window(r)
@@ -278,7 +344,9 @@ def c6(groups) -> Claim:
     nums = [("window per seed (trials)", ", ".join(wins) or "none"), ("success", _ci(succ)),
             ("collision", _ci(coll)), ("success - collision", _ci(diffs, rate=False))]
     if not diffs:
-        return Claim("C6", text, "not", rule, nums, "not testable: no bins in the window")
+        return Claim("C6", text, NO_DATA, rule, nums,
+                     "no bin at the full start distribution in the window (the runs are too "
+                     "short or never left the easy missions)")
     m, lo_ci, _ = mean_ci(diffs)
     if m >= C6_MARGIN and lo_ci > 0:
         return Claim("C6", text, "reproduced", rule, nums)
@@ -295,13 +363,19 @@ def c7(groups) -> Claim:
             "in fewer trials.")
     rule = (f"level = min({C7_LEVEL_CAP:.0%}, {LEVEL_FRACTION:.0%} of fixed-k4's mean best "
             f"success); 'same performance' = proposed's mean best success within "
-            f"{_pct(C7_PERF_GAP)} of fixed-k4's, or a top speed at least as high; 'fewer "
+            f"{_pct(C7_PERF_GAP)} of fixed-k4's, or a top speed above 0 and at least as high; "
+            "'fewer "
             f"trials' = one-sided Mann-Whitney U on per-seed trials to the level, p < {ALPHA}; "
             "reproduced if both hold, partly if one does")
     prop, k4 = groups.get("proposed", []), groups.get("fixed-k4", [])
     if not prop or not k4:
-        return Claim("C7", text, "not", rule, [], "not testable: proposed or fixed-k4 missing")
+        return Claim("C7", text, NO_DATA, rule, [], "proposed or fixed-k4 not run")
     level = c7_level(groups)
+    if not math.isfinite(level) or not math.isfinite(_mean([best_success(r) for r in prop])):
+        return Claim("C7", text, NO_DATA, rule, [("level", _pct(level))],
+                     _too_short([v for v, rs in (("proposed", prop), ("fixed-k4", k4))
+                                 if not math.isfinite(_mean([best_success(r) for r in rs]))],
+                                groups))
     tp = [trials_to_level(r, level) for r in prop]
     t4 = [trials_to_level(r, level) for r in k4]
     bp, b4 = [best_success(r) for r in prop], [best_success(r) for r in k4]
@@ -316,7 +390,9 @@ def c7(groups) -> Claim:
             ("best smoothed success, proposed / fixed-k4", f"{_ci(bp)} / {_ci(b4)}"),
             ("top speed reached (mean), proposed / fixed-k4",
              f"{np.mean(sp):.2f} / {np.mean(s4):.2f} vmax")]
-    perf = _mean(bp) >= _mean(b4) - C7_PERF_GAP or np.mean(sp) >= np.mean(s4)
+    # a top speed of 0 is no performance: 0.00 >= 0.00 must not count as "the same"
+    faster = np.mean(sp) > 0 and np.mean(sp) >= np.mean(s4)
+    perf = _mean(bp) >= _mean(b4) - C7_PERF_GAP or faster
     fewer = p < ALPHA
     return Claim("C7", text, _verdict(int(perf) + int(fewer), 2), rule, nums)
 
@@ -340,7 +416,7 @@ def c8(groups) -> Claim:
             "reproduced if both hold, partly if one does")
     prop, reset, k4 = (groups.get(v, []) for v in ("proposed", "proposed-reset", "fixed-k4"))
     if not prop or not reset or not k4:
-        return Claim("C8", text, "not", rule, [], "not testable: a variant is missing")
+        return Claim("C8", text, NO_DATA, rule, [], "proposed, proposed-reset or fixed-k4 not run")
     gp = [post_growth_success(r) for r in prop]
     gr = [post_growth_success(r) for r in reset]
     gp_f, gr_f = [x for x in gp if math.isfinite(x)], [x for x in gr if math.isfinite(x)]
@@ -357,8 +433,26 @@ def c8(groups) -> Claim:
             ("(b) trials to the C7 level, proposed-reset, per seed",
              _trials([_censor(r, t) for r, t in zip(reset, tr)])),
             ("(b) Mann-Whitney U, one-sided p (reset < fixed-k4)", f"{pb:.3g}")]
-    note = "" if gp_f and gr_f else "(a) not testable: no axis was added"
-    return Claim("C8", text, _verdict(int(pa < ALPHA) + int(pb < ALPHA), 2), rule, nums, note)
+    part_a = None if not (gp_f and gr_f) else ("ok" if pa < ALPHA else "not")
+    part_b = None if not math.isfinite(level) else ("ok" if pb < ALPHA else "not")
+    claim = _combine("C8", text, rule, nums, {"(a) carried values": part_a,
+                                              "(b) smaller state space": part_b})
+    if part_a is None:
+        claim.note = "(a): no data, no run added an axis" + (
+            "; (b): no data" if part_b is None else "")
+    return claim
+
+
+def _too_short(variants, groups) -> str:
+    """Why a variant has no rate: how many of its bins are at the full start distribution."""
+    parts = []
+    for v in variants:
+        runs = groups.get(v, [])
+        full = [int(r.full.sum()) for r in runs]
+        parts.append(f"{v} has {min(full) if full else 0}-{max(full) if full else 0} bins at "
+                     f"the full start distribution per run, fewer than the {SMOOTH_BINS} a "
+                     "smoothed rate needs (the runs are too short to leave the easy missions)")
+    return "; ".join(parts)
 
 
 def _verdict(n_ok: int, n: int) -> str:

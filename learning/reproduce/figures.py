@@ -24,6 +24,7 @@ FIGURES = {
     "proposed": ("fig8_proposed.png", "Figure 8: the proposed schedule"),
 }
 C8_FIGURE = "c8_q_reset.png"
+SPEED_FIGURE = "speed_evaluation.png"
 SUCCESS_COLOR, COLLISION_COLOR, SPEED_COLOR = "tab:blue", "tab:red", "0.35"
 
 
@@ -132,12 +133,54 @@ def plot_c8(groups: dict[str, list[Run]], path: Path) -> Path:
     return path
 
 
-def make_figures(runs: list[Run], out) -> list[Path]:
+def plot_speed_evaluation(rows: list[dict], path: Path) -> Path:
+    """Success and collision against keeper speed (greedy and with exploration), one line per
+    learned variant and per baseline, from :func:`learning.reproduce.summary.evaluation_rows`."""
+    plt = _plt()
+    fig, axes = plt.subplots(2, 2, figsize=(11, 7.5), dpi=100, sharex=True, sharey=True)
+    policies = list(dict.fromkeys(r["policy"] for r in rows))
+    cmap = plt.get_cmap("tab10")
+    for j, mode in enumerate(("greedy", "epsilon")):
+        for i, key in enumerate(("success", "collision")):
+            ax = axes[i, j]
+            for k, pol in enumerate(policies):
+                pts = sorted((r["keeper_speed"], r[key]) for r in rows
+                             if r["policy"] == pol and r["mode"] == mode)
+                if not pts:
+                    continue
+                x, y = zip(*pts)
+                base = pol in ("forward", "random", "expert")
+                ax.plot(x, [100 * v for v in y], marker="o" if len(x) < 3 else ".",
+                        ls=":" if base else "-", lw=2.2 if pol == "proposed" else 1.1,
+                        color="k" if pol == "proposed" else cmap(k % 10), label=pol)
+            ax.set_title(f"{key}, {'greedy' if mode == 'greedy' else 'with exploration'}",
+                         fontsize=9)
+            ax.set_ylim(0, 100)
+            ax.grid(alpha=0.3)
+            if i == 1:
+                ax.set_xlabel("keeper speed (fraction of vmax)")
+            if j == 0:
+                ax.set_ylabel("percent of trials")
+    axes[0, 1].legend(fontsize=7, loc="upper right", ncol=2)
+    fig.suptitle("Final policies and baselines from the full starts (means over seeds); "
+                 "direct = trained at that speed", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
+def make_figures(runs: list[Run], out, baselines: list[dict] | None = None) -> list[Path]:
     """Write every figure the runs allow into ``OUT/figures``; returns the paths."""
+    from learning.reproduce.summary import evaluation_rows
+
     folder = Path(out) / "figures"
     folder.mkdir(parents=True, exist_ok=True)
     groups = by_variant(runs)
     paths = []
+    rows = evaluation_rows(runs, baselines or [])
+    if rows:
+        paths.append(plot_speed_evaluation(rows, folder / SPEED_FIGURE))
     for v, (name, title) in FIGURES.items():
         if groups.get(v):
             paths.append(plot_variant(groups[v], title, folder / name))

@@ -1,87 +1,80 @@
-"""What the reproduction sweep runs: the variants, their sizes, and the run list.
+"""What the reproduction sweep runs: the variants, the evaluation, and the run list.
 
-For every seed: one identification (exploration at full keeper speed -> CVA models +
-quantiser, the paper's steps 1-2), then one training run per variant on that seed's model:
+For every seed: one identification from that seed's own exploration at full keeper speed
+(CVA models + quantiser, the paper's steps 1-2, sized by the profile's ``[identify]``), then
+one training run per variant on that seed's model, every run of the profile's length
+(80,000 trials, the paper's), every rate from the full start distribution (easy missions
+are part of each run; their bins are left out of the rates):
 
-=================  ==========  ===  ======================================================
-variant            mode        dim  what it is
-=================  ==========  ===  ======================================================
-``fixed-k1..k4``   fixed       k    Figures 4-7: keeper dimension fixed, speed raised at
-                                    80 % success or when stuck (claims C1-C6)
-``proposed``       proposed    1    Figure 8: start at k = 1, 50 % criterion, add an axis
-                                    when stuck, Q-values carried over (claim C7)
-``proposed-reset`` proposed    1    the same schedule with Q reset to 0 each time an axis
-                                    is added (claim C8)
-=================  ==========  ===  ======================================================
+==================  ========  ===  ===============================================================
+variant             mode      dim  what it is
+==================  ========  ===  ===============================================================
+``fixed-k1..k4``    fixed     k    Figures 4-7: keeper dimension fixed, speed raised at the fixed
+                                   criterion or when stuck (claims C1-C6)
+``proposed``        proposed  1    Figure 8: start at k = 1, the proposed criterion, add an axis
+                                   when stuck, Q-values carried over (claim C7)
+``proposed-reset``  proposed  1    the same schedule, Q reset to 0 at each added axis (claim C8)
+``speed0-only``     proposed  1    the same learner and schedule, the keeper never faster than 0
+``direct-0.2``      proposed  1    the same learner and schedule at keeper speed 0.2 throughout
+``direct-0.4``      proposed  1    ... at 0.4 throughout
+==================  ========  ===  ===============================================================
 
-Sizes (decisions): the paper's x axis runs to 80,000 trials; on a 2-core machine the full
-sweep (5 seeds x 6 runs) should take about 5 minutes, about 20 core-seconds per run, so the
-default run is :data:`FULL_TRIALS` trials (measured: 208 s for the whole sweep with the numba
-fast simulator), and the scheduler's window and patience are scaled with the run
-length by :func:`scheduler_settings` (the paper gives the criteria, not the window). ``--trials``
-restores the paper's length on a bigger machine or a Ray cluster.
+The last three are the baselines of the premise (complexity control helps): at 0.2 and 0.4
+vmax the proposed schedule's final policy must beat the learner trained at speed 0 only and
+the learner trained directly at that speed, with the same number of trials.
 
-Start distribution (a named departure): the learner does not score from the full start
-distribution (``sim.rules.sample_starts`` difficulty 1) within a few thousand trials (it
-needs tens of thousands, see LEARNING-NOTES), so the default sweep draws every start at
-difficulty :data:`FULL_DIFFICULTY` (the easiest missions: ball about 1 m before the goal,
-learner behind it); every performance number is measured there. A harder target difficulty
-is reached through Learning from Easy Missions (:func:`lem_levels`), whose level test
-(``learning.curriculum.EasyMissions``: 60 % over 300 trials, else 4,000 trials per level)
-is sized for long runs: in a 1,500-trial run at target 0.25, k = 1 never left level 0.
-``--difficulty 1 --trials 80000`` is the paper-sized experiment.
+After each run its final frozen policy is evaluated (:class:`EvalPlan`: keeper speeds 0, 0.1,
+..., 1.0, 2,000 trials each from the full starts, greedy and with the learner's exploration),
+and per seed the same evaluation runs three controllers that learn nothing (always forward,
+uniform random, the hand-written feature controller).
 """
 
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
 
+#: TrainConfig overrides of each variant (the rest comes from the profile)
 VARIANTS: dict[str, dict] = {
-    "fixed-k1": {"mode": "fixed", "dim": 1, "carry_values": True},
-    "fixed-k2": {"mode": "fixed", "dim": 2, "carry_values": True},
-    "fixed-k3": {"mode": "fixed", "dim": 3, "carry_values": True},
-    "fixed-k4": {"mode": "fixed", "dim": 4, "carry_values": True},
-    "proposed": {"mode": "proposed", "dim": 1, "carry_values": True},
+    "fixed-k1": {"mode": "fixed", "dim": 1},
+    "fixed-k2": {"mode": "fixed", "dim": 2},
+    "fixed-k3": {"mode": "fixed", "dim": 3},
+    "fixed-k4": {"mode": "fixed", "dim": 4},
+    "proposed": {"mode": "proposed", "dim": 1},
     "proposed-reset": {"mode": "proposed", "dim": 1, "carry_values": False},
+    "speed0-only": {"mode": "proposed", "dim": 1, "max_speed": 0.0},
+    "direct-0.2": {"mode": "proposed", "dim": 1, "speed": 0.2, "max_speed": 0.2},
+    "direct-0.4": {"mode": "proposed", "dim": 1, "speed": 0.4, "max_speed": 0.4},
 }
 FIXED_VARIANTS = ("fixed-k1", "fixed-k2", "fixed-k3", "fixed-k4")
+#: the premise's comparison: the learner trained directly at each of these speeds
+DIRECT_SPEEDS = {"direct-0.2": 0.2, "direct-0.4": 0.4}
+#: the controllers evaluated beside the learned policies (:mod:`learning.baselines`)
+BASELINES = ("forward", "random", "expert")
 
-FULL_TRIALS = 10_000  #: trials per run of the full sweep (see the module docstring)
 QUICK_TRIALS = 300  #: trials per run of ``--quick``
 QUICK_SEEDS = 2  #: ``--quick`` runs at most this many seeds
-FULL_DIFFICULTY = 0.0  #: start difficulty of the sweep (module docstring)
-QUICK_DIFFICULTY = 0.0  #: ``--quick``: the easiest starts, learnable without easy missions
-#: Learning from Easy Missions levels of the learner (learning.train.TrainConfig default)
-LEM_LEVELS = (0.0, 0.25, 0.5, 0.75, 1.0)
-FULL_EXPLORATION = {"n_trials": 300, "steps": 150}  #: identification data per seed
-QUICK_EXPLORATION = {"n_trials": 120, "steps": 120}
+QUICK_IDENTIFY_TRIALS = 150  #: ``--quick``: exploration trials per seed
+TARGET_DIFFICULTY = 1.0  #: every rate is measured at the full start distribution
 
 
-def scheduler_settings(trials: int, batch: int = 1) -> dict:
-    """Scheduler window/patience for a run of ``trials`` trials, ``batch`` in flight.
+@dataclass(frozen=True)
+class EvalPlan:
+    """The evaluation of every final policy and baseline: ``trials`` trials from the full
+    starts at each of ``speeds``, greedy (as the robot acts) and with the learner's
+    exploration rate (as trained)."""
 
-    The scheduler of :mod:`learning.curriculum` defaults to a 1,000-trial window and a
-    5,000-trial patience, sized for 80,000-trial runs; shorter runs get proportionally shorter
-    ones (window = trials / 20, patience = trials / 8), clamped to [100, 1000] and
-    [300, 5000], so that a run sees several speed levels. The scheduler is fed trials in
-    the order they *finish*, and with ``batch`` trials in flight the quickest (mostly goals)
-    finish first, so a window shorter than about two batches overstates the success rate:
-    the window is at least ``2 * batch`` (rounded up to 100).
-    """
-    if trials < 1 or batch < 1:
-        raise ValueError(f"trials and batch must be >= 1, got {trials}, {batch}")
-    window = int(min(1000, max(100, round(trials / 20, -2))))
-    window = max(window, int(-(-2 * batch // 100) * 100))
-    patience = int(min(5000, max(300, round(trials / 8, -2))))
-    return {"window": window, "check_every": 100, "patience": patience}
+    speeds: tuple[float, ...] = tuple(round(0.1 * i, 1) for i in range(11))
+    trials: int = 2000
+
+    def __post_init__(self) -> None:
+        if not self.speeds or any(not 0.0 <= s <= 1.0 for s in self.speeds):
+            raise ValueError(f"evaluation speeds must be fractions of vmax in [0, 1], got "
+                             f"{self.speeds}")
+        if self.trials < 1:
+            raise ValueError(f"evaluation trials must be >= 1, got {self.trials}")
 
 
-def lem_levels(difficulty: float) -> tuple[float, ...]:
-    """Easy-missions levels ending at the sweep's start ``difficulty`` (the learner's levels
-    below it, then it)."""
-    if not 0.0 <= difficulty <= 1.0:
-        raise ValueError(f"--difficulty must be in [0, 1], got {difficulty}")
-    return tuple(d for d in LEM_LEVELS if d < difficulty - 1e-9) + (float(difficulty),)
+QUICK_EVAL = EvalPlan(speeds=(0.0, 0.2, 0.4), trials=200)
 
 
 @dataclass(frozen=True)
@@ -92,29 +85,21 @@ class RunSpec:
         seed: the seed (also selects the seed's model).
         variant: a key of :data:`VARIANTS`.
         trials: training trials.
-        batch: trials simulated at once.
-        eval_trials: trials of the frozen-policy evaluation at the end (0 = none).
-        difficulty: start difficulty the run ends its easy missions at and is measured at.
-        lem: Learning from Easy Missions on (the learner's protocol, :mod:`learning.train`);
-            off = every start at ``difficulty`` from the first trial.
-        scheduler: extra scheduler arguments (:func:`scheduler_settings`).
+        profile: the learner set-up (:meth:`learning.profile.Profile.to_dict`).
+        evaluation: the final policy's evaluation.
     """
 
     seed: int
     variant: str
     trials: int
-    batch: int = 256
-    eval_trials: int = 200
-    difficulty: float = FULL_DIFFICULTY
-    lem: bool = True
-    scheduler: dict = field(default_factory=dict)
+    profile: dict
+    evaluation: EvalPlan = field(default_factory=EvalPlan)
 
     def __post_init__(self) -> None:
         if self.variant not in VARIANTS:
             raise ValueError(f"unknown variant {self.variant!r}; valid: {', '.join(VARIANTS)}")
         if self.trials < 100:
             raise ValueError(f"a run needs at least 100 trials (one bin), got {self.trials}")
-        lem_levels(self.difficulty)
 
     @property
     def run_id(self) -> str:
@@ -130,16 +115,14 @@ class RunSpec:
 
 @dataclass(frozen=True)
 class SweepPlan:
-    """The whole sweep: seeds x variants, sizes, and the identification data per seed."""
+    """The whole sweep: seeds x variants of one profile, and the evaluation."""
 
     seeds: tuple[int, ...]
     trials: int
+    profile: dict
     variants: tuple[str, ...] = tuple(VARIANTS)
-    exploration: dict = field(default_factory=lambda: dict(FULL_EXPLORATION))
-    batch: int = 128
-    eval_trials: int = 0
-    difficulty: float = FULL_DIFFICULTY
-    lem: bool = True
+    evaluation: EvalPlan = field(default_factory=EvalPlan)
+    baselines: tuple[str, ...] = BASELINES
     quick: bool = False
 
     def __post_init__(self) -> None:
@@ -150,41 +133,40 @@ class SweepPlan:
         for v in self.variants:
             if v not in VARIANTS:
                 raise ValueError(f"unknown variant {v!r}; valid: {', '.join(VARIANTS)}")
+        for b in self.baselines:
+            if b not in BASELINES:
+                raise ValueError(f"unknown baseline {b!r}; valid: {', '.join(BASELINES)}")
 
     def runs(self) -> list[RunSpec]:
-        sched = scheduler_settings(self.trials, self.batch)
-        return [RunSpec(s, v, self.trials, self.batch, self.eval_trials, self.difficulty,
-                        self.lem, sched) for s in self.seeds for v in self.variants]
+        return [RunSpec(s, v, self.trials, self.profile, self.evaluation)
+                for s in self.seeds for v in self.variants]
 
     def to_dict(self) -> dict:
         return asdict(self)
 
 
-def make_plan(n_seeds: int = 5, quick: bool = False, trials: int | None = None,
-              first_seed: int = 0, variants=None, batch: int | None = None,
-              difficulty: float | None = None) -> SweepPlan:
-    """The default plan.
+def make_plan(profile, n_seeds: int = 5, quick: bool = False, trials: int | None = None,
+              first_seed: int = 0, variants=None, eval_trials: int | None = None) -> SweepPlan:
+    """The plan of ``soccerbot reproduce`` for a :class:`learning.profile.Profile`.
 
-    ``quick`` is the one-minute first look: at most :data:`QUICK_SEEDS` seeds,
-    :data:`QUICK_TRIALS` trials per run, less identification data, and the easiest starts
-    (:data:`QUICK_DIFFICULTY`) without easy missions (they need more trials than a quick run
-    has). Neither runs the per-run frozen-policy evaluation (``eval_trials``; the claims use
-    the training curves, and ``soccerbot evaluate`` measures a policy on its own).
+    ``quick`` is the first look in about a minute: at most :data:`QUICK_SEEDS` seeds,
+    :data:`QUICK_TRIALS` trials per run, :data:`QUICK_IDENTIFY_TRIALS` exploration trials,
+    and :data:`QUICK_EVAL`. Its runs are far too short to leave the easy missions, so its
+    claims read "no data".
     """
     if n_seeds < 1:
         raise ValueError(f"--seeds must be >= 1, got {n_seeds}")
     if quick:
         n_seeds = min(n_seeds, QUICK_SEEDS)
-    default = QUICK_TRIALS if quick else FULL_TRIALS
+        profile = profile.replace({"identify.trials": QUICK_IDENTIFY_TRIALS})
+    ev = QUICK_EVAL if quick else EvalPlan()
+    if eval_trials is not None:
+        ev = EvalPlan(ev.speeds, int(eval_trials))
     return SweepPlan(
         seeds=tuple(range(first_seed, first_seed + n_seeds)),
-        trials=int(trials or default),
+        trials=int(trials or (QUICK_TRIALS if quick else profile.schedule.trials)),
+        profile=profile.to_dict(),
         variants=tuple(variants or VARIANTS),
-        exploration=dict(QUICK_EXPLORATION if quick else FULL_EXPLORATION),
-        batch=int(batch or 128),
-        eval_trials=0,
-        difficulty=(QUICK_DIFFICULTY if quick else FULL_DIFFICULTY) if difficulty is None
-        else float(difficulty),
-        lem=not quick,
+        evaluation=ev,
         quick=quick,
     )

@@ -6,7 +6,9 @@ Layout of a sweep's output folder::
     OUT/runs/<variant>-s<seed>.json   one run record per run (learning.reproduce.adapter)
     OUT/policies/<variant>-s<seed>.npz  the learned policy of that run
     OUT/models/seed<seed>/        the seed's model folder (CVA models + quantiser)
+    OUT/baselines/baselines-s<seed>.json  the controllers that learn nothing, evaluated
     OUT/closedloop/*.json         closed-loop checks (``soccerbot evaluate``)
+    OUT/summary.json              the machine-readable summary (:mod:`learning.reproduce.summary`)
     OUT/figures/*.png, OUT/REPORT.md
 
 Conventions (decisions, used by every claim):
@@ -32,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from learning.reproduce.adapter import RUN_SCHEMA
+from learning.reproduce.adapter import BASELINE_SCHEMA, RUN_SCHEMA
 
 SMOOTH_BINS = 5
 SETTLE_BINS = 5
@@ -58,7 +60,7 @@ class Run:
     dim: np.ndarray
     difficulty: np.ndarray
     changes: list = field(default_factory=list)
-    evaluation: dict = field(default_factory=dict)
+    evaluation: list = field(default_factory=list)  #: the final policy's grid rows
     wall_s: float = float("nan")
     path: Path | None = None
     target_difficulty: float = 1.0
@@ -67,6 +69,12 @@ class Run:
     def full(self) -> np.ndarray:
         """Bins at the run's target start difficulty (easy missions over)."""
         return self.difficulty >= self.target_difficulty - 1e-9
+
+    @property
+    def left_easy_missions(self) -> bool:
+        """Whether the run has a smoothed rate's worth of bins at the target difficulty; the
+        final policy of a run that never got there is not a measurement of the set-up."""
+        return int(self.full.sum()) >= SMOOTH_BINS
 
 
 def load_run(path) -> Run:
@@ -88,7 +96,7 @@ def load_run(path) -> Run:
             raise ResultError(f"{path}: the bin arrays have different lengths")
         return Run(d["run_id"], int(d["seed"]), d["variant"], int(d["trials"]), arr["trial"],
                    arr["success"], arr["collision"], arr["speed"], arr["dim"].astype(int), diff,
-                   list(d.get("changes", [])), dict(d.get("evaluation") or {}),
+                   list(d.get("changes", [])), _grid_rows(d.get("evaluation"), path),
                    float(d.get("wall_s", float("nan"))), path,
                    float(d.get("target_difficulty", 1.0)))
     except KeyError as err:
@@ -103,6 +111,44 @@ def load_runs(out) -> list[Run]:
         raise ResultError(f"no run records in {folder}; run `soccerbot reproduce --out {out}`")
     runs = [load_run(p) for p in paths]
     return sorted(runs, key=lambda r: (r.variant, r.seed))
+
+
+def _grid_rows(rows, path) -> list:
+    """The evaluation grid of a record (rows of keeper_speed, mode, success, collision,
+    trials); a record without one has an empty grid."""
+    if not rows:
+        return []
+    if not isinstance(rows, list) or any(
+            not isinstance(r, dict) or not {"keeper_speed", "mode", "success", "collision",
+                                            "trials"} <= set(r) for r in rows):
+        raise ResultError(f"{path}: 'evaluation' must be a list of rows with keeper_speed, "
+                          "mode, success, collision and trials")
+    return rows
+
+
+def load_baselines(out) -> list[dict]:
+    """The baseline records under ``OUT/baselines`` (may be none)."""
+    folder = Path(out) / "baselines"
+    recs = []
+    for p in sorted(folder.glob("*.json")) if folder.is_dir() else []:
+        try:
+            d = json.loads(p.read_text())
+        except (OSError, json.JSONDecodeError) as err:
+            raise ResultError(f"cannot read baseline record {p}: {err}") from err
+        if d.get("schema") != BASELINE_SCHEMA:
+            raise ResultError(f"{p} is not a {BASELINE_SCHEMA} record")
+        for rows in d.get("evaluation", {}).values():
+            _grid_rows(rows, p)
+        recs.append(d)
+    return recs
+
+
+def grid_value(rows: list, speed: float, mode: str, key: str = "success") -> float:
+    """One rate of an evaluation grid (NaN when the grid has no such row)."""
+    for r in rows:
+        if abs(float(r["keeper_speed"]) - speed) < 1e-9 and r["mode"] == mode:
+            return float(r[key])
+    return float("nan")
 
 
 def by_variant(runs: list[Run]) -> dict[str, list[Run]]:

@@ -5,7 +5,9 @@ seed (exploration at full keeper speed, :func:`learning.reproduce.adapter.identi
 stage 2 runs every :class:`learning.reproduce.plan.RunSpec` on its seed's model
 (:func:`learning.reproduce.adapter.train_run`). Both stages go through the same executor
 (local process pool or Ray), and the driver alone writes files, so workers need no shared
-file system. One :class:`Progress` line covers the whole sweep.
+file system. Stage 2 also evaluates, per seed, the controllers that learn nothing
+(:func:`learning.reproduce.adapter.baseline_run`). One :class:`Progress` line covers the
+whole sweep.
 """
 
 from __future__ import annotations
@@ -15,7 +17,7 @@ import sys
 import time
 from pathlib import Path
 
-from learning.reproduce.adapter import identify_seed, load_model_files, train_run
+from learning.reproduce.adapter import baseline_run, identify_seed, load_model_files, train_run
 from learning.reproduce.plan import RunSpec, SweepPlan
 
 
@@ -100,7 +102,8 @@ def _existing(out: Path, spec: RunSpec) -> bool:
     if not p.is_file():
         return False
     try:
-        return json.loads(p.read_text()).get("spec") == spec.to_dict()
+        # compared as JSON: the record's tuples came back as lists
+        return json.loads(p.read_text()).get("spec") == json.loads(json.dumps(spec.to_dict()))
     except (OSError, json.JSONDecodeError):
         return False
 
@@ -140,7 +143,6 @@ def run_sweep(plan: SweepPlan, out, executor, stream=sys.stderr, resume: bool = 
     ident_wall = 0.0
     if need:
         prog.set_stage(f"identify x{len(need)}")
-        ex = plan.exploration
 
         def on_model(key, res):
             models[res["seed"]] = res["files"]
@@ -151,8 +153,8 @@ def run_sweep(plan: SweepPlan, out, executor, stream=sys.stderr, resume: bool = 
             prog.set_stage(f"identified {len(models)}/{len(plan.seeds)}")
 
         t1 = time.perf_counter()
-        executor.run([(f"identify-s{s}", identify_seed, (s, ex["n_trials"], ex["steps"]))
-                      for s in need], on_done=on_model)
+        executor.run([(f"identify-s{s}", identify_seed, (s, plan.profile)) for s in need],
+                     on_done=on_model)
         ident_wall = time.perf_counter() - t1
 
     # Stage 2: every run.
@@ -167,9 +169,18 @@ def run_sweep(plan: SweepPlan, out, executor, stream=sys.stderr, resume: bool = 
             (out / "policies" / f"{key}.npz").write_bytes(res["policy"])
         prog.run_done(key, spec_of[key].trials)
 
+    def on_baselines(key, rec):
+        _write_json(out / "baselines" / f"{key}.json", rec)
+
+    base_seeds = [s for s in plan.seeds if plan.baselines and not (
+        resume and (out / "baselines" / f"baselines-s{s}.json").is_file())]
     t2 = time.perf_counter()
-    executor.run([(s.run_id, train_run, (s, models[s.seed])) for s in specs],
-                 on_progress=prog.update, on_done=on_run)
+    executor.run([(s.run_id, train_run, (s, models[s.seed])) for s in specs] +
+                 [(f"baselines-s{s}", baseline_run, (s, plan.profile, plan.evaluation,
+                                                     plan.baselines)) for s in base_seeds],
+                 on_progress=prog.update,
+                 on_done=lambda k, r: on_baselines(k, r) if k.startswith("baselines-")
+                 else on_run(k, r))
     prog.set_stage("done")
     prog.close()
     summary = {"executor": getattr(executor, "name", type(executor).__name__),
@@ -184,10 +195,11 @@ def run_sweep(plan: SweepPlan, out, executor, stream=sys.stderr, resume: bool = 
 
 
 def finish(out) -> Path:
-    """Figures and ``REPORT.md`` from the result files in ``out``; returns the report."""
+    """Figures, ``REPORT.md`` and ``summary.json`` from the result files in ``out``; returns
+    the report."""
     from learning.reproduce.figures import make_figures
     from learning.reproduce.report import write_report
-    from learning.reproduce.results import load_runs
+    from learning.reproduce.results import load_baselines, load_runs
 
-    make_figures(load_runs(out), out)
+    make_figures(load_runs(out), out, load_baselines(out))
     return write_report(out)

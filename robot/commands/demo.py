@@ -1,20 +1,21 @@
 """``soccerbot demo``: the main job, end to end, on the embedded default (the simulator).
 
-The paper's pipeline in one command, sized to finish in a few minutes on a 2-core machine:
+The paper's pipeline in one command with the main learner set-up (``--profile``, default
+``best``; :mod:`learning.profile`), a few minutes on a 2-core machine:
 
 1. **Collect** exploration data with the goalkeeper at full speed (fast simulator, features
-   from the analytic camera projection only).
+   from the analytic camera projection only), as the profile's ``[identify]`` says.
 2. **Identify** the per-object local predictive models (CVA, order by the model's criterion)
    and the quantiser thresholds -> ``OUT/model/``.
-3. **Train** a short run of the proposed schedule (start at keeper dimension 1, 50 %
-   criterion, add an axis when stuck, Q-values carried over) -> ``OUT/train/result.json`` and
-   ``OUT/train/policy.npz``. Starts are the easiest ones (``--difficulty 0``), as in the
-   reproduction sweep: from the full start distribution the paper's learner scores only about
-   10 % after 80,000 trials (``learning/EXPERIMENTS.md``).
+3. **Train** the profile's run: the proposed schedule (start at keeper dimension 1, the
+   proposed criterion, add an axis when stuck, Q-values carried over), 80,000 trials from the
+   full start distribution after the easy missions -> ``OUT/train/result.json`` and
+   ``OUT/train/policy.npz``; the frozen policy is evaluated at keeper speed 0 (greedy).
 4. **Run** the learned policy in the sim-in-the-loop control loop of ``configs/sim-can.toml``:
-   pybullet world, rendered camera, real perception, the CVA estimator, the CAN drive talking to
-   simulated motor-controller nodes on a virtual bus, recording on -> ``OUT/demo.mcap``; the
-   keeper stands still (speed 0) and the starts are those of training.
+   pybullet world (the world the policy was trained for), rendered camera, real perception,
+   the CVA estimator, the CAN drive talking to simulated motor-controller nodes on a virtual
+   bus, recording on -> ``OUT/demo.mcap``; the keeper stands still (speed 0) and the starts
+   are the full start distribution.
 
 It prints the success and collision rates of training and of the closed loop, the loop's
 timing figures, and where the model, the plots and the MCAP log are.
@@ -28,6 +29,8 @@ import json
 import time
 from pathlib import Path
 
+from learning.options import add_profile_options
+
 CONFIG = Path(__file__).resolve().parents[2] / "configs" / "sim-can.toml"
 
 
@@ -35,21 +38,17 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("demo", help="the main job on the simulator: collect, identify, train, "
                                     "run the learned policy with the CAN drive, record")
     p.add_argument("--out", default="demo-output", help="folder for the results")
-    p.add_argument("--train-trials", type=int, default=20_000,
-                   help="trials of the proposed-schedule training run")
+
     p.add_argument("--loop-trials", type=int, default=10,
                    help="closed-loop trials of the learned policy in pybullet")
     p.add_argument("--loop-rate", type=float, default=10.0,
                    help="control-loop rate of the closed-loop run, Hz (default 10: the policy "
                         "decides every 0.1 s anyway, and each cycle renders a 320x240 frame with "
                         "pybullet's TinyRenderer, ~25 ms; configs/sim-can.toml itself says 30)")
-    p.add_argument("--difficulty", type=float, default=0.0,
-                   help="start difficulty of training and of the closed loop (0 = the easiest "
-                        "starts, the reproduction's default; 1 = the full start distribution, "
-                        "from which the learner scores ~10 %% after 80,000 trials)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--config", default=str(CONFIG),
                    help="robot config of the closed-loop run (default configs/sim-can.toml)")
+    add_profile_options(p)
     p.set_defaults(func=run)
 
 
@@ -58,27 +57,31 @@ def _say(msg: str) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from learning.reproduce.plan import lem_levels, scheduler_settings
-    from learning.train import TrainConfig, build_model, evaluate, save_model, train
+    from learning.options import profile_from_args
+    from learning.train import build_model, evaluate, save_model, train
     from robot.commands.run import apply_overrides, run_config
     from robot.config import load_config
     from robot.timing import format_summary
 
     out = Path(args.out).resolve()
+    profile = profile_from_args(args)
+    robot_cfg = load_config(args.config)  # before the long steps: a config error ends it now
     out.mkdir(parents=True, exist_ok=True)
     t_start = time.perf_counter()
     times: dict[str, float] = {}
 
-    _say("1-2/4 collecting exploration data at keeper speed 1.0 and identifying the models")
+    _say(f"1-2/4 collecting exploration data at keeper speed 1.0 and identifying the models "
+         f"(profile {profile.name})")
     t0 = time.perf_counter()
-    models, quantiser = build_model(seed=args.seed)
+    models, quantiser = build_model(seed=args.seed, **profile.identify_kwargs())
     model_dir = save_model(out / "model", models, quantiser)
     plots = _identification_report(models, model_dir)
     times["identify_s"] = time.perf_counter() - t0
     orders = {k: m.order for k, m in models.items()}
     _say(f"    orders found: {orders} ({times['identify_s']:.0f} s)")
 
-    _say(f"3/4 training the proposed schedule for {args.train_trials} trials")
+    cfg = profile.train_config(args.seed)
+    _say(f"3/4 training the {cfg.mode} schedule for {cfg.trials} trials")
     t0 = time.perf_counter()
     last = [0.0]
 
@@ -88,32 +91,28 @@ def run(args: argparse.Namespace) -> int:
             last[0] = now
             _say(f"    trial {row['trial']}: success {row['success']:.0%}, "
                  f"collision {row['collision']:.0%}, speed {row['speed']:.1f}, "
-                 f"dim {row['dim']}")
+                 f"dim {row['dim']}, start difficulty {row['difficulty']:.1f}")
 
-    batch = 256
-    cfg = TrainConfig(mode="proposed", dim=1, trials=args.train_trials, seed=args.seed,
-                      batch=batch, lem_levels=lem_levels(args.difficulty),
-                      scheduler=scheduler_settings(args.train_trials, batch))
     result = train(models, quantiser, cfg, progress=progress, eval_trials=0)
-    ev = evaluate(result.policy, 2000, speed=0.0, seed=args.seed + 1,
-                  difficulty=args.difficulty)
+    ev = evaluate(result.policy, 2000, speed=0.0, seed=args.seed + 1, epsilon=0.0)
     result.save(out / "train")
     policy_path = out / "train" / "policy.npz"
     times["train_s"] = time.perf_counter() - t0
     _say(f"    keeper speed reached {result.changes[-1]['speed']:.1f} vmax, dimension "
-         f"{result.changes[-1]['dim']}; fast simulator, frozen policy at speed 0: success "
-         f"{ev.get('success', float('nan')):.0%}, collision {ev.get('collision', float('nan')):.0%}"
-         f" ({times['train_s']:.0f} s)")
+         f"{result.changes[-1]['dim']}; fast simulator, frozen policy at speed 0, greedy, full "
+         f"starts: success {ev.get('success', float('nan')):.0%}, collision "
+         f"{ev.get('collision', float('nan')):.0%} ({times['train_s']:.0f} s)")
 
     _say(f"4/4 the learned policy in the sim-in-the-loop control loop ({Path(args.config).name}:"
          f" CAN drive + simulated nodes + pybullet + rendered camera + perception), recording")
     t0 = time.perf_counter()
     mcap = out / "demo.mcap"
-    robot_cfg = apply_overrides(load_config(args.config), record=str(mcap),
-                                trials=args.loop_trials, controller=str(policy_path))
+    robot_cfg = apply_overrides(robot_cfg, record=str(mcap), trials=args.loop_trials,
+                                controller=str(policy_path))
     robot_cfg = dataclasses.replace(
         robot_cfg, loop=dataclasses.replace(robot_cfg.loop, rate_hz=args.loop_rate),
-        sim=dataclasses.replace(robot_cfg.sim, difficulty=args.difficulty, keeper_speed=0.0))
+        sim=dataclasses.replace(robot_cfg.sim, difficulty=1.0, keeper_speed=0.0,
+                                learner_pocket=cfg.pocket, keeper_rule=cfg.keeper))
     loop_result = run_config(robot_cfg, log=lambda line: _say("    " + line))
     times["loop_s"] = time.perf_counter() - t0
     times["total_s"] = time.perf_counter() - t_start
@@ -121,7 +120,8 @@ def run(args: argparse.Namespace) -> int:
     n = max(loop_result.trials, 1)
     summary = {
         "orders": orders,
-        "train": {"trials": args.train_trials, "evaluation": ev, "changes": result.changes},
+        "profile": profile.name,
+        "train": {"trials": cfg.trials, "evaluation": ev, "changes": result.changes},
         "closed_loop": {"trials": loop_result.trials, "goals": loop_result.goals,
                         "collisions": loop_result.collisions,
                         "success": loop_result.goals / n, "collision": loop_result.collisions / n,

@@ -28,6 +28,8 @@ import sys
 import time
 from pathlib import Path
 
+from learning.options import add_profile_options
+
 SCHEMA = "soccerbot.closedloop"
 BLOCKS = {"ball": slice(0, 4), "goal": slice(4, 15), "robot": slice(15, 20)}
 
@@ -49,7 +51,24 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", required=True, help="folder for the record (e.g. results/closedloop)")
     p.add_argument("--name", default=None,
                    help="record file name without .json (default eval-<policy name>)")
+    add_profile_options(p, run=False)
     p.set_defaults(func=run)
+
+
+def check_world(policy_meta: dict, args: argparse.Namespace) -> None:
+    """With ``--profile``, ``--pocket`` or ``--keeper`` given, the policy must have been trained
+    in that world (a policy runs in the world it was trained for; ValueError otherwise)."""
+    from learning.options import profile_from_args
+
+    if args.profile is None and args.pocket is None and args.keeper is None:
+        return
+    world = profile_from_args(args).world
+    trained = (bool(policy_meta.get("pocket", False)), str(policy_meta.get("keeper", "box")))
+    if trained != (world.pocket, world.keeper):
+        raise ValueError(f"the policy was trained with pocket={trained[0]} against the "
+                         f"{trained[1]!r} keeper, not in the asked-for world (pocket="
+                         f"{world.pocket}, keeper {world.keeper!r}); evaluate it without "
+                         "--profile, or train one for that world")
 
 
 def resolve_policy(arg: str) -> tuple[Path, dict]:
@@ -109,8 +128,9 @@ def pybullet_trials(policy_path: str, speed: float, difficulty: float, n: int, s
              "vis_mismatch": dict.fromkeys(BLOCKS, 0), "abs_err": dict.fromkeys(BLOCKS, 0.0),
              "err_frames": dict.fromkeys(BLOCKS, 0)}
     pocket = bool(ctrl.policy.meta.get("pocket", False))  # the world it was trained for
+    keeper = str(ctrl.policy.meta.get("keeper", "box"))
     with PybulletWorld(WorldConfig(keeper_speed=speed, seed=seed, difficulty=difficulty,
-                                   learner_pocket=pocket)) as w:
+                                   learner_pocket=pocket, keeper_rule=keeper)) as w:
         for _ in range(n):
             w.reset()
             ctrl.reset()
@@ -234,6 +254,9 @@ def run(args: argparse.Namespace) -> int:
     try:
         speeds, res = _parse(args)
         policy_path, rec = resolve_policy(args.policy)
+        from learning.policy import LearnedPolicy
+
+        check_world(LearnedPolicy.load(policy_path).meta, args)
         difficulty = args.difficulty if args.difficulty is not None else float(
             rec.get("target_difficulty", 1.0))
         if not 0.0 <= difficulty <= 1.0:

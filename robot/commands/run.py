@@ -114,6 +114,12 @@ def build_controller(cfg):
             f"learner_pocket = {str(bool(cfg.sim.learner_pocket)).lower()}; set "
             f"learner_pocket = {str(trained_pocket).lower()} in the config or use a policy "
             "trained for this world")
+    trained_keeper = str(ctrl.policy.meta.get("keeper", "box"))
+    if cfg.sim is not None and trained_keeper != cfg.sim.keeper_rule:
+        raise ConfigError(
+            f"controller policy file {path} was trained against the {trained_keeper!r} keeper, "
+            f"but [sim] keeper_rule = {cfg.sim.keeper_rule!r}; set keeper_rule = "
+            f"{trained_keeper!r} in the config or use a policy trained for this world")
     return ctrl
 
 

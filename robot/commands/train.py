@@ -1,9 +1,12 @@
 """``soccerbot train``: one training run on the fast simulator, with a progress line.
 
-``--model MODEL`` is a model folder (per-object CVA models + the quantiser's thresholds);
-``--identify`` builds it first from exploration in the fast simulator at keeper speed 1.0 when
-it does not exist. The run writes ``RUN/result.json`` (per-100-trial bins, every change of
-speed/dimension, the final evaluation) and ``RUN/policy.npz`` (the policy with its model).
+The run is the learner set-up's (``--profile``, default ``best``; :mod:`learning.profile`):
+its world, learner, departures and schedule, each overridable by an option. ``--model
+MODEL`` is a model folder (per-object CVA models + the quantiser's thresholds);
+``--identify`` builds it first, from the profile's exploration in the fast simulator at
+keeper speed 1.0, when it does not exist. The run writes ``RUN/result.json`` (per-100-trial
+bins, every change of speed/dimension, the final evaluation) and ``RUN/policy.npz`` (the
+policy with its model).
 """
 
 from __future__ import annotations
@@ -11,7 +14,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from learning.options import add_setup_options, config_kwargs, identify_kwargs
+from learning.options import add_profile_options, profile_from_args
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -19,19 +22,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--model", required=True, help="model folder (see --identify)")
     p.add_argument("--identify", action="store_true",
                    help="build the model folder from exploration data if it does not exist")
-    p.add_argument("--mode", choices=("fixed", "proposed"), default="fixed")
-    p.add_argument("--dim", type=int, default=1, help="(starting) keeper state dimension")
-    p.add_argument("--trials", type=int, default=80_000)
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--batch", type=int, default=1024, help="trials simulated at once")
-    p.add_argument("--max-speed", type=float, default=1.0, help="top of the speed schedule")
     p.add_argument("--no-lem", action="store_true", help="no easy-missions start schedule")
-    p.add_argument("--learner", choices=("modular", "plain"), default="modular",
-                   help="the paper's modular Q (default) or one plain Q over the full state")
-    p.add_argument("--lam", type=float, default=None,
-                   help="departure: offline lambda-returns with this lambda (default: the "
-                        "paper's one-step Q-learning)")
-    add_setup_options(p)
+    add_profile_options(p)
     p.add_argument("--out", required=True, help="run folder for result.json and policy.npz")
     p.set_defaults(func=run)
 
@@ -47,22 +40,21 @@ def _bar(row: dict, total: int) -> str:
 def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from learning.train import TrainConfig, build_model, load_model, save_model, train
+    from learning.train import build_model, load_model, save_model, train
 
-    if args.trials < 1:
-        print("soccerbot train: error: --trials must be >= 1", file=sys.stderr)
-        return 2
     model = Path(args.model)
     try:
+        profile = profile_from_args(args)
+        cfg = profile.train_config(args.seed, lem=not args.no_lem)
         if not model.exists() and args.identify:
-            print(f"identifying the model from exploration data -> {model}", flush=True)
-            save_model(model, *build_model(seed=args.seed, **identify_kwargs(args)))
+            print(f"identifying the model from exploration data ({profile.name} profile) -> "
+                  f"{model}", flush=True)
+            save_model(model, *build_model(seed=args.seed, **profile.identify_kwargs()))
         models, quantiser = load_model(model)
-        cfg = TrainConfig(mode=args.mode, dim=args.dim, trials=args.trials, seed=args.seed,
-                          batch=args.batch, max_speed=args.max_speed, lem=not args.no_lem,
-                          learner=args.learner, lam=args.lam, **config_kwargs(args))
+        print(f"profile {profile.name}: {cfg.mode} schedule from keeper dimension {cfg.dim}, "
+              f"{cfg.trials} trials, world pocket={cfg.pocket} keeper={cfg.keeper}", flush=True)
         result = train(models, quantiser, cfg,
-                       progress=lambda row: print(_bar(row, args.trials), end="", flush=True))
+                       progress=lambda row: print(_bar(row, cfg.trials), end="", flush=True))
     except ValueError as err:
         print(f"\nsoccerbot train: error: {err}", file=sys.stderr)
         return 2

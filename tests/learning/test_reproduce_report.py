@@ -9,6 +9,7 @@ import pytest
 
 from learning.reproduce.claims import all_claims, c1, c7, c8
 from learning.reproduce.figures import make_figures
+from learning.reproduce.plan import VARIANTS
 from learning.reproduce.report import render_report
 from learning.reproduce.results import (
     ResultError,
@@ -20,23 +21,64 @@ from learning.reproduce.results import (
     smoothed,
     trials_to_level,
 )
-from tests.learning.reproduce_fixtures import paper_like_sweep, record, write
+from learning.reproduce.summary import build_summary, write_summary
+from tests.learning.reproduce_fixtures import paper_grid, paper_like_sweep, record, write
 
 
 def _verdicts(out):
     return {c.cid: c.verdict for c in all_claims(load_runs(out))}
 
 
-def test_report_changes_when_a_result_file_changes(tmp_path):
+def test_report_and_summary_change_when_a_result_file_changes(tmp_path):
     paper_like_sweep(tmp_path)
-    before = render_report(tmp_path)
+    before, summary_before = render_report(tmp_path), build_summary(tmp_path)
     path = tmp_path / "runs" / "fixed-k2-s3.json"
     rec = json.loads(path.read_text())
     rec["bins"]["success"] = [min(1.0, s + 0.15) for s in rec["bins"]["success"]]
+    rec["evaluation"][0]["success"] = 0.123
     path.write_text(json.dumps(rec))
-    after = render_report(tmp_path)
+    after, summary_after = render_report(tmp_path), build_summary(tmp_path)
     assert after != before
     assert "C1" in after
+    row = next(r for r in summary_after["evaluation"] if r["policy"] == "fixed-k2"
+               and r["keeper_speed"] == 0.0 and r["mode"] == "greedy")
+    assert row["success"] == pytest.approx((4 * 0.8 + 0.123) / 5)
+    assert summary_after != summary_before
+
+
+def test_summary_has_the_documented_fields(tmp_path):
+    paper_like_sweep(tmp_path, seeds=3)
+    (tmp_path / "plan.json").write_text(json.dumps({"profile": {
+        "name": "best", "world": {"pocket": True, "keeper": "guard"}}}))
+    path = write_summary(tmp_path)
+    s = json.loads(path.read_text())
+    assert s["schema"] == "soccerbot.reproduce.summary" and s["version"] == 1
+    assert s["seeds"] == [0, 1, 2] and s["trials_per_run"] == 6000
+    assert s["target_difficulty"] == 1.0 and s["profile"] == "best"
+    assert s["world"]["pocket"] is True
+    assert set(s["verdicts"]) == {f"C{i}" for i in range(1, 9)}
+    policies = {r["policy"] for r in s["evaluation"]}
+    assert {"proposed", "fixed-k1", "fixed-k4", "proposed-reset", "speed0-only", "direct",
+            "forward", "random", "expert"} <= policies
+    for r in s["evaluation"]:
+        assert r["mode"] in ("greedy", "epsilon")
+        assert 0.0 <= r["ci95"][0] <= r["success"] <= r["ci95"][1] <= 1.0
+        assert r["trials"] == 2000 * 3
+    assert {r["keeper_speed"] for r in s["evaluation"] if r["policy"] == "direct"} == {0.2, 0.4}
+    assert s["premise"]["verdict"] == "holds"
+    assert s["deployment"]["verdict"] == "meets"
+
+
+def test_premise_does_not_hold_when_speed0_only_is_as_good(tmp_path):
+    paper_like_sweep(tmp_path, seeds=3)
+    for seed in range(3):
+        p = tmp_path / "runs" / f"speed0-only-s{seed}.json"
+        rec = json.loads(p.read_text())
+        rec["evaluation"] = paper_grid(0.9)
+        p.write_text(json.dumps(rec))
+    prem = build_summary(tmp_path)["premise"]
+    assert prem["verdict"] == "does not hold"
+    assert prem["speeds"]["0.2"]["vs speed0-only"]["mean"] < 0
 
 
 def test_verdict_flips_when_the_curves_say_otherwise(tmp_path):
@@ -68,7 +110,9 @@ def test_collisions_above_success_break_c4_and_c6(tmp_path):
             p.write_text(json.dumps(rec))
     v = _verdicts(tmp_path)
     assert v["C6"] == "not"
-    assert v["C4"] == "not"  # pooled over k, collisions (24 %) stay below success (50 %)
+    # pooled over k, the bins' collisions (24 %) stay below success (50 %); the direct
+    # measurement still shows the paper's crossing
+    assert v["C4"] == "partly"
 
 
 def test_c7_not_reproduced_when_proposed_is_slower(tmp_path):
@@ -84,23 +128,57 @@ def test_c7_not_reproduced_when_proposed_is_slower(tmp_path):
     assert any("Mann-Whitney" in k for k, _ in claim.numbers)
 
 
-def test_c8_untestable_without_an_added_axis(tmp_path):
+def test_c8_part_a_has_no_data_without_an_added_axis(tmp_path):
     paper_like_sweep(tmp_path)
     groups = by_variant(load_runs(tmp_path))
     for v in ("proposed", "proposed-reset"):
         for r in groups[v]:
             r.changes = [c for c in r.changes if not c["reason"].endswith("axis")]
     claim = c8(groups)
-    assert "not testable" in claim.note
+    assert "(a): no data" in claim.note
     assert claim.verdict != "reproduced"
 
 
-def test_missing_variant_is_not_testable(tmp_path):
+def test_missing_variant_is_no_data(tmp_path):
     paper_like_sweep(tmp_path, seeds=2)
     groups = by_variant(load_runs(tmp_path))
     del groups["fixed-k3"]
     claim = c1(groups)
-    assert claim.verdict == "not" and "not testable" in claim.note
+    assert claim.verdict == "no data" and "fixed-k3 not run" in claim.note
+
+
+def test_every_verdict_on_empty_data_is_no_data(tmp_path):
+    """Runs that never left the easy missions (the --quick sweep): no claim has data."""
+    for v in VARIANTS:
+        for seed in range(2):
+            write(tmp_path, record(v, seed, [0.1, 0.2, 0.3], difficulty=[0.0, 0.1, 0.2],
+                                   evaluation=paper_grid()))
+    runs = load_runs(tmp_path)
+    assert {c.cid: c.verdict for c in all_claims(runs)} == {
+        f"C{i}": "no data" for i in range(1, 9)}
+    summary = build_summary(tmp_path)
+    assert summary["premise"]["verdict"] == "no data"
+    assert summary["deployment"]["verdict"] == "no data"
+    assert summary["evaluation"] == []
+
+
+def test_c1_says_too_few_bins_not_a_missing_variant(tmp_path):
+    for k in range(1, 5):
+        write(tmp_path, record(f"fixed-k{k}", 0, [0.5] * 8, difficulty=[0.5] * 5 + [1.0] * 3))
+    claim = c1(by_variant(load_runs(tmp_path)))
+    assert claim.verdict == "no data"
+    assert "3-3 bins at the full start distribution" in claim.note
+    assert "not run" not in claim.note
+
+
+def test_c7_top_speed_zero_is_no_performance(tmp_path):
+    """Both schedules stuck at speed 0 and the proposed one far below k = 4: 0.00 >= 0.00 vmax
+    must not count as "almost the same performance"."""
+    for seed in range(3):
+        write(tmp_path, record("fixed-k4", seed, [0.8] * 30))
+        write(tmp_path, record("proposed", seed, [0.3] * 30))
+    claim = c7(by_variant(load_runs(tmp_path)))
+    assert claim.verdict == "not"
 
 
 def test_bad_result_file_gives_a_clear_error(tmp_path):
@@ -148,7 +226,7 @@ def test_figures_are_written_for_every_variant(tmp_path):
     paths = make_figures(load_runs(tmp_path), tmp_path)
     names = {p.name for p in paths}
     assert {"fig4_fixed_k1.png", "fig7_fixed_k4.png", "fig8_proposed.png",
-            "c8_q_reset.png"} <= names
+            "c8_q_reset.png", "speed_evaluation.png"} <= names
     assert all(p.stat().st_size > 5000 for p in paths)
 
 

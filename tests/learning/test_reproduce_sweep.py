@@ -7,10 +7,12 @@ import io
 
 import pytest
 
+from learning.profile import Profile
+from learning.reproduce.adapter import identify_seed
 from learning.reproduce.executors import LocalExecutor, SweepError, make_executor
-from learning.reproduce.plan import SweepPlan, make_plan, scheduler_settings
+from learning.reproduce.plan import SweepPlan, make_plan
 from learning.reproduce.sweep import Progress, run_sweep
-from tests.learning.reproduce_fixtures import check_sweep_output, tiny_plan
+from tests.learning.reproduce_fixtures import check_sweep_output, tiny_plan, tiny_profile
 
 
 def test_tiny_sweep_end_to_end_in_a_process_pool(tmp_path):
@@ -72,7 +74,7 @@ def test_progress_line_counts_trials_and_runs():
 ])
 def test_bad_plan_is_a_clear_error(kwargs, msg):
     with pytest.raises(ValueError, match=msg):
-        SweepPlan(trials=200, **kwargs)
+        SweepPlan(trials=200, profile={}, **kwargs)
 
 
 def test_bad_executor_and_sizes_are_clear_errors():
@@ -81,18 +83,25 @@ def test_bad_executor_and_sizes_are_clear_errors():
     with pytest.raises(ValueError, match="--address is for --executor ray"):
         make_executor("local", address="x:1")
     with pytest.raises(ValueError, match="--seeds"):
-        make_plan(0)
+        make_plan(Profile.load("best"), 0)
     with pytest.raises(ValueError, match="at least 100 trials"):
-        make_plan(1, trials=50).runs()
+        make_plan(Profile.load("best"), 1, trials=50).runs()
 
 
-def test_scheduler_scales_with_run_length():
-    short, long = scheduler_settings(4000), scheduler_settings(80_000)
-    assert short["window"] < long["window"] and short["patience"] < long["patience"]
-    assert long == {"window": 1000, "check_every": 100, "patience": 5000}
+def test_each_seed_identifies_its_own_model():
+    """Seeds 0 and 1 explore differently and so identify different models (and the same seed
+    the same model again)."""
+    prof = tiny_profile().to_dict()
+    a, b, a2 = identify_seed(0, prof), identify_seed(1, prof), identify_seed(0, prof)
+    assert a["fingerprint"] != b["fingerprint"]
+    assert a["fingerprint"] == a2["fingerprint"]
 
 
-def test_scheduler_window_covers_two_batches_in_flight():
-    # trials finish quickest-first: a window shorter than ~2 batches would overstate success
-    assert scheduler_settings(1500, batch=128)["window"] == 300
-    assert scheduler_settings(1500, batch=1)["window"] == 100
+def test_quick_plan_is_small_and_uses_the_profile():
+    plan = make_plan(Profile.load("best"), 5, quick=True)
+    assert plan.seeds == (0, 1) and plan.trials == 300
+    assert plan.profile["name"] == "best" and plan.profile["identify"]["trials"] < 2000
+    full = make_plan(Profile.load("best"), 5)
+    assert full.trials == 80_000 and len(full.evaluation.speeds) == 11
+    assert full.evaluation.trials == 2000
+    assert {s.variant for s in full.runs()} >= {"speed0-only", "direct-0.2", "direct-0.4"}

@@ -123,7 +123,7 @@ def test_cli_fake_devices_on_wall_clock_run_and_exit_0(tmp_path, capfd):
     assert (tmp_path / "r.mcap").stat().st_size > 0
 
 
-def test_a_pocket_policy_in_a_flat_sim_world_is_a_config_error(tmp_path):
+def test_a_policy_in_a_world_it_was_not_trained_for_is_a_config_error(tmp_path):
     import tomllib
 
     from learning.train import TrainConfig, build_model, train
@@ -131,12 +131,16 @@ def test_a_pocket_policy_in_a_flat_sim_world_is_a_config_error(tmp_path):
 
     models, quantiser = build_model(seed=0, n_trials=96, steps=150, pocket=True)
     res = train(models, quantiser, TrainConfig(trials=50, batch=50, max_speed=0.0,
-                                               lem_levels=(0.0,), pocket=True), eval_trials=0)
+                                               lem_levels=(0.0,), pocket=True, keeper="guard"),
+                eval_trials=0)
     policy = res.policy.save(tmp_path / "policy.npz")
     data = tomllib.loads((CONFIGS / "sim.toml").read_text())
     data["controller"] = {"kind": "learned", "policy": str(policy)}
-    flat = config_from_dict(data, base_dir=CONFIGS)
+    data["sim"] = dict(data.get("sim", {}), learner_pocket=False, keeper_rule="guard")
     with pytest.raises(ConfigError, match="with the ball pocket.*set learner_pocket = true"):
-        build_controller(flat)
-    data["sim"] = dict(data.get("sim", {}), learner_pocket=True)
+        build_controller(config_from_dict(data, base_dir=CONFIGS))
+    data["sim"] = dict(data["sim"], learner_pocket=True, keeper_rule="box")
+    with pytest.raises(ConfigError, match="'guard' keeper.*set keeper_rule = 'guard'"):
+        build_controller(config_from_dict(data, base_dir=CONFIGS))
+    data["sim"]["keeper_rule"] = "guard"
     assert build_controller(config_from_dict(data, base_dir=CONFIGS)).policy.meta["pocket"]

@@ -8,7 +8,7 @@ from robot.cli import main
 
 def test_demo_runs_every_stage_and_writes_its_files(tmp_path, capsys):
     out = tmp_path / "demo"
-    code = main(["demo", "--out", str(out), "--train-trials", "300", "--loop-trials", "1"])
+    code = main(["demo", "--out", str(out), "--trials", "300", "--loop-trials", "1"])
     assert code == 0
     text = capsys.readouterr().out
     summary = json.loads((out / "demo_summary.json").read_text())
