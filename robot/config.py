@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import dataclasses
 import importlib
+import importlib.util
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -199,6 +200,11 @@ def config_from_dict(data: dict, base_dir: str | Path = ".", source: str = "") -
     if cfg.needs_world or "sim" in data:
         try:
             from sim.world import WorldConfig
+
+            # sim.world imports pybullet only when a world is built (maybe in a child
+            # process): look for it now, so that its absence is this one-line error.
+            if cfg.needs_world and importlib.util.find_spec("pybullet") is None:
+                raise ModuleNotFoundError("No module named 'pybullet'", name="pybullet")
         except ModuleNotFoundError as err:
             raise ConfigError(f"this config needs the simulator ({err.name} is missing); "
                               "install the 'sim' extra: pip install 'soccerbot[sim]'") from err

@@ -2,6 +2,7 @@
 
     soccerbot run --config configs/sim.toml [--record FILE] [--trials N]
                   [--controller scripted|PATH] [--duration S]
+                  [--telemetry udpout:HOST:PORT|udpin:HOST:PORT] [--key-file FILE]
 
 With ``[run] clock = "sim"`` it runs trials in lock-step with the pybullet world and prints
 the success and collision rates; with ``clock = "wall"`` it runs on the wall clock until
@@ -43,6 +44,11 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="'scripted', or the path of a trained policy file")
     p.add_argument("--duration", type=float, default=None,
                    help="stop after this many seconds of loop time (0 = no limit)")
+    p.add_argument("--telemetry", default=None, metavar="URL",
+                   help="turn the MAVLink link on: udpout:HOST:PORT (send to a ground station "
+                        "listening there) or udpin:HOST:PORT (listen)")
+    p.add_argument("--key-file", default=None, metavar="FILE",
+                   help="MAVLink signing passphrase file (mode 600) for the link")
     p.set_defaults(func=run)
 
 
@@ -69,22 +75,29 @@ class RunResult:
     stopped_by: str = ""
 
 
-def apply_overrides(cfg, record=None, trials=None, controller=None, duration=None):
+def apply_overrides(cfg, record=None, trials=None, controller=None, duration=None,
+                    telemetry=None, key_file=None):
     """The config with the command-line overrides applied (validated again)."""
     from robot.config import ControllerConfig, RunConfig
 
-    run = cfg.run
+    run, tel = cfg.run, cfg.telemetry
     try:
         run = RunConfig(run.clock, trials if trials is not None else run.trials,
                         duration if duration is not None else run.duration_s,
                         record if record is not None else run.record)
+        if telemetry is not None or key_file is not None:
+            tel = dataclasses.replace(
+                tel, enabled=tel.enabled or telemetry is not None,
+                url=telemetry if telemetry is not None else tel.url,
+                key_file=str(Path(key_file).expanduser()) if key_file is not None
+                else tel.key_file)
     except ValueError as err:
         raise ConfigError(f"command line: {err}") from err
     ctl = cfg.controller
     if controller is not None:
         ctl = (ControllerConfig("scripted", "", ctl.scripted) if controller == "scripted"
                else ControllerConfig("learned", controller, ctl.scripted))
-    return dataclasses.replace(cfg, run=run, controller=ctl)
+    return dataclasses.replace(cfg, run=run, controller=ctl, telemetry=tel)
 
 
 def build_controller(cfg):
@@ -189,6 +202,10 @@ def run_config(cfg, log=None, on_loop=None) -> RunResult:
             print(line, flush=True)
     result = RunResult(record=cfg.run.record)
     controller = build_controller(cfg)
+    if cfg.telemetry.enabled and cfg.telemetry.key_file:
+        from robot.telemetry import load_key
+
+        load_key(cfg.telemetry.key_file)  # a bad key file stops the run before anything opens
     world = clock = drive = camera = recorder = link = can_clock = sim = None
     loop = None
     previous = {}
@@ -243,7 +260,7 @@ def run_config(cfg, log=None, on_loop=None) -> RunResult:
             from robot.telemetry import MavlinkLink
 
             link = MavlinkLink(cfg.telemetry, safety, clock.now_ns, figures=loop_figures(loop),
-                               params=telemetry_params(cfg)).start()
+                               params=telemetry_params(cfg), log=log).start()
             loop.link = link
             log(f"MAVLink on {cfg.telemetry.url} (system {cfg.telemetry.system_id}, "
                 f"signing {'on' if cfg.telemetry.key_file else 'OFF'})")
@@ -451,7 +468,7 @@ def run(args: argparse.Namespace) -> int:
     from robot.timing import format_summary
 
     cfg = apply_overrides(load_config(args.config), args.record, args.trials, args.controller,
-                          args.duration)
+                          args.duration, args.telemetry, args.key_file)
     result = run_config(cfg)
     if result.trials:
         n = result.trials

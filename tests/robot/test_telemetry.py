@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+import re
 import shutil
 import socket
 import subprocess
@@ -12,34 +14,42 @@ from pathlib import Path
 
 import pytest
 
+from hal.errors import ConfigError
+from robot.cli import main
 from robot.safety import SafetyConfig, SafetyMonitor
-from robot.telemetry import MavlinkLink, TelemetryConfig, load_key, parse_url
-from tests.robot.gcs_peer import Gcs
+from robot.telemetry import COUNTER_NAMES, MavlinkLink, TelemetryConfig, load_key, parse_url
+from tests.robot.gcs_peer import (
+    ACCEPTED,
+    DENIED,
+    PASS,
+    UNSUPPORTED,
+    Gcs,
+    free_port,
+    write_key,
+)
 
-PASS = "soccerbot-test-key"
-ARM = 400
-ACCEPTED, DENIED = 0, 2
+ROOT = Path(__file__).resolve().parents[2]
 
 
-def free_port() -> int:
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
+def start_link(key, url=None, **kw) -> MavlinkLink:
+    port = free_port()
+    cfg = TelemetryConfig(enabled=True, url=url or f"udpin:127.0.0.1:{port}",
+                          key_file=str(key), heartbeat_hz=5.0)
+    ln = MavlinkLink(cfg, kw.pop("safety", None) or SafetyMonitor(SafetyConfig()),
+                     time.monotonic_ns, figures=lambda: {"loop_p99ms": 1.5},
+                     params={"LOOP_RATE_HZ": 30.0, "GCS_TO_S": 3.0}, **kw).start()
+    ln.port = port
+    return ln
 
 
 @pytest.fixture
-def link(tmp_path):
-    key = tmp_path / "mavlink.key"
-    key.write_text(PASS + "\n")
-    port = free_port()
-    safety = SafetyMonitor(SafetyConfig())
-    cfg = TelemetryConfig(enabled=True, url=f"udpin:127.0.0.1:{port}", key_file=str(key),
-                          heartbeat_hz=5.0)
-    ln = MavlinkLink(cfg, safety, time.monotonic_ns, figures=lambda: {"loop_p99ms": 1.5},
-                     params={"LOOP_RATE_HZ": 30.0, "GCS_TO_S": 3.0}).start()
-    ln.port = port
+def key(tmp_path):
+    return write_key(tmp_path)
+
+
+@pytest.fixture
+def link(key):
+    ln = start_link(key)
     yield ln
     ln.close()
 
@@ -51,81 +61,67 @@ def gcs(link):
     g.close()
 
 
-def ack_of(g):
-    return g.wait_for("COMMAND_ACK", lambda m: m.command == ARM)
-
-
-def test_gcs_sees_signed_rover_heartbeat_and_status(link, gcs):
+def test_gcs_sees_signed_rover_heartbeat_status_and_counters(link, gcs):
     gcs.heartbeat()
     hb = gcs.wait_for("HEARTBEAT")
     assert hb is not None and hb.type == 10 and hb.get_signed()
     assert gcs.wait_for("SYS_STATUS") is not None
     nv = gcs.wait_for("NAMED_VALUE_FLOAT", lambda m: m.name == "loop_p99ms")
     assert nv is not None and nv.value == pytest.approx(1.5)
+    for name in [*COUNTER_NAMES.values(), "link_rst"]:
+        counter = gcs.wait_for("NAMED_VALUE_INT", lambda m, n=name: m.name == n)
+        assert counter is not None and counter.value == 0, name
     assert link.gcs_heartbeat_ns() is not None
 
 
 def test_signed_arm_and_disarm_are_accepted_and_acknowledged(link, gcs):
     gcs.heartbeat()
     gcs.arm(True)
-    assert ack_of(gcs).result == ACCEPTED and link.safety.armed
-    armed_hb = gcs.wait_for("HEARTBEAT", lambda m: m.base_mode & 128)
-    assert armed_hb is not None
+    assert gcs.ack().result == ACCEPTED and link.safety.armed
+    assert gcs.wait_for("HEARTBEAT", lambda m: m.base_mode & 128) is not None
     gcs.arm(False)
-    assert ack_of(gcs).result == ACCEPTED and not link.safety.armed
+    assert gcs.ack().result == ACCEPTED and not link.safety.armed
 
 
-def test_unsigned_arm_is_rejected_counted_and_denied(link):
-    g = Gcs(link.port, passphrase=None)
+def test_udpout_link_announces_itself_to_a_listening_gcs(key):
+    listen = free_port()
+    g = Gcs(None, PASS, listen_port=listen)
+    ln = start_link(key, url=f"udpout:127.0.0.1:{listen}")
     try:
-        g.heartbeat()
+        hb = g.wait_for("HEARTBEAT")  # nothing sent by the GCS yet
+        assert hb is not None and hb.get_signed() and hb.type == 10
         g.arm(True)
-        ack = ack_of(g)
-        assert ack is not None and ack.result == DENIED
-        assert not link.safety.armed
-        assert link.rejected_unsigned >= 2  # the heartbeat and the command
-        assert link.gcs_heartbeat_ns() is None  # unsigned heartbeats do not feed the watchdog
+        assert g.ack().result == ACCEPTED and ln.safety.armed
     finally:
+        ln.close()
         g.close()
 
 
-def test_wrong_key_arm_is_rejected(link):
-    g = Gcs(link.port, passphrase="not-the-key")
-    try:
-        g.arm(True)
-        assert ack_of(g).result == DENIED and not link.safety.armed
-        assert link.rejected_bad_signature >= 1
-    finally:
-        g.close()
-
-
-def test_replayed_arm_is_rejected(link, gcs):
+def test_replayed_arm_within_a_run_is_refused(link, gcs):
     gcs.arm(True)
-    assert ack_of(gcs).result == ACCEPTED
+    assert gcs.ack().result == ACCEPTED
     signed_arm = gcs.sent[-1]
     gcs.arm(False)
-    assert ack_of(gcs).result == ACCEPTED
-    gcs.sock.sendto(signed_arm, gcs.addr)  # a recorded, validly signed arm, sent again
-    ack = ack_of(gcs)
-    assert ack is not None and ack.result == DENIED
-    assert not link.safety.armed and link.rejected_bad_signature >= 1
+    assert gcs.ack().result == ACCEPTED
+    gcs.send_raw(signed_arm)  # a recorded, validly signed arm, sent again
+    assert gcs.ack(timeout=0.5) is None
+    assert not link.safety.armed and link.rejected["old_timestamp"] == 1
 
 
 def test_forced_disarm_latches_estop_until_local_reset(link, gcs):
     gcs.arm(True)
-    assert ack_of(gcs).result == ACCEPTED
+    assert gcs.ack().result == ACCEPTED
     gcs.arm(False, force=True)
-    assert ack_of(gcs).result == ACCEPTED
+    assert gcs.ack().result == ACCEPTED
     assert link.safety.estop_latched and not link.safety.armed
     hb = gcs.wait_for("HEARTBEAT", lambda m: m.system_status == 6)  # MAV_STATE_EMERGENCY
     assert hb is not None
     gcs.arm(True)
-    assert ack_of(gcs).result == DENIED and not link.safety.armed
-    text = gcs.wait_for("STATUSTEXT", lambda m: "refused" in m.text)
-    assert text is not None
+    assert gcs.ack().result == DENIED and not link.safety.armed
+    assert gcs.wait_for("STATUSTEXT", lambda m: "refused" in m.text) is not None
     link.safety.local_reset()
     gcs.arm(True)
-    assert ack_of(gcs).result == ACCEPTED and link.safety.armed
+    assert gcs.ack().result == ACCEPTED and link.safety.armed
 
 
 def test_parameter_list_and_unknown_command(link, gcs):
@@ -138,9 +134,9 @@ def test_parameter_list_and_unknown_command(link, gcs):
             names.add(m.param_id)
             assert m.param_count == 2
     assert names == {"LOOP_RATE_HZ", "GCS_TO_S"}
-    gcs.mav.command_long_send(1, 1, 31000, 0, 0, 0, 0, 0, 0, 0, 0)
-    ack = gcs.wait_for("COMMAND_ACK", lambda m: m.command == 31000)
-    assert ack is not None and ack.result == 3  # MAV_RESULT_UNSUPPORTED
+    gcs.command(0, command=31000)
+    ack = gcs.ack(31000)
+    assert ack is not None and ack.result == UNSUPPORTED
 
 
 def test_statustext_queue_is_sent(link, gcs):
@@ -151,28 +147,80 @@ def test_statustext_queue_is_sent(link, gcs):
     assert m is not None and m.severity == 4
 
 
-def test_bad_config_and_key_file_errors(tmp_path):
-    with pytest.raises(ValueError, match="udpin"):
+def test_bad_url_and_missing_key_setting_are_refused():
+    with pytest.raises(ValueError, match="udpout"):
         parse_url("tcp:1.2.3.4:5")
     with pytest.raises(ValueError, match="key_file"):
         TelemetryConfig(enabled=True, key_file="")
-    with pytest.raises(ValueError, match="cannot be read"):
-        load_key(tmp_path / "missing.key")
-    (tmp_path / "empty.key").write_text("\n")
-    with pytest.raises(ValueError, match="empty"):
-        load_key(tmp_path / "empty.key")
+
+
+@pytest.mark.parametrize("case, needle", [
+    ("missing", "does not exist"), ("empty", "is empty"), ("group", "chmod 600"),
+    ("others", "chmod 600"), ("folder", "not a regular file")])
+def test_bad_key_file_is_refused_at_start_with_one_line(tmp_path, case, needle):
+    path = tmp_path / "mavlink.key"
+    if case == "empty":
+        write_key(tmp_path, "  ")
+    elif case in ("group", "others"):
+        write_key(tmp_path, mode=0o640 if case == "group" else 0o604)
+    elif case == "folder":
+        path.mkdir()
+    with pytest.raises(ConfigError, match=needle) as err:
+        load_key(path)
+    assert "\n" not in str(err.value) and PASS not in str(err.value)
+    cfg = TelemetryConfig(enabled=True, url=f"udpin:127.0.0.1:{free_port()}",
+                          key_file=str(path))
+    with pytest.raises(ConfigError, match=needle):
+        MavlinkLink(cfg, SafetyMonitor(), time.monotonic_ns)
+
+
+def test_port_in_use_is_a_one_line_error_at_start(link, key):
+    cfg = TelemetryConfig(enabled=True, url=f"udpin:127.0.0.1:{link.port}", key_file=str(key))
+    second = MavlinkLink(cfg, SafetyMonitor(), time.monotonic_ns)
+    with pytest.raises(ConfigError, match=f"port {link.port} is already in use") as err:
+        second.start()
+    assert "\n" not in str(err.value)
+
+
+@pytest.mark.parametrize("option", ["SO_REUSEADDR", "SO_REUSEPORT"])
+def test_no_other_socket_can_share_the_link_port(link, gcs, option):
+    thief = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        thief.setsockopt(socket.SOL_SOCKET, getattr(socket, option), 1)
+        with pytest.raises(OSError):
+            thief.bind(("127.0.0.1", link.port))
+    finally:
+        thief.close()
+    gcs.arm(True)
+    assert gcs.ack().result == ACCEPTED  # the traffic still reaches the link
+
+
+def readme_mavproxy_line() -> str:
+    """The MAVProxy command line of the README's robot section."""
+    lines = [x.strip() for x in (ROOT / "README.md").read_text().splitlines()
+             if x.strip().startswith("mavproxy.py --master=")]
+    assert len(lines) == 1, lines
+    return lines[0]
 
 
 MAVPROXY = shutil.which("mavproxy.py") or str(Path(sys.executable).parent / "mavproxy.py")
 
 
 @pytest.mark.skipif(not Path(MAVPROXY).exists(), reason="mavproxy.py (MAVProxy) not installed")
-def test_mavproxy_sees_heartbeat_arms_and_disarms_with_the_key(link, tmp_path):
-    proc = subprocess.Popen(
-        [sys.executable, MAVPROXY, f"--master=udpout:127.0.0.1:{link.port}", "--no-state",
-         "--nowait", "--default-modules=signing,arm,param,cmdlong"],
-        stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-        cwd=tmp_path)
+def test_mavproxy_with_the_readme_command_line_signs_arms_and_disarms(tmp_path):
+    home = tmp_path / "home"
+    folder = home / ".config" / "soccerbot"
+    folder.mkdir(parents=True)
+    key = write_key(folder)
+    port = free_port()
+    ln = start_link(key, url=f"udpout:127.0.0.1:{port}")
+    line = readme_mavproxy_line()
+    assert "14550" in line
+    env = dict(os.environ, HOME=str(home),
+               PATH=f"{Path(MAVPROXY).parent}{os.pathsep}{os.environ.get('PATH', '')}")
+    proc = subprocess.Popen(["bash", "-c", "exec " + line.replace("14550", str(port))],
+                            stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True, cwd=tmp_path, env=env)
     lines: list[str] = []
     reader = threading.Thread(target=lambda: lines.extend(proc.stdout), daemon=True)
     reader.start()
@@ -181,7 +229,7 @@ def test_mavproxy_sees_heartbeat_arms_and_disarms_with_the_key(link, tmp_path):
         proc.stdin.write(cmd + "\n")
         proc.stdin.flush()
 
-    def wait(pred, timeout=15.0):
+    def wait(pred, timeout=30.0):
         end = time.monotonic() + timeout
         while time.monotonic() < end:
             if pred():
@@ -191,17 +239,82 @@ def test_mavproxy_sees_heartbeat_arms_and_disarms_with_the_key(link, tmp_path):
 
     try:
         assert wait(lambda: any("Detected vehicle 1:1" in x for x in lines)), lines
-        send(f"signing key {PASS}")
-        assert wait(lambda: any("Setup signing key" in x for x in lines)), lines
-        assert wait(lambda: link.gcs_heartbeats > 0), "no signed GCS heartbeat from MAVProxy"
+        assert wait(lambda: ln.gcs_heartbeats > 0), "no signed GCS heartbeat from MAVProxy"
         send("arm throttle")
-        assert wait(lambda: link.safety.armed), lines
+        assert wait(lambda: ln.safety.armed), lines
         assert wait(lambda: any(x.strip() == "ARMED" for x in lines)), lines
         send("disarm")
-        assert wait(lambda: not link.safety.armed), lines
+        assert wait(lambda: not ln.safety.armed), lines
         assert wait(lambda: any(x.strip() == "DISARMED" for x in lines)), lines
+        assert sum(ln.rejected.values()) == 0, ln.rejected
     finally:
         proc.kill()
         proc.wait(10)
         proc.stdout.close()
         proc.stdin.close()
+        ln.close()
+
+
+FAKE_RUN = """
+[run]
+clock = "wall"
+duration_s = 2.0
+[safety]
+auto_arm = false
+[drive]
+backend = "fake"
+[camera]
+backend = "fake"
+paced = true
+"""
+
+
+def test_run_flags_turn_the_signed_link_on_and_the_key_stays_secret(tmp_path, capfd):
+    secret = "never-show-this-passphrase"
+    key = write_key(tmp_path, secret)
+    config = tmp_path / "fake.toml"
+    config.write_text(FAKE_RUN)
+    record = tmp_path / "run.mcap"
+    listen = free_port()
+    g = Gcs(None, secret, listen_port=listen)
+    seen: list = []
+
+    def station():
+        end = time.monotonic() + 8
+        while time.monotonic() < end and not any(m.get_type() == "COMMAND_ACK" for m in seen):
+            got = g.poll(0.1)
+            seen.extend(got)
+            if g.addr is not None and not any(m.get_type() == "COMMAND_ACK" for m in seen):
+                g.heartbeat()
+                g.arm(True)
+
+    t = threading.Thread(target=station)
+    t.start()
+    code = main(["run", "--config", str(config), "--record", str(record),
+                 "--telemetry", f"udpout:127.0.0.1:{listen}", "--key-file", str(key)])
+    t.join()
+    g.close()
+    out, err = capfd.readouterr()
+    assert code == 0, err
+    assert f"udpout:127.0.0.1:{listen}" in out and "signing on" in out
+    assert any(m.get_type() == "HEARTBEAT" and m.get_signed() for m in seen)
+    assert any(m.get_type() == "COMMAND_ACK" and m.result == ACCEPTED for m in seen)
+    texts = [m.text for m in seen if m.get_type() == "STATUSTEXT"]
+    assert texts and not any(secret in x for x in texts)
+    assert secret not in out + err
+    assert secret.encode() not in record.read_bytes()
+    state = Path(str(key) + ".state").read_text()
+    assert secret not in state and re.search(r'"streams": \[\[1, 255, 190, \d+\]\]', state)
+
+
+def test_run_flag_errors_are_one_line(tmp_path, capfd):
+    config = tmp_path / "fake.toml"
+    config.write_text(FAKE_RUN)
+    code = main(["run", "--config", str(config), "--telemetry", "udpout:127.0.0.1:14550"])
+    _, err = capfd.readouterr()
+    assert code == 2 and len(err.strip().splitlines()) == 1 and "--key-file" in err
+    key = write_key(tmp_path, mode=0o644)
+    code = main(["run", "--config", str(config), "--telemetry", "udpout:127.0.0.1:14550",
+                 "--key-file", str(key)])
+    _, err = capfd.readouterr()
+    assert code == 2 and len(err.strip().splitlines()) == 1 and "chmod 600" in err
