@@ -104,18 +104,23 @@ class Gcs:
         end = time.monotonic() + seconds
         out = []
         while time.monotonic() < end:
-            try:
-                data, addr = self.sock.recvfrom(65535)
-            except TimeoutError:
-                continue
-            if self.addr is None:
-                self.addr = addr
-            try:
-                out.extend(self.mav.parse_buffer(data) or [])
-            except mav2.MAVError:
-                pass
-        self.received.extend(out)
+            out.extend(self._read_one())
         return out
+
+    def _read_one(self) -> list:
+        """The messages of the next datagram (waits up to the socket timeout, 20 ms)."""
+        try:
+            data, addr = self.sock.recvfrom(65535)
+        except TimeoutError:
+            return []
+        if self.addr is None:
+            self.addr = addr
+        try:
+            msgs = self.mav.parse_buffer(data) or []
+        except mav2.MAVError:
+            msgs = []
+        self.received.extend(msgs)
+        return msgs
 
     def wait_for(self, kind: str, pred=lambda m: True, timeout: float = 3.0):
         """The oldest not yet consumed message of ``kind`` matching ``pred`` (or None)."""
@@ -127,7 +132,7 @@ class Gcs:
                     return m
             if time.monotonic() >= end:
                 return None
-            self.poll(0.02)
+            self._read_one()
 
     def ack(self, command: int = ARM_DISARM, timeout: float = 3.0):
         """The next COMMAND_ACK of ``command`` (None if none within ``timeout``)."""
