@@ -226,6 +226,11 @@ class ControlLoop:
         self.last_drive_error = ""
         #: added to every recorded stamp (the simulator's clock restarts at 0 every trial)
         self.stamp_offset_ns = 0
+        #: set between cycles, and the deadline of the next one (on ``clock``): the telemetry
+        #: link handles its datagrams in between, so that a flood does not slow a cycle
+        self.idle = threading.Event()
+        self.idle.set()
+        self.next_deadline_ns: int | None = None
 
     # ---- control from outside -------------------------------------------------------------
     def request_stop(self, why: str = "stop requested") -> None:
@@ -295,10 +300,15 @@ class ControlLoop:
             if end_ns is not None and deadline > end_ns:
                 why = "duration"
                 break
+            self.next_deadline_ns = deadline
             self.clock.sleep_until(deadline)
             events = list(self.events()) if self.events is not None else []
             seen.extend(events)
-            self.cycle(deadline, events)
+            self.idle.clear()
+            try:
+                self.cycle(deadline, events)
+            finally:
+                self.idle.set()
             cycles += 1
             done = [e for e in events if e in end_events]
             if done:

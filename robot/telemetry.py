@@ -33,6 +33,10 @@
 * Supervision: an unexpected exception in the link's thread disarms (the loop stops the
   motors within one cycle), is reported in ``STATUSTEXT`` and to ``log``, and the link starts
   serving again on the same socket (after 0.1 s, doubling up to 2 s while it keeps failing).
+* Sharing the process with the control loop: given the loop, the link handles datagrams only
+  between its cycles and not just before a deadline (a flood then takes neither the GIL nor
+  a CPU from a cycle), reads them in batches (up to 64) and stores the signing state once
+  per batch that holds an ARM_DISARM, before any of them acts.
 """
 
 from __future__ import annotations
@@ -65,6 +69,12 @@ COUNTER_NAMES = {"unsigned": "rej_unsign", "bad_signature": "rej_badsig",
                  "malformed": "rej_malfor"}
 #: datagrams handled before the thread looks at its heartbeat schedule again
 RECEIVE_BATCH = 64
+RECEIVE_BUFFER_BYTES = 1 << 20
+#: the longest the link waits for the loop to finish a cycle before it goes on anyway, s
+MAX_DEFER_S = 0.01
+#: the link starts no work this close to the loop's next deadline, ns (its longest piece of
+#: work that holds the GIL, an ARM with its ACK, STATUSTEXT and heartbeat, takes ~0.15 ms)
+LOOP_GUARD_NS = 1_500_000
 REJECTION_LOG_INTERVAL_S = 10.0
 
 __all__ = ["COUNTER_NAMES", "MavlinkLink", "TelemetryConfig", "load_key", "parse_url",
@@ -106,6 +116,12 @@ class TelemetryConfig:
                              "--key-file FILE")
 
 
+def _acts(msg) -> bool:
+    """Whether a verified message may change the arm state (its stream must be stored first)."""
+    return (msg.get_type() == "COMMAND_LONG"
+            and msg.command == mav2.MAV_CMD_COMPONENT_ARM_DISARM)
+
+
 def parse_url(url: str) -> tuple[str, str, int]:
     """``"udpin:127.0.0.1:14550"`` -> ``("udpin", "127.0.0.1", 14550)``; ValueError if bad."""
     kind, _, rest = url.partition(":")
@@ -140,6 +156,12 @@ class MavlinkLink:
         queue_size: bound of the status and STATUSTEXT queues.
         log: where faults and refusals are reported (the run's log; default: nowhere).
         wall: the wall clock, s since 1970 (signing timestamps follow it).
+        loop: the :class:`robot.loop.ControlLoop` whose cycles the link keeps clear of
+            (its ``idle`` event and ``next_deadline_ns`` on ``clock_ns``'s clock): the link
+            works only between cycles and not within ``LOOP_GUARD_NS`` of the next deadline,
+            so that a flood of datagrams does not take the GIL or a CPU from a cycle. It
+            waits at most ``MAX_DEFER_S`` at a time: a loop that hangs does not silence it.
+            None: no waiting.
 
     Raises:
         ConfigError: a bad key file or signing state file (see :func:`load_key`).
@@ -149,10 +171,12 @@ class MavlinkLink:
                  figures: Callable[[], dict[str, float]] | None = None,
                  params: dict[str, float] | None = None, queue_size: int = 64,
                  log: Callable[[str], None] | None = None,
-                 wall: Callable[[], float] = time.time) -> None:
+                 wall: Callable[[], float] = time.time,
+                 loop=None) -> None:
         self.config, self.safety, self._clock_ns = config, safety, clock_ns
         self._figures = figures or (lambda: {})
         self._log = log or (lambda _line: None)
+        self._loop = loop
         self.params = {k[:16]: float(v) for k, v in (params or {}).items()}
         self.kind, host, port = parse_url(config.url)
         self._target = (host, port) if self.kind == "udpout" else None
@@ -233,6 +257,10 @@ class MavlinkLink:
                                   "choose another port") from err
             raise ConfigError(f"telemetry.url {self.config.url}: cannot listen there "
                               f"({err.strerror}); choose another address") from err
+        try:  # room for ~1,000 datagrams while the loop computes (capped by net.core.rmem_max)
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RECEIVE_BUFFER_BYTES)
+        except OSError:
+            pass
         sock.setblocking(False)
         self._sock = sock
         self._stop.clear()
@@ -294,6 +322,7 @@ class MavlinkLink:
         period = 1.0 / self.config.heartbeat_hz
         next_beat = time.monotonic()
         while not self._stop.is_set():
+            self._defer_to_loop(time.monotonic() + MAX_DEFER_S)
             now = time.monotonic()
             if now >= next_beat:
                 next_beat += period
@@ -301,7 +330,7 @@ class MavlinkLink:
                     next_beat = now + period
                 self._send_periodic()
             self._drain_queues()
-            timeout = max(0.0, min(0.05, next_beat - time.monotonic()))
+            timeout = max(0.0, min(0.05, next_beat - time.monotonic(), self._until_guard_s()))
             sock = self._sock
             if sock is None:
                 return
@@ -322,28 +351,67 @@ class MavlinkLink:
             pass  # a GCS that went away; the heartbeat watchdog on its side notices
 
     def _receive(self, sock: socket.socket) -> None:
+        """Read a batch of datagrams, check them all, store the signing state once if a
+        command among them will act (one fsync per batch, not per command), then handle."""
+        accepted: list[tuple[object, tuple[str, int]]] = []
+        deadline = time.monotonic() + MAX_DEFER_S
         for _ in range(RECEIVE_BATCH):
             try:
                 data, addr = sock.recvfrom(65535)
             except OSError:
-                return  # EAGAIN: drained (or an ICMP error report: nothing to read)
-            self._on_datagram(data, addr)
+                break  # EAGAIN: drained (or an ICMP error report: nothing to read)
+            self._defer_to_loop(deadline)
+            accepted.extend(self._accept(data, addr))
+        stored = True
+        if self.signing is not None and any(_acts(msg) for msg, _ in accepted):
+            stored = self._commit_signing()
+        for msg, addr in accepted:
+            if self.signing is not None or self.kind == "udpin":
+                self._peer = addr  # with a key: the last station that proved it holds it
+            self._handle(msg, addr, stored)
 
-    def _on_datagram(self, data: bytes, addr: tuple[str, int]) -> None:
+    def _until_guard_s(self) -> float:
+        """Seconds until the loop's guard window before its next deadline (inf: no loop)."""
+        loop = self._loop
+        nxt = loop.next_deadline_ns if loop is not None else None
+        if nxt is None:
+            return math.inf
+        gap = nxt - self._clock_ns()
+        return max(0.0, (gap - LOOP_GUARD_NS) / 1e9) if gap > -LOOP_GUARD_NS else math.inf
+
+    def _defer_to_loop(self, deadline: float) -> None:
+        """Wait while the control loop computes or is about to, not past ``deadline``."""
+        loop = self._loop
+        if loop is None:
+            return
+        while True:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                return
+            if not loop.idle.is_set():
+                loop.idle.wait(left)  # a cycle runs: it has the GIL and the CPU to itself
+                continue
+            nxt = loop.next_deadline_ns
+            gap = nxt - self._clock_ns() if nxt is not None else -math.inf
+            if not -LOOP_GUARD_NS < gap <= LOOP_GUARD_NS:
+                return  # clear of the next cycle (or the loop is not running)
+            time.sleep(min(left, max(gap, 0) / 1e9 + 2e-4))  # let the cycle start
+
+    def _accept(self, data: bytes, addr: tuple[str, int]) -> list:
+        """The frames of one datagram that may act, ``[(msg, addr)]``; the rest counted."""
         self.datagrams += 1
         frames, junk = parse_datagram(self._decoder, data)
         if junk or not data:
             self._reject("malformed", addr)
+        out = []
         for frame in frames:
             if self.signing is not None:
                 verdict = self.signing.verify(frame)
                 if verdict:
                     self._reject(verdict, addr)
                     continue
-                self._peer = addr  # the last station that proved it holds the key
-            elif self.kind == "udpin":
-                self._peer = addr
-            self._handle(frame.msg, addr)
+            out.append((frame.msg, addr))
+        return out
 
     def _reject(self, cause: str, addr: tuple[str, int]) -> None:
         """Count a refused frame; tell the log now and then (never the sender)."""
@@ -356,11 +424,11 @@ class MavlinkLink:
             self._log(f"MAVLink: refused {n - last_n} frame(s) ({cause.replace('_', ' ')}), "
                       f"the last from {addr[0]}:{addr[1]}")
 
-    def _handle(self, msg, addr: tuple[str, int]) -> None:
+    def _handle(self, msg, addr: tuple[str, int], stored: bool = True) -> None:
         kind = msg.get_type()
         if kind == "COMMAND_LONG":
             if self._for_us(msg):
-                self._on_command(msg, addr)
+                self._on_command(msg, addr, stored)
         elif kind == "COMMAND_INT":
             if self._for_us(msg):
                 self._ack(msg, mav2.MAV_RESULT_UNSUPPORTED)
@@ -384,7 +452,7 @@ class MavlinkLink:
     def _for_us(self, msg) -> bool:
         return msg.target_system in (0, self.config.system_id)
 
-    def _on_command(self, msg, addr: tuple[str, int]) -> None:
+    def _on_command(self, msg, addr: tuple[str, int], stored: bool) -> None:
         if msg.command != mav2.MAV_CMD_COMPONENT_ARM_DISARM:
             self._ack(msg, mav2.MAV_RESULT_UNSUPPORTED)
             return
@@ -395,7 +463,7 @@ class MavlinkLink:
             self._ack(msg, mav2.MAV_RESULT_DENIED)
             self._text_now(4, "ARM_DISARM refused: param1 0|1, params finite")
             return
-        if not self._commit_signing():
+        if not stored:  # the signing state could not be stored: it could be replayed
             self.commands_denied += 1
             self._ack(msg, mav2.MAV_RESULT_FAILED)
             return
@@ -421,8 +489,6 @@ class MavlinkLink:
     def _commit_signing(self) -> bool:
         """Store the signing state before a command acts, so its frame cannot be replayed
         after a restart. False (and reported) if it cannot be stored."""
-        if self.signing is None:
-            return True
         try:
             self.signing.save()
             return True

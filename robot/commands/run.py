@@ -260,7 +260,7 @@ def run_config(cfg, log=None, on_loop=None) -> RunResult:
             from robot.telemetry import MavlinkLink
 
             link = MavlinkLink(cfg.telemetry, safety, clock.now_ns, figures=loop_figures(loop),
-                               params=telemetry_params(cfg), log=log).start()
+                               params=telemetry_params(cfg), log=log, loop=loop).start()
             loop.link = link
             log(f"MAVLink on {cfg.telemetry.url} (system {cfg.telemetry.system_id}, "
                 f"signing {'on' if cfg.telemetry.key_file else 'OFF'})")

@@ -318,3 +318,35 @@ def test_run_flag_errors_are_one_line(tmp_path, capfd):
                  "--key-file", str(key)])
     _, err = capfd.readouterr()
     assert code == 2 and len(err.strip().splitlines()) == 1 and "chmod 600" in err
+
+
+class Cycles:
+    """The two things the link reads of a ``ControlLoop``: ``idle`` and ``next_deadline_ns``."""
+
+    def __init__(self) -> None:
+        self.idle = threading.Event()
+        self.idle.set()
+        self.next_deadline_ns = None
+
+
+def test_link_handles_datagrams_between_loop_cycles_and_despite_a_hung_loop(key):
+    cycles = Cycles()
+    ln = start_link(key, loop=cycles)
+    g = Gcs(ln.port, PASS)
+    try:
+        g.arm(True)
+        assert g.ack().result == ACCEPTED
+        cycles.idle.clear()  # a cycle starts
+        g.arm(False)
+        time.sleep(0.003)
+        assert ln.safety.armed  # not handled while the cycle runs
+        cycles.idle.set()
+        assert g.ack().result == ACCEPTED and not ln.safety.armed
+        cycles.idle.clear()  # and now the loop hangs in a cycle
+        t0 = time.monotonic()
+        g.arm(True)
+        assert g.ack().result == ACCEPTED and ln.safety.armed
+        assert time.monotonic() - t0 < 0.5
+    finally:
+        g.close()
+        ln.close()
