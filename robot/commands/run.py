@@ -260,10 +260,14 @@ def run_config(cfg, log=None, on_loop=None) -> RunResult:
             from robot.telemetry import MavlinkLink
 
             link = MavlinkLink(cfg.telemetry, safety, clock.now_ns, figures=loop_figures(loop),
-                               params=telemetry_params(cfg), log=log, loop=loop).start()
+                               params=telemetry_params(cfg), log=log,
+                               loop=loop if cfg.run.clock == "wall" else None).start()
             loop.link = link
-            log(f"MAVLink on {cfg.telemetry.url} (system {cfg.telemetry.system_id}, "
-                f"signing {'on' if cfg.telemetry.key_file else 'OFF'})")
+            where = (f"heartbeat to a ground station listening there (mavproxy.py "
+                     f"--master=udp:{cfg.telemetry.url.partition(':')[2]})"
+                     if link.kind == "udpout" else "listening")
+            log(f"MAVLink {cfg.telemetry.url}: {where}; system {cfg.telemetry.system_id}, "
+                f"signing {'on' if cfg.telemetry.key_file else 'OFF'}")
         previous = _install_signals(loop, safety, log)
         loop.start()  # the capture thread first: threads inherit the policy set below
         result.notes = apply_realtime(cfg.loop.rt_priority, cfg.loop.cpu)
