@@ -16,6 +16,8 @@ from pathlib import Path
 from pymavlink.dialects.v20 import common as mav2
 
 from robot.mavlink_wire import signing_timestamp_now
+from robot.safety import SafetyMonitor
+from robot.telemetry import MavlinkLink, TelemetryConfig
 
 ARM_DISARM = mav2.MAV_CMD_COMPONENT_ARM_DISARM
 PASS = "soccerbot-test-passphrase"
@@ -35,6 +37,30 @@ def write_key(folder: Path, passphrase: str = PASS, mode: int = 0o600) -> Path:
     path.write_text(passphrase + "\n")
     path.chmod(mode)
     return path
+
+
+def wait_until(pred, timeout: float = 3.0, step: float = 0.001) -> bool:
+    """Whether ``pred()`` came true within ``timeout`` s (checked every ``step`` s)."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if pred():
+            return True
+        time.sleep(step)
+    return False
+
+
+def start_link(key: Path, url: str | None = None, **kw) -> MavlinkLink:
+    """A signed link at 5 Hz on ``url`` (default: ``udpin`` on a free port, kept in
+    ``link.port``); ``kw`` go to :class:`MavlinkLink` (``safety`` defaults to a new one)."""
+    port = free_port()
+    cfg = TelemetryConfig(enabled=True, url=url or f"udpin:127.0.0.1:{port}",
+                          key_file=str(key), heartbeat_hz=5.0)
+    kw.setdefault("figures", lambda: {"loop_p99ms": 1.5})
+    kw.setdefault("params", {"LOOP_RATE_HZ": 30.0, "GCS_TO_S": 3.0})
+    ln = MavlinkLink(cfg, kw.pop("safety", None) or SafetyMonitor(), time.monotonic_ns,
+                     **kw).start()
+    ln.port = port
+    return ln
 
 
 class Gcs:

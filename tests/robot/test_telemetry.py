@@ -16,7 +16,7 @@ import pytest
 
 from hal.errors import ConfigError
 from robot.cli import main
-from robot.safety import SafetyConfig, SafetyMonitor
+from robot.safety import SafetyMonitor
 from robot.telemetry import COUNTER_NAMES, MavlinkLink, TelemetryConfig, load_key, parse_url
 from tests.robot.gcs_peer import (
     ACCEPTED,
@@ -25,33 +25,12 @@ from tests.robot.gcs_peer import (
     UNSUPPORTED,
     Gcs,
     free_port,
+    start_link,
+    wait_until,
     write_key,
 )
 
 ROOT = Path(__file__).resolve().parents[2]
-
-
-def start_link(key, url=None, **kw) -> MavlinkLink:
-    port = free_port()
-    cfg = TelemetryConfig(enabled=True, url=url or f"udpin:127.0.0.1:{port}",
-                          key_file=str(key), heartbeat_hz=5.0)
-    ln = MavlinkLink(cfg, kw.pop("safety", None) or SafetyMonitor(SafetyConfig()),
-                     time.monotonic_ns, figures=lambda: {"loop_p99ms": 1.5},
-                     params={"LOOP_RATE_HZ": 30.0, "GCS_TO_S": 3.0}, **kw).start()
-    ln.port = port
-    return ln
-
-
-@pytest.fixture
-def key(tmp_path):
-    return write_key(tmp_path)
-
-
-@pytest.fixture
-def link(key):
-    ln = start_link(key)
-    yield ln
-    ln.close()
 
 
 @pytest.fixture
@@ -229,13 +208,8 @@ def test_mavproxy_with_the_readme_command_line_signs_arms_and_disarms(tmp_path):
         proc.stdin.write(cmd + "\n")
         proc.stdin.flush()
 
-    def wait(pred, timeout=30.0):
-        end = time.monotonic() + timeout
-        while time.monotonic() < end:
-            if pred():
-                return True
-            time.sleep(0.05)
-        return False
+    def wait(pred):
+        return wait_until(pred, 30.0, 0.05)
 
     try:
         assert wait(lambda: any("Detected vehicle 1:1" in x for x in lines)), lines

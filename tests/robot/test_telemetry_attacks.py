@@ -26,34 +26,7 @@ from robot.mavlink_wire import TICKS_PER_S, signing_timestamp_now, state_path_fo
 from robot.safety import SafetyMonitor
 from robot.telemetry import MavlinkLink, TelemetryConfig
 from robot.timing import WallClock
-from tests.robot.gcs_peer import ACCEPTED, DENIED, PASS, Gcs, free_port, write_key
-
-
-def start_link(key, port=None, **kw) -> MavlinkLink:
-    port = port or free_port()
-    cfg = TelemetryConfig(enabled=True, url=f"udpin:127.0.0.1:{port}", key_file=str(key),
-                          heartbeat_hz=5.0)
-    ln = MavlinkLink(cfg, kw.pop("safety", None) or SafetyMonitor(), time.monotonic_ns,
-                     **kw).start()
-    ln.port = port
-    return ln
-
-
-@pytest.fixture
-def key(tmp_path):
-    return write_key(tmp_path)
-
-
-@pytest.fixture
-def logs():
-    return []
-
-
-@pytest.fixture
-def link(key, logs):
-    ln = start_link(key, log=logs.append)
-    yield ln
-    ln.close()
+from tests.robot.gcs_peer import ACCEPTED, DENIED, PASS, Gcs, start_link, wait_until
 
 
 @pytest.fixture
@@ -271,15 +244,6 @@ def kill_thread(thread: threading.Thread) -> None:
     assert n == 1
 
 
-def wait(pred, timeout=3.0) -> bool:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if pred():
-            return True
-        time.sleep(0.001)
-    return False
-
-
 def test_killed_link_thread_stops_the_motors_reports_and_comes_back(link, gcs, logs):
     clock = WallClock()
     drive, camera = FakeDrive(clock=clock.now_ns), FakeCamera(clock=clock.now_ns)
@@ -295,10 +259,10 @@ def test_killed_link_thread_stops_the_motors_reports_and_comes_back(link, gcs, l
     try:
         gcs.arm(True)
         assert gcs.ack().result == ACCEPTED
-        assert wait(lambda: np.abs(drive.last_applied.speeds()).max() > 0.1)  # moving
+        assert wait_until(lambda: np.abs(drive.last_applied.speeds()).max() > 0.1)  # moving
         kill_thread(link._thread)
-        assert wait(lambda: not link.safety.armed, 1.0)
-        assert wait(lambda: np.abs(drive.last_applied.speeds()).max() == 0.0, 1.0)
+        assert wait_until(lambda: not link.safety.armed, 1.0)
+        assert wait_until(lambda: np.abs(drive.last_applied.speeds()).max() == 0.0, 1.0)
         assert link.faults == 1 and "Killed" in link.last_fault
         assert any("link fault" in x and "disarmed" in x for x in logs), logs
         text = gcs.wait_for("STATUSTEXT", lambda m: "link fault" in m.text)
@@ -307,7 +271,7 @@ def test_killed_link_thread_stops_the_motors_reports_and_comes_back(link, gcs, l
         gcs.arm(True)  # the link is back
         ack = gcs.ack()
         assert ack is not None and ack.result == ACCEPTED
-        assert wait(lambda: np.abs(drive.last_applied.speeds()).max() > 0.1)
+        assert wait_until(lambda: np.abs(drive.last_applied.speeds()).max() > 0.1)
     finally:
         loop.request_stop()
         runner.join(5)
@@ -340,7 +304,7 @@ def test_random_datagrams_never_stall_or_kill_the_link(link, gcs):
     totals = {"datagrams": 0, "commands": 0}
 
     def settle() -> None:
-        assert wait(lambda: link.datagrams >= sent_before[0] + totals["datagrams"], 5.0)
+        assert wait_until(lambda: link.datagrams >= sent_before[0] + totals["datagrams"], 5.0)
 
     sent_before = [link.datagrams]
 
