@@ -19,7 +19,7 @@ the constants are repeated here and a test asserts they agree:
       keeper (keeper-coloured pixels there: the ball is behind it). Goal / robot visible: area
       ``>= MIN_AREA_FRAC``.
 
-Method (one HSV conversion, one ``inRange`` per object):
+Method (one HSV conversion; per object one threshold of each HSV plane):
     * Ball: the largest orange blob after a 3x3 opening (removes noise specks and blur
       fringes). Its outline points, except those on the image border, are turned into
       viewing rays and the sphere's silhouette cone is fitted linearly (``ray . m = 1``,
@@ -39,6 +39,14 @@ Method (one HSV conversion, one ``inRange`` per object):
       hidden by the keeper is recovered). Where the ball and the keeper hide the whole bottom
       edge, a bottom corner is placed below its top corner from the camera's height and
       pitch and the mouth's height (calibration ``goal_height_m``).
+
+Speed (the frame budget is 1 ms at 320x240 on one core): the masks are thresholded plane by
+plane (``cv2.inRange`` on a 3-channel image costs three times a plane's), the morphology and
+contour steps run on each mask's bounding box only (an object absent from the frame costs one
+``boundingRect``), and the polygons (a handful of vertices) are handled as Python floats:
+on arrays that small each numpy call costs more than its arithmetic. The results are those
+of whole-frame processing (the boxes keep a margin of empty pixels, so erosion, dilation and
+contour tracing see the same neighbourhoods).
 """
 
 from __future__ import annotations
@@ -99,16 +107,48 @@ def _check_image(image) -> np.ndarray:
     return np.ascontiguousarray(image)
 
 
-def _mask(hsv: np.ndarray, cal: Calibration, name: str) -> np.ndarray:
-    bounds = cal.bounds(name)
-    m = cv2.inRange(hsv, *bounds[0])
-    for lo, hi in bounds[1:]:
-        m |= cv2.inRange(hsv, lo, hi)
-    return m
+def _plane_mask(plane: np.ndarray, lo: int, hi: int, top: int) -> np.ndarray | None:
+    """``lo <= plane <= hi`` as a 0/255 mask; None when every value (0..top) passes."""
+    if lo <= 0 and hi >= top:
+        return None
+    if hi >= 255:
+        return cv2.threshold(plane, lo - 1, 255, cv2.THRESH_BINARY)[1]
+    return cv2.inRange(plane, lo, hi)
+
+
+def _mask(planes: tuple[np.ndarray, np.ndarray, np.ndarray], cal: Calibration,
+          name: str) -> np.ndarray:
+    """The object's pixels (0/255, (H, W) uint8): the union of its HSV boxes, each the AND of
+    one test per plane (the same pixels as ``cv2.inRange`` on the HSV image)."""
+    hue, sat, val = planes
+    out = None
+    for r in getattr(cal, name):
+        if r.h_lo <= r.h_hi:
+            m = _plane_mask(hue, r.h_lo, r.h_hi, 179)
+        else:  # wraps through red: not strictly between h_hi and h_lo
+            m = cv2.bitwise_not(cv2.inRange(hue, r.h_hi + 1, r.h_lo - 1))
+        for plane, lo, hi in ((sat, r.s_lo, r.s_hi), (val, r.v_lo, r.v_hi)):
+            p = _plane_mask(plane, lo, hi, 255)
+            if p is not None:
+                m = p if m is None else cv2.bitwise_and(m, p)
+        if m is None:
+            m = np.full(hue.shape, 255, np.uint8)
+        out = m if out is None else cv2.bitwise_or(out, m)
+    return out
+
+
+def _box(mask: np.ndarray, pad: int):
+    """The bounding box of a mask's pixels grown by ``pad`` and clipped to the image,
+    ``(x0, y0, x1, y1)`` (half-open), or None for an empty mask."""
+    x, y, bw, bh = cv2.boundingRect(mask)
+    if bw == 0:
+        return None
+    h, w = mask.shape
+    return max(x - pad, 0), max(y - pad, 0), min(x + bw + pad, w), min(y + bh + pad, h)
 
 
 # --- ball ---------------------------------------------------------------------------------
-def _ellipse_from_cone(c: np.ndarray, sin_a: float, f: float, w: int, h: int):
+def _ellipse_from_cone(c, sin_a: float, f: float, w: int, h: int):
     """Silhouette ellipse of a sphere seen along unit direction ``c`` with half-angle alpha:
     centre (u, v) px, semi-axes (a, b) px; None if it is not a bounded ellipse."""
     cos_a = math.sqrt(max(0.0, 1.0 - sin_a * sin_a))
@@ -124,85 +164,112 @@ def _ellipse_from_cone(c: np.ndarray, sin_a: float, f: float, w: int, h: int):
     return w / 2 + f * r0 * ex, h / 2 + f * r0 * ey, a, b
 
 
+def _solve(a: list[list[float]], b: list[float]) -> list[float] | None:
+    """Solve a small dense system ``a x = b`` (Gaussian elimination with partial pivoting,
+    as LAPACK's ``gesv``); None if singular."""
+    n = len(b)
+    m = [row[:] + [b[i]] for i, row in enumerate(a)]
+    for k in range(n):
+        p = max(range(k, n), key=lambda i: abs(m[i][k]))
+        if m[p][k] == 0.0:
+            return None
+        m[k], m[p] = m[p], m[k]
+        for i in range(k + 1, n):
+            g = m[i][k] / m[k][k]
+            for j in range(k, n + 1):
+                m[i][j] -= g * m[k][j]
+    x = [0.0] * n
+    for i in range(n - 1, -1, -1):
+        x[i] = (m[i][n] - sum(m[i][j] * x[j] for j in range(i + 1, n))) / m[i][i]
+    return x
+
+
 def _fit_cone(rays: np.ndarray, f: float):
     """Fit a sphere's silhouette cone to outline rays (K, 3), unit vectors in the camera
     frame (linear, 3 unknowns).
 
     Returns:
-        ``(c, alpha, all_used)``: unit axis, half-angle (rad), whether no point was dropped
-        as cut by an occluder; None if the fit fails.
+        ``(c, alpha, all_used)``: unit axis (3,), half-angle (rad), whether no point was
+        dropped as cut by an occluder; None if the fit fails.
     """
-    keep = np.ones(len(rays), bool)
+    keep = None  # every point
     c, alpha = None, 0.0
     for _ in range(3):
-        if keep.sum() < 5:
+        rk = rays if keep is None else rays[keep]
+        if len(rk) < 5:
             return None
-        rk = rays[keep]
-        try:  # normal equations of rays . m = 1 (3x3; well conditioned for a visible arc)
-            m = np.linalg.solve(rk.T @ rk, rk.sum(axis=0))
-        except np.linalg.LinAlgError:
+        # normal equations of rays . m = 1 (3x3; well conditioned for a visible arc)
+        m = _solve((rk.T @ rk).tolist(), rk.sum(axis=0).tolist())
+        if m is None:
             return None
-        nm = math.sqrt(float(m @ m))
-        if not np.isfinite(nm) or nm <= 1.0:
+        nm = math.sqrt(m[0] * m[0] + m[1] * m[1] + m[2] * m[2])
+        if not math.isfinite(nm) or nm <= 1.0:
             return None
-        c, alpha = m / nm, math.acos(1.0 / nm)
+        c, alpha = np.array(m) / nm, math.acos(1.0 / nm)
         # Points well inside the cone (angle < alpha - 1.5 px) were cut by an occluder.
         new = rays @ c <= math.cos(max(alpha - 1.5 / f, 0.0))
-        if np.array_equal(new, keep):
+        if new.all() if keep is None else np.array_equal(new, keep):
             break
         keep = new
-    return c, alpha, bool(keep.all())
+    return c, alpha, keep is None or bool(keep.all())
 
 
 def _ground_cone(x: float, y: float, ground: tuple[float, float, float]):
     """Axis and half-angle of the cone of a ball resting on the ground, seen along image
     direction (x, y) (normalised: (u - cx) / f); None if that ray does not go down."""
     cam_h, pitch, radius = ground
-    c = np.array([x, y, 1.0])
-    c /= np.linalg.norm(c)
+    n = math.sqrt(x * x + y * y + 1.0)
+    c = (x / n, y / n, 1.0 / n)
     down = c[1] * math.cos(pitch) + c[2] * math.sin(pitch)  # -(c . up)
     if down <= 1e-6 or cam_h <= radius:
         return None
     dist = (cam_h - radius) / down
     if dist <= radius:
         return None
-    return c, math.asin(radius / dist)
+    return np.array(c), math.asin(radius / dist)
+
+
+def _angles(rays: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """Angle of each ray (K, 3) from the unit axis c, rad."""
+    return np.arccos(np.maximum(np.minimum(rays @ c, 1.0), -1.0))
 
 
 def _fit_ground(rays: np.ndarray, c0: np.ndarray, f: float, ground):
     """Fit only the direction of a ball known to rest on the ground (2 unknowns, Gauss-Newton
     from ``c0``): robust where the border or the robot's own bumper leaves a short arc."""
-    p = np.array([c0[0] / c0[2], c0[1] / c0[2]]) if c0[2] > 1e-6 else None
-    if p is None:
+    if c0[2] <= 1e-6:
         return None
+    p = [float(c0[0] / c0[2]), float(c0[1] / c0[2])]
     edge = _BALL_EDGE_PX / f
 
-    def resid(q, keep):
-        cone = _ground_cone(q[0], q[1], ground)
+    def resid(x, y):
+        cone = _ground_cone(x, y, ground)
         if cone is None:
             return None
-        ang = np.arccos(np.clip(rays @ cone[0], -1.0, 1.0))
-        return ang + edge - cone[1]
+        return _angles(rays, cone[0]) + edge - cone[1]
 
-    keep = np.ones(len(rays), bool)
     for _ in range(8):
-        r0 = resid(p, keep)
+        r0 = resid(*p)
         if r0 is None:
             return None
         keep = r0 >= -1.5 / f  # drop points cut by an occluder
-        if keep.sum() < 4:
+        if np.count_nonzero(keep) < 4:
             return None
-        jac = np.empty((int(keep.sum()), 2))
-        for j in range(2):
-            dq = np.zeros(2)
-            dq[j] = 1e-5
-            rj = resid(p + dq, keep)
-            if rj is None:
-                return None
-            jac[:, j] = (rj[keep] - r0[keep]) / 1e-5
-        step, *_ = np.linalg.lstsq(jac, -r0[keep], rcond=None)
-        p = p + step
-        if np.hypot(*step) * f < 0.01:
+        rx, ry = resid(p[0] + 1e-5, p[1]), resid(p[0], p[1] + 1e-5)
+        if rx is None or ry is None:
+            return None
+        r, jx, jy = r0[keep], (rx[keep] - r0[keep]) / 1e-5, (ry[keep] - r0[keep]) / 1e-5
+        # least squares by the 2x2 normal equations
+        axx, axy, ayy = float(jx @ jx), float(jx @ jy), float(jy @ jy)
+        gx, gy = float(jx @ r), float(jy @ r)
+        det = axx * ayy - axy * axy
+        if not det > 1e-12 * max(axx * ayy, 1e-300):
+            step, *_ = np.linalg.lstsq(np.column_stack([jx, jy]), -r, rcond=None)
+            sx, sy = float(step[0]), float(step[1])
+        else:
+            sx, sy = (-gx * ayy + gy * axy) / det, (-gy * axx + gx * axy) / det
+        p = [p[0] + sx, p[1] + sy]
+        if math.hypot(sx, sy) * f < 0.01:
             break
     cone = _ground_cone(p[0], p[1], ground)
     return None if cone is None else (cone[0], cone[1])
@@ -210,81 +277,96 @@ def _fit_ground(rays: np.ndarray, c0: np.ndarray, f: float, ground):
 
 def _ball(mask: np.ndarray, robot_mask: np.ndarray, f: float, ground) -> np.ndarray | None:
     h, w = mask.shape
+    box = _box(mask, 2)
+    if box is None:
+        return None
+    bx0, by0, bx1, by1 = box
     # Opening (3x3) removes noise specks and the one- or two-pixel colour fringes that blur
     # puts along other objects' edges (magenta next to yellow blends into orange).
-    opened = cv2.morphologyEx(mask, cv2.MORPH_OPEN, _KERNEL)
-    contours, _ = cv2.findContours(opened, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    opened = cv2.morphologyEx(mask[by0:by1, bx0:bx1], cv2.MORPH_OPEN, _KERNEL)
+    contours, _ = cv2.findContours(opened, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE,
+                                   offset=(bx0, by0))
     if not contours:
         return None
     best = max(contours, key=cv2.contourArea)
     if len(best) < _MIN_BALL_PIXELS:
         return None
-    every = best[:, 0, :].astype(float) + 0.5
-    on_border = ((every[:, 0] <= 0.5) | (every[:, 0] >= w - 0.5) | (every[:, 1] <= 0.5) |
-                 (every[:, 1] >= h - 0.5))
-    if np.count_nonzero(~on_border) < 5:
-        return None
-    rays = np.column_stack([(every - [w / 2, h / 2]) / f, np.ones(len(every))])
+    ij = best[:, 0, :]
+    x0, y0, bw, bh = cv2.boundingRect(best)
+    cut = x0 == 0 or y0 == 0 or x0 + bw == w or y0 + bh == h
+    if cut:  # the outermost pixel centres on the image border
+        on_border = (ij[:, 0] == 0) | (ij[:, 0] == w - 1) | (ij[:, 1] == 0) | (ij[:, 1] == h - 1)
+        use = ~on_border
+        if np.count_nonzero(use) < 5:
+            return None
+    else:
+        use = None  # every point
+    rays = np.empty((len(ij), 3))
+    rays[:, :2] = (ij + (0.5 - np.array([w / 2, h / 2]))) / f
+    rays[:, 2] = 1.0
     rays /= np.sqrt(np.einsum("ij,ij->i", rays, rays))[:, None]
     # Outline points next to the keeper may be where the keeper hides the ball (a cap above
     # the keeper also fits a small, far circle): leave them out unless they are most of the
     # outline (then the ball is in front of the keeper and they are its true edge).
-    use = ~on_border
-    x0, y0, bw, bh = cv2.boundingRect(best)
     x0, y0, x1, y1 = max(x0 - 3, 0), max(y0 - 3, 0), min(x0 + bw + 3, w), min(y0 + bh + 3, h)
     near = robot_mask[y0:y1, x0:x1]
-    touching = bool(near.any())
+    touching = cv2.countNonZero(near) > 0
     if touching:
         near = cv2.dilate(near, _KERNEL5)
-        ij = best[:, 0, :]
         adj = near[ij[:, 1] - y0, ij[:, 0] - x0] > 0
-        if np.count_nonzero(use & ~adj) >= max(5, 0.4 * np.count_nonzero(use)):
-            use &= ~adj
+        free = ~adj if use is None else use & ~adj
+        n_use = len(ij) if use is None else np.count_nonzero(use)
+        if np.count_nonzero(free) >= max(5, 0.4 * n_use):
+            use = free
         else:
             touching = False
-    fit = _fit_cone(rays[use], f)
-    if fit is not None and fit[2] and not on_border.any() and not touching:
+    ray_use = rays if use is None else rays[use]
+    fit = _fit_cone(ray_use, f)
+    if fit is not None and fit[2] and not cut and not touching:
         c, alpha = fit[0], fit[1] + _BALL_EDGE_PX / f  # whole outline seen: free fit
     else:
         # Cut by the border or an occluder: fit the direction of a ball on the ground.
         if fit is not None:
             c0 = fit[0]
         else:
-            m = every.mean(axis=0)
+            m = (ij + 0.5).mean(axis=0)
             c0 = np.array([(m[0] - w / 2) / f, (m[1] - h / 2) / f, 1.0])
-        fit = _fit_ground(rays[use], c0, f, ground)
+        fit = _fit_ground(ray_use, c0, f, ground)
         if fit is None:
             return None
         c, alpha = fit
     # The fitted silhouette must contain the whole blob (else the fit is degenerate).
-    ang = np.arccos(np.clip(rays @ c, -1.0, 1.0))
-    if np.sort(ang)[int(0.95 * (len(ang) - 1))] > alpha + 2.0 / f:
+    ang = _angles(rays, c)
+    k = int(0.95 * (len(ang) - 1))
+    if np.partition(ang, k)[k] > alpha + 2.0 / f:
         return None
-    ell = _ellipse_from_cone(c, math.sin(alpha), f, w, h)
+    ell = _ellipse_from_cone(c.tolist(), math.sin(alpha), f, w, h)
     if ell is None:
         return None
     u, v, a, b = ell
-    if not (0 <= u <= w and 0 <= v <= h) or not np.isfinite([u, v, a, b]).all():
+    if not (0 <= u <= w and 0 <= v <= h) or not all(map(math.isfinite, ell)):
         return None
     # The projection's rule: a ball whose centre is behind the keeper is not visible.
     iu, iv = min(int(u), w - 1), min(int(v), h - 1)
     win = (slice(max(iv - 1, 0), iv + 2), slice(max(iu - 1, 0), iu + 2))
-    if np.count_nonzero(robot_mask[win]) > np.count_nonzero(mask[win]):
+    if cv2.countNonZero(robot_mask[win]) > cv2.countNonZero(mask[win]):
         return None
     blob = cv2.contourArea(best) + 0.5 * len(best)  # ~ pixel count
     if math.pi * a * b < 0.7 * blob:
         return None  # a degenerate fit: the cone misses the blob
-    if on_border.any() and blob < 0.15 * math.pi * a * b:
+    if cut and blob < 0.15 * math.pi * a * b:
         return None  # a sliver at the border: too little of the outline to place the ball
     return np.array([math.pi * a * b / (w * h), (u - w / 2) / (w / 2), (v - h / 2) / (h / 2),
                      math.sqrt(a * b) / w])
 
 
-# --- polygons (goal, robot) ------------------------------------------------------------------
-def _hull(mask: np.ndarray) -> np.ndarray | None:
-    """Convex hull (K, 2) px (pixel-centre coordinates) of the eroded mask's blobs."""
+# --- polygons (goal, robot): lists of (x, y) px ----------------------------------------------
+def _hull(mask: np.ndarray, ox: int, oy: int) -> list | None:
+    """Convex hull (pixel-centre coordinates) of the eroded mask's blobs; ``mask`` is a box
+    of the frame with one empty pixel of margin, whose corner is at ``(ox, oy)``."""
     er = cv2.erode(mask, _KERNEL)
-    contours, _ = cv2.findContours(er, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    contours, _ = cv2.findContours(er, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE,
+                                   offset=(ox, oy))
     if not contours:
         return None
     if len(contours) > 1:
@@ -300,23 +382,13 @@ def _hull(mask: np.ndarray) -> np.ndarray | None:
         hull = cv2.approxPolyDP(hull, 0.7, True)
     if len(hull) < 3:
         return None
-    return hull[:, 0, :].astype(float) + 0.5
+    return [(x + 0.5, y + 0.5) for x, y in hull[:, 0, :].tolist()]
 
 
-def _next(a: np.ndarray) -> np.ndarray:
-    """The next vertex of each vertex of a closed polygon (cheaper than np.roll)."""
-    return np.concatenate([a[1:], a[:1]])
-
-
-def _prev(a: np.ndarray) -> np.ndarray:
-    return np.concatenate([a[-1:], a[:-1]])
-
-
-def _area2(p: np.ndarray) -> float:
-    """Twice the signed area of polygon (K, 2)."""
-    x, y = p[:, 0], p[:, 1]
-    q = _next(p)
-    return float(np.dot(x, q[:, 1]) - np.dot(q[:, 0], y))
+def _area2(p: list) -> float:
+    """Twice the signed area of a polygon."""
+    q = p[1:] + p[:1]
+    return (sum(a[0] * b[1] for a, b in zip(p, q)) - sum(b[0] * a[1] for a, b in zip(p, q)))
 
 
 def _line_cross(p0, d0, p1, d1):
@@ -324,44 +396,44 @@ def _line_cross(p0, d0, p1, d1):
     den = d0[0] * d1[1] - d0[1] * d1[0]
     if abs(den) < 1e-12:
         return None
-    q = p1 - p0
-    s = (q[0] * d1[1] - q[1] * d1[0]) / den
-    t = (q[0] * d0[1] - q[1] * d0[0]) / den
-    return p0 + s * d0, s, t
+    qx, qy = p1[0] - p0[0], p1[1] - p0[1]
+    s = (qx * d1[1] - qy * d1[0]) / den
+    t = (qx * d0[1] - qy * d0[0]) / den
+    return (p0[0] + s * d0[0], p0[1] + s * d0[1]), s, t
 
 
 def _occluded_edge(a, b, sign: float, occluder: np.ndarray) -> bool:
     """Whether the pixels just outside edge a->b belong to an occluder (2 of 3 samples)."""
     h, w = occluder.shape
-    d = b - a
-    ln = math.hypot(d[0], d[1])
+    dx, dy = b[0] - a[0], b[1] - a[1]
+    ln = math.hypot(dx, dy)
     if ln < 1e-9:
         return False
-    out = sign * np.array([d[1], -d[0]]) / ln  # outward normal
+    ox, oy = sign * dy / ln * 3.0, -sign * dx / ln * 3.0  # outward normal, 3 px
     hits = 0
     for t in (0.25, 0.5, 0.75):
-        q = a + t * d + 3.0 * out
-        iu, iv = int(q[0]), int(q[1])
+        iu, iv = int(a[0] + t * dx + ox), int(a[1] + t * dy + oy)
         hits += 0 <= iu < w and 0 <= iv < h and occluder[iv, iu] > 0
     return hits >= 2
 
 
-def _hidden(x: np.ndarray, occluder: np.ndarray) -> bool:
+def _hidden(x, occluder: np.ndarray) -> bool:
     """Whether point x (px) is covered by the occluder (a recovered corner must be)."""
     h, w = occluder.shape
     iu, iv = int(min(max(x[0], 0), w - 1)), int(min(max(x[1], 0), h - 1))
-    return bool(occluder[max(iv - 2, 0):iv + 3, max(iu - 2, 0):iu + 3].any())
+    return cv2.countNonZero(occluder[max(iv - 2, 0):iv + 3, max(iu - 2, 0):iu + 3]) > 0
 
 
-def _cut_corners(poly: np.ndarray, w: int, h: int, occluder: np.ndarray,
-                 max_frac: float = 0.15) -> np.ndarray:
+def _cut_corners(poly: list, w: int, h: int, occluder: np.ndarray,
+                 max_frac: float = 0.15) -> list:
     """Simplify a hull towards four vertices by removing edges and extending their
     neighbours to meet: tiny edges (rasterisation steps, < 2 px^2 added) and edges along an
     occluder whose neighbours meet behind it (the keeper or ball hides a corner; up to
     ``max_frac`` more area). Edges on the image border and edges with background outside
     them stay."""
-    total = abs(_area2(poly)) / 2
-    sign = 1.0 if _area2(poly) > 0 else -1.0
+    area2 = _area2(poly)
+    total = abs(area2) / 2
+    sign = 1.0 if area2 > 0 else -1.0
     while len(poly) > 4:
         k = len(poly)
         best, best_cost = None, math.inf
@@ -370,7 +442,7 @@ def _cut_corners(poly: np.ndarray, w: int, h: int, occluder: np.ndarray,
             if _on_same_border(a, b, w, h):
                 continue
             pa, pb = poly[i - 1], poly[(i + 2) % k]
-            hit = _line_cross(pa, a - pa, pb, b - pb)
+            hit = _line_cross(pa, (a[0] - pa[0], a[1] - pa[1]), pb, (b[0] - pb[0], b[1] - pb[1]))
             if hit is None or hit[1] < 1.0 or hit[2] < 1.0:
                 continue  # the neighbours do not meet beyond this edge
             x = hit[0]
@@ -385,50 +457,50 @@ def _cut_corners(poly: np.ndarray, w: int, h: int, occluder: np.ndarray,
         if best is None:
             break
         i, x = best
-        poly = np.vstack([poly[: i], x[None], poly[i + 2:]]) if i + 1 < k else \
-            np.vstack([x[None], poly[1: i]])
+        poly = poly[:i] + [x] + poly[i + 2:] if i + 1 < k else [x] + poly[1:i]
     return poly
 
 
 def _on_same_border(a, b, w, h, tol: float = 2.01) -> bool:
-    return bool((a[0] <= tol and b[0] <= tol) or (a[0] >= w - tol and b[0] >= w - tol) or
-                (a[1] <= tol and b[1] <= tol) or (a[1] >= h - tol and b[1] >= h - tol))
+    return ((a[0] <= tol and b[0] <= tol) or (a[0] >= w - tol and b[0] >= w - tol) or
+            (a[1] <= tol and b[1] <= tol) or (a[1] >= h - tol and b[1] >= h - tol))
 
 
-def _offset(poly: np.ndarray) -> np.ndarray:
+def _offset(poly: list) -> list:
     """Push every edge of a convex polygon out by the pixel-centre and 3x3-erosion offsets."""
     if _area2(poly) < 0:
         poly = poly[::-1]
-    d = _next(poly) - poly
-    ln = np.linalg.norm(d, axis=1)
-    ok = ln > 1e-9
-    poly, d, ln = poly[ok], d[ok], ln[ok]
-    nrm = np.column_stack([d[:, 1], -d[:, 0]]) / ln[:, None]  # outward for counter-clockwise
-    dist = _EDGE_OFFSET_PX + np.abs(nrm).sum(axis=1)  # the 3x3 square's support function
+    lines = []  # (vertex, outward normal, offset line constant, distance) per edge
+    for p, q in zip(poly, poly[1:] + poly[:1]):
+        dx, dy = q[0] - p[0], q[1] - p[1]
+        ln = math.sqrt(dx * dx + dy * dy)
+        if ln > 1e-9:
+            nx, ny = dy / ln, -dx / ln  # outward for counter-clockwise
+            dist = _EDGE_OFFSET_PX + (abs(nx) + abs(ny))  # the 3x3 square's support function
+            lines.append((p, nx, ny, nx * p[0] + ny * p[1] + dist, dist))
     # Offset lines n . x = n . p + dist; vertex i is where lines i-1 and i meet.
-    c = np.einsum("ij,ij->i", nrm, poly) + dist
-    n0, c0 = _prev(nrm), _prev(c)
-    det = n0[:, 0] * nrm[:, 1] - n0[:, 1] * nrm[:, 0]
-    good = np.abs(det) > 1e-6
-    safe = np.where(good, det, 1.0)
-    x = (c0 * nrm[:, 1] - c * n0[:, 1]) / safe
-    y = (n0[:, 0] * c - nrm[:, 0] * c0) / safe
-    fallback = poly + nrm * dist[:, None]
-    return np.where(good[:, None], np.column_stack([x, y]), fallback)
+    out = []
+    for (_, n0x, n0y, c0, _), (p, nx, ny, c, dist) in zip(lines[-1:] + lines[:-1], lines):
+        det = n0x * ny - n0y * nx
+        if abs(det) > 1e-6:
+            out.append(((c0 * ny - c * n0y) / det, (n0x * c - nx * c0) / det))
+        else:
+            out.append((p[0] + nx * dist, p[1] + ny * dist))
+    return out
 
 
-def _area_centroid(p: np.ndarray) -> tuple[float, np.ndarray]:
-    x, y = p[:, 0], p[:, 1]
-    q = _next(p)
-    xn, yn = q[:, 0], q[:, 1]
-    cr = x * yn - xn * y
-    a = cr.sum() / 2
-    if abs(a) < 1e-12:
-        return 0.0, p.mean(axis=0)
-    return abs(a), np.array([((x + xn) * cr).sum(), ((y + yn) * cr).sum()]) / (6 * a)
+def _area_centroid(p: list) -> tuple[float, tuple[float, float]]:
+    q = p[1:] + p[:1]
+    cr = [a[0] * b[1] - b[0] * a[1] for a, b in zip(p, q)]
+    area = sum(cr) / 2
+    if abs(area) < 1e-12:
+        return 0.0, (sum(a[0] for a in p) / len(p), sum(a[1] for a in p) / len(p))
+    cx = sum((a[0] + b[0]) * c for a, b, c in zip(p, q, cr))
+    cy = sum((a[1] + b[1]) * c for a, b, c in zip(p, q, cr))
+    return abs(area), (cx / (6 * area), cy / (6 * area))
 
 
-def _below(top, w: int, h: int, f: float, mouth) -> np.ndarray | None:
+def _below(top, w: int, h: int, f: float, mouth) -> tuple[float, float] | None:
     """The image point (px) of the mouth's bottom corner under its top corner ``top``: the
     top corner's ray meets the plane at the mouth's height, the bottom corner lies on the
     ground below that point. ``mouth = (camera height, pitch, mouth height)``; None where the
@@ -446,11 +518,11 @@ def _below(top, w: int, h: int, f: float, mouth) -> np.ndarray | None:
     y = -fwd * math.sin(pitch) + cam_h * math.cos(pitch)
     if z <= 1e-6:
         return None
-    return np.array([w / 2 + f * right / z, h / 2 + f * y / z])
+    return w / 2 + f * right / z, h / 2 + f * y / z
 
 
-def _recover_bottom(poly: np.ndarray, w: int, h: int, occluder: np.ndarray, f: float,
-                    mouth) -> np.ndarray:
+def _recover_bottom(poly: list, w: int, h: int, occluder: np.ndarray, f: float,
+                    mouth) -> list:
     """The mouth polygon with the bottom corners the ball or the keeper hides put back.
 
     Where the ball and the keeper hide the whole bottom edge, the posts do not meet below
@@ -459,9 +531,8 @@ def _recover_bottom(poly: np.ndarray, w: int, h: int, occluder: np.ndarray, f: f
     under occluder pixels. Measured on 1,101 closed-loop frames in the
     pybullet pocket world: the goal's discrete state disagreed with the analytic features'
     in 28.1 % of the frames without this, 6.5 % with it."""
-    s, t = poly[:, 0] + poly[:, 1], poly[:, 0] - poly[:, 1]
     extra = []
-    for top in (poly[s.argmin()].tolist(), poly[t.argmax()].tolist()):
+    for top in (min(poly, key=lambda q: q[0] + q[1]), max(poly, key=lambda q: q[0] - q[1])):
         if min(top[0], top[1], w - top[0], h - top[1]) <= 2.01:
             continue  # a corner cut by the border is not the mouth's corner
         b = _below(top, w, h, f, mouth)
@@ -470,16 +541,15 @@ def _recover_bottom(poly: np.ndarray, w: int, h: int, occluder: np.ndarray, f: f
             extra.append(b)
     if not extra:
         return poly
-    pts = np.vstack([poly, *extra]).astype(np.float32)
-    return cv2.convexHull(pts).reshape(-1, 2).astype(float)
+    pts = np.array(poly + extra, np.float32)
+    return [tuple(q) for q in cv2.convexHull(pts).reshape(-1, 2).tolist()]
 
 
-def _polygon(mask: np.ndarray, occluder: np.ndarray | None = None, f: float = 0.0,
-             mouth=None) -> np.ndarray | None:
-    """Features of one object's mask; the goal's (``occluder`` given) with the corners the
-    occluder hides recovered (``mouth``: see :func:`_below`; ``f``: focal length, px)."""
-    h, w = mask.shape
-    hull = _hull(mask)
+def _polygon(hull: list | None, w: int, h: int, occluder: np.ndarray | None = None,
+             f: float = 0.0, mouth=None) -> np.ndarray | None:
+    """Features of one object from its hull (:func:`_hull`); the goal's (``occluder`` given)
+    with the corners the occluder hides recovered (``mouth``: see :func:`_below`; ``f``:
+    focal length, px)."""
     if hull is None:
         return None
     goal = occluder is not None
@@ -488,20 +558,38 @@ def _polygon(mask: np.ndarray, occluder: np.ndarray | None = None, f: float = 0.
     poly = _offset(hull)
     if goal and mouth is not None:
         poly = _recover_bottom(poly, w, h, occluder, f, mouth)
-    poly[:, 0] = np.clip(poly[:, 0], 0.0, w)
-    poly[:, 1] = np.clip(poly[:, 1], 0.0, h)
-    area, cen = _area_centroid(poly)
-    if area < MIN_AREA_FRAC * w * h or not np.isfinite(poly).all():
+    poly = [(min(max(x, 0.0), w), min(max(y, 0.0), h)) for x, y in poly]
+    area, (cx, cy) = _area_centroid(poly)
+    if area < MIN_AREA_FRAC * w * h or not all(math.isfinite(x + y) for x, y in poly):
         return None
-    half = np.array([w / 2, h / 2])
-    xy = (poly - half) / half
-    head = [area / (w * h), *((cen - half) / half)]
+    hw, hh = w / 2, h / 2
+    head = [area / (w * h), (cx - hw) / hw, (cy - hh) / hh]
     if goal:
-        s, t = xy[:, 0] + xy[:, 1], xy[:, 0] - xy[:, 1]
-        picks = (np.argmin(s), np.argmax(t), np.argmax(s), np.argmin(t))
-        return np.array(head + [v for k in picks for v in xy[k]])
-    lo, hi = poly.min(axis=0), poly.max(axis=0)
-    return np.array(head + [(hi[0] - lo[0]) / w, (hi[1] - lo[1]) / h])
+        xy = [((x - hw) / hw, (y - hh) / hh) for x, y in poly]
+        picks = (min(xy, key=lambda q: q[0] + q[1]), max(xy, key=lambda q: q[0] - q[1]),
+                 max(xy, key=lambda q: q[0] + q[1]), min(xy, key=lambda q: q[0] - q[1]))
+        return np.array(head + [v for q in picks for v in q])
+    xs, ys = [x for x, _ in poly], [y for _, y in poly]
+    return np.array(head + [(max(xs) - min(xs)) / w, (max(ys) - min(ys)) / h])
+
+
+def _goal_hull(goal_mask: np.ndarray, ball_mask: np.ndarray) -> list | None:
+    """The goal's hull, without the ring that blur and JPEG leave around the ball: orange
+    blended with the green field has the goal's hue (the hull bridges the gap where the ball
+    hides the goal)."""
+    box = _box(goal_mask, 1)
+    if box is None:
+        return None
+    x0, y0, x1, y1 = box
+    h, w = goal_mask.shape
+    # the ball's pixels that its 5x5 dilation carries into the box
+    bx0, by0, bx1, by1 = max(x0 - 2, 0), max(y0 - 2, 0), min(x1 + 2, w), min(y1 + 2, h)
+    near = ball_mask[by0:by1, bx0:bx1]
+    goal = goal_mask[y0:y1, x0:x1]
+    if cv2.countNonZero(near):
+        ring = cv2.dilate(near, _KERNEL5)[y0 - by0:y1 - by0, x0 - bx0:x1 - bx0]
+        goal = cv2.subtract(goal, ring)
+    return _hull(goal, x0, y0)
 
 
 def extract_features(image: np.ndarray, calibration: Calibration | None = None) -> Features:
@@ -521,17 +609,18 @@ def extract_features(image: np.ndarray, calibration: Calibration | None = None) 
     cal = calibration or default_calibration()
     h, w = img.shape[:2]
     f = (w / 2) / math.tan(cal.hfov_rad / 2)
-    hsv = cv2.cvtColor(img, cv2.COLOR_RGB2HSV)
-    robot_mask = _mask(hsv, cal, "robot")
-    ball_mask = _mask(hsv, cal, "ball")
+    planes = cv2.split(cv2.cvtColor(img, cv2.COLOR_RGB2HSV))
+    robot_mask = _mask(planes, cal, "robot")
+    ball_mask = _mask(planes, cal, "ball")
     ground = (cal.camera_height_m, math.radians(cal.camera_pitch_deg), cal.ball_radius_m)
     ball = _ball(ball_mask, robot_mask, f, ground)
-    # Orange blended with the green field has the goal's hue: the ring that blur and JPEG
-    # leave around the ball is not goal (the hull bridges the gap where the ball hides it).
-    goal_mask = cv2.subtract(_mask(hsv, cal, "goal"), cv2.dilate(ball_mask, _KERNEL5))
     mouth = (cal.camera_height_m, math.radians(cal.camera_pitch_deg), cal.goal_height_m)
-    goal = _polygon(goal_mask, occluder=robot_mask | ball_mask, f=f, mouth=mouth)
-    robot = _polygon(robot_mask)
+    goal_hull = _goal_hull(_mask(planes, cal, "goal"), ball_mask)
+    goal = None if goal_hull is None else _polygon(
+        goal_hull, w, h, occluder=cv2.bitwise_or(robot_mask, ball_mask), f=f, mouth=mouth)
+    box = _box(robot_mask, 1)
+    robot = None if box is None else _polygon(
+        _hull(robot_mask[box[1]:box[3], box[0]:box[2]], box[0], box[1]), w, h)
     return Features(
         ball=ball if ball is not None else np.zeros(FEATURE_SIZES["ball"]),
         goal=goal if goal is not None else np.zeros(FEATURE_SIZES["goal"]),
