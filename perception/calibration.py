@@ -13,13 +13,8 @@ Hue is OpenCV's 0..179 scale (degrees / 2); ``h = [lo, hi]`` with ``lo > hi`` wr
 red (e.g. ``[170, 10]``). An object may have several ranges (their union is used). Unknown
 keys are rejected so that a typo is an error, not a silently ignored setting.
 
-Proposing thresholds (:func:`propose_ranges`, used by ``soccerbot calibrate``): from images in
-which one object is marked (a mask image) or dominant (it is the most common strongly
-coloured hue), take the object's pixels, and put the range at robust percentiles (1st..99th
-of hue about its circular mean, 2nd of saturation and value) widened by a margin, so that noise
-and lighting changes stay inside. Dominant-colour mode: pixels with ``S >= 60`` and
-``V >= 40`` vote in a 180-bin hue histogram (smoothed circularly); the peak bin and the
-contiguous bins above 10 % of the peak are the object.
+Thresholds are proposed from marked frames by :mod:`perception.proposal` (``soccerbot
+calibrate``).
 """
 
 from __future__ import annotations
@@ -188,63 +183,3 @@ def save_calibration(cal: Calibration, path: str | Path) -> None:
 def default_calibration() -> Calibration:
     """The thresholds for the simulator's colours (``perception/data/colors.json``)."""
     return load_calibration(DEFAULT_PATH)
-
-
-# --- proposing thresholds ---------------------------------------------------------------------
-def _circular_hue_stats(h: np.ndarray) -> tuple[float, np.ndarray]:
-    """Circular mean of OpenCV hues (0..179) and each hue's signed offset from it."""
-    ang = h.astype(float) * (2 * math.pi / 180)
-    mean = math.atan2(np.sin(ang).mean(), np.cos(ang).mean()) * 180 / (2 * math.pi) % 180
-    off = (h.astype(float) - mean + 90) % 180 - 90
-    return mean, off
-
-
-def dominant_hue_mask(hsv: np.ndarray) -> np.ndarray:
-    """Pixels of the most common strongly coloured hue (see module docstring), (H, W) bool."""
-    h, s, v = hsv[..., 0], hsv[..., 1], hsv[..., 2]
-    coloured = (s >= 60) & (v >= 40)
-    if not coloured.any():
-        raise ValueError("no strongly coloured pixels in the image: mark the object with a "
-                         "mask, or use an image where the object is dominant")
-    hist = np.bincount(h[coloured].ravel(), minlength=180).astype(float)[:180]
-    hist = (np.roll(hist, 1) + 2 * hist + np.roll(hist, -1)) / 4  # circular smoothing
-    peak = int(np.argmax(hist))
-    keep = np.zeros(180, bool)
-    for step in (1, -1):
-        i = peak
-        while hist[i % 180] >= 0.1 * hist[peak] and not keep[i % 180]:
-            keep[i % 180] = True
-            i += step
-    return coloured & keep[h]
-
-
-def propose_ranges(hsv_images: list[np.ndarray], masks: list[np.ndarray | None],
-                   hue_margin: int = 4, sv_margin: int = 40) -> HsvRange:
-    """Propose one HSV range from the object's pixels in several images.
-
-    Args:
-        hsv_images: HSV images (OpenCV scales), each (H, W, 3) uint8.
-        masks: per image, a (H, W) bool mask of the object, or None to use the dominant hue.
-        hue_margin: widening of the hue range, OpenCV units (2 degrees each).
-        sv_margin: widening below the low percentile of saturation and value.
-
-    Returns:
-        The proposed range.
-    """
-    picked = []
-    for hsv, mask in zip(hsv_images, masks):
-        m = dominant_hue_mask(hsv) if mask is None else np.asarray(mask, bool)
-        if m.shape != hsv.shape[:2]:
-            raise ValueError(f"mask shape {m.shape} does not match image {hsv.shape[:2]}")
-        picked.append(hsv[m])
-    px = np.concatenate(picked) if picked else np.zeros((0, 3), np.uint8)
-    if len(px) < 20:
-        raise ValueError(f"only {len(px)} object pixels found; need at least 20 "
-                         "(mark the object or use closer views)")
-    mean, off = _circular_hue_stats(px[:, 0])
-    lo_off, hi_off = np.percentile(off, [1, 99])
-    h_lo = int(math.floor(mean + lo_off - hue_margin)) % 180
-    h_hi = int(math.ceil(mean + hi_off + hue_margin)) % 180
-    s_lo = int(max(0, np.percentile(px[:, 1], 2) - sv_margin))
-    v_lo = int(max(0, np.percentile(px[:, 2], 2) - sv_margin))
-    return HsvRange(h_lo, h_hi, s_lo, 255, v_lo, 255)

@@ -4,6 +4,9 @@
 * :func:`synthetic_image`: a cv2 drawing of the projected outlines (no pybullet needed).
 * :func:`render_images`: the same scenes rendered by ``sim.world.PybulletWorld``.
 * :func:`degrade`: the camera conditions (noise, brightness, contrast, blur, JPEG).
+* :func:`camera_faults`: a real camera's faults together (white-balance cast, gamma,
+  desaturation, vignetting, soft lens, noise, JPEG).
+* :func:`visible_masks`: each object's visible pixels (what a labeller marks).
 * :func:`score`: the error figures of measured features against the projection.
 """
 
@@ -27,8 +30,10 @@ from sim.field import (
     HALF_WIDTH_M,
     ROBOT_LENGTH_M,
 )
-from sim.projection import clip_to_image, project_features, project_outlines
+from sim.projection import project_features, project_outlines
 from sim.rules import boxes_touch
+from sim.silhouettes import depth_order, silhouettes
+from sim.silhouettes import visible_masks as sim_visible_masks
 
 KEYS = ("learner_x", "learner_y", "learner_yaw", "ball_x", "ball_y", "keeper_x", "keeper_y",
         "keeper_yaw")
@@ -72,42 +77,8 @@ def _rgb(c, scale: float = 1.0) -> tuple[int, int, int]:
     return tuple(int(round(min(255, 255 * v * scale))) for v in c)
 
 
-def _draw_masks(camera: CameraModel, o: dict, i: int, shift: int = 4):
-    """Per-object silhouettes of scene i, (H, W) uint8 each (ball, goal, robot) + face list."""
-    w, h = camera.width, camera.height
-    s = 1 << shift
-    masks = {}
-    gm = np.zeros((h, w), np.uint8)
-    if o["goal_ok"][i]:
-        gp, _ = clip_to_image(o["goal_poly"][i] - 0.5, w, h)  # pixel centres at i + 0.5
-        cv2.fillPoly(gm, [np.round(gp * s).astype(np.int32)], 255, cv2.LINE_8, shift)
-    masks["goal"] = gm
-    faces = []
-    rm = np.zeros((h, w), np.uint8)
-    for f in range(6):
-        if o["robot_faces_ok"][i, f]:
-            fp, empty = clip_to_image(o["robot_faces"][i, f], w, h)
-            if not empty:
-                pts = np.round((fp - 0.5) * s).astype(np.int32)
-                faces.append((f, pts))
-                cv2.fillPoly(rm, [pts], 255, cv2.LINE_8, shift)
-    masks["robot"] = rm
-    bm = np.zeros((h, w), np.uint8)
-    if o["ball_ok"][i]:
-        (cu, cv_), (a, b) = o["ball_center"][i], o["ball_axes"][i]
-        big = 4 * max(w, h)
-        if a < big and abs(cu) < big and abs(cv_) < big:
-            cv2.ellipse(bm, (int(round((cu - 0.5) * s)), int(round((cv_ - 0.5) * s))),
-                        (int(round(a * s)), int(round(b * s))),
-                        math.degrees(o["ball_angle"][i]), 0, 360, 255, -1, cv2.LINE_8, shift)
-    masks["ball"] = bm
-    return masks, faces
-
-
-def _order(o: dict, i: int) -> list[str]:
-    """Painter's order, far to near: the goal, then ball and keeper by depth."""
-    near = ["ball", "robot"] if o["ball_depth"][i] > o["robot_depth"][i] else ["robot", "ball"]
-    return ["goal", *near]
+_draw_masks = silhouettes
+_order = depth_order
 
 
 def synthetic_image(camera: CameraModel, scenes: dict, i: int) -> np.ndarray:
@@ -131,6 +102,13 @@ def synthetic_image(camera: CameraModel, scenes: dict, i: int) -> np.ndarray:
     for _, pts in _draw_masks(camera, own, 0)[1]:
         cv2.fillPoly(img, [pts], _rgb(COLOR_LEARNER), cv2.LINE_8, 4)
     return img
+
+
+def visible_masks(camera: CameraModel, scenes: dict, i: int) -> dict[str, np.ndarray]:
+    """The pixels of scene i where each object is seen (:func:`sim.silhouettes.visible_masks`:
+    what a labeller marks), ``{"ball", "goal", "robot"}: (H, W) bool``."""
+    a = [float(v) for v in scene_args(scenes, i)]
+    return sim_visible_masks(camera, a[0:3], a[3:5], a[5:8])
 
 
 def occlusion(camera: CameraModel, scenes: dict) -> np.ndarray:
@@ -189,6 +167,37 @@ def degrade(img: np.ndarray, condition: str, rng: np.random.Generator) -> np.nda
     else:
         raise ValueError(f"unknown condition {condition!r}; valid: {CONDITIONS}")
     return np.clip(np.round(f), 0, 255).astype(np.uint8)
+
+
+#: A real camera's faults: a warm white-balance cast (per-channel gains R, G, B), gamma,
+#: desaturation towards grey, vignetting (brightness lost at the corners), a soft lens
+#: (Gaussian sigma, px at 320x240), sensor noise (sigma, 0..255), JPEG quality, and the
+#: spread of the auto exposure from frame to frame (relative).
+CAMERA_FAULTS = {"cast": (1.15, 1.0, 0.82), "gamma": 1.4, "desaturate": 0.35,
+                 "vignette": 0.35, "blur_px": 1.0, "noise": 4.0, "jpeg": 75, "exposure": 0.08}
+
+
+def camera_faults(img: np.ndarray, rng: np.random.Generator, faults: dict | None = None
+                  ) -> np.ndarray:
+    """The frame as a real camera with :data:`CAMERA_FAULTS` (or ``faults``) would give it,
+    RGB uint8 (H, W, 3); the noise and the exposure are drawn from ``rng`` per frame."""
+    p = {**CAMERA_FAULTS, **(faults or {})}
+    h, w = img.shape[:2]
+    scale = w / 320
+    f = img.astype(np.float32) / 255.0
+    f = cv2.GaussianBlur(f, (0, 0), p["blur_px"] * scale) if p["blur_px"] > 0 else f
+    f = f * np.array(p["cast"], np.float32) * (1.0 + rng.uniform(-1, 1) * p["exposure"])
+    yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
+    r2 = ((xx - w / 2) ** 2 + (yy - h / 2) ** 2) / ((w / 2) ** 2 + (h / 2) ** 2)
+    f = f * (1.0 - p["vignette"] * r2)[..., None]
+    f = np.clip(f, 0.0, 1.0) ** p["gamma"]
+    grey = f @ np.array([0.299, 0.587, 0.114], np.float32)
+    f = f + p["desaturate"] * (grey[..., None] - f)
+    f = f * 255.0 + rng.normal(0.0, p["noise"], f.shape)
+    out = np.clip(np.round(f), 0, 255).astype(np.uint8)
+    ok, buf = cv2.imencode(".jpg", cv2.cvtColor(out, cv2.COLOR_RGB2BGR),
+                           [cv2.IMWRITE_JPEG_QUALITY, int(p["jpeg"])])
+    return cv2.cvtColor(cv2.imdecode(buf, cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
 
 
 def _fully_in_view(camera, o):
