@@ -40,13 +40,10 @@ Method (one HSV conversion; per object one threshold of each HSV plane):
       edge, a bottom corner is placed below its top corner from the camera's height and
       pitch and the mouth's height (calibration ``goal_height_m``).
 
-Speed (the frame budget is 1 ms at 320x240 on one core): the masks are thresholded plane by
-plane (``cv2.inRange`` on a 3-channel image costs three times a plane's), the morphology and
-contour steps run on each mask's bounding box only (an object absent from the frame costs one
-``boundingRect``), and the polygons (a handful of vertices) are handled as Python floats:
-on arrays that small each numpy call costs more than its arithmetic. The results are those
-of whole-frame processing (the boxes keep a margin of empty pixels, so erosion, dilation and
-contour tracing see the same neighbourhoods).
+Speed (budget 1 ms per 320x240 frame, one core): the masks are thresholded plane by plane,
+morphology and contours run in each mask's bounding box (with a margin of empty pixels, so
+the results are those of the whole frame), and the polygons are Python floats (on a dozen
+vertices a numpy call costs more than its arithmetic).
 """
 
 from __future__ import annotations
@@ -164,28 +161,21 @@ def _ellipse_from_cone(c, sin_a: float, f: float, w: int, h: int):
     return w / 2 + f * r0 * ex, h / 2 + f * r0 * ey, a, b
 
 
-def _solve(a: list[list[float]], b: list[float]) -> list[float] | None:
-    """Solve a small dense system ``a x = b`` (Gaussian elimination with partial pivoting,
-    as LAPACK's ``gesv``); None if singular."""
-    n = len(b)
-    m = [row[:] + [b[i]] for i, row in enumerate(a)]
-    for k in range(n):
-        p = max(range(k, n), key=lambda i: abs(m[i][k]))
-        if m[p][k] == 0.0:
-            return None
-        m[k], m[p] = m[p], m[k]
-        for i in range(k + 1, n):
-            g = m[i][k] / m[k][k]
-            for j in range(k, n + 1):
-                m[i][j] -= g * m[k][j]
-    x = [0.0] * n
-    for i in range(n - 1, -1, -1):
-        x[i] = (m[i][n] - sum(m[i][j] * x[j] for j in range(i + 1, n))) / m[i][i]
-    return x
+def _solve3(a: list[list[float]], b: list[float]) -> tuple[float, float, float] | None:
+    """Solve ``a x = b`` for a 3x3 ``a`` (Cramer's rule); None if singular."""
+    (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = a
+    c0, c1, c2 = a11 * a22 - a12 * a21, a12 * a20 - a10 * a22, a10 * a21 - a11 * a20
+    det = a00 * c0 + a01 * c1 + a02 * c2
+    if det == 0.0 or not math.isfinite(det):
+        return None
+    b0, b1, b2 = b
+    return ((b0 * c0 + b1 * (a02 * a21 - a01 * a22) + b2 * (a01 * a12 - a02 * a11)) / det,
+            (b0 * c1 + b1 * (a00 * a22 - a02 * a20) + b2 * (a02 * a10 - a00 * a12)) / det,
+            (b0 * c2 + b1 * (a01 * a20 - a00 * a21) + b2 * (a00 * a11 - a01 * a10)) / det)
 
 
 def _fit_cone(rays: np.ndarray, f: float):
-    """Fit a sphere's silhouette cone to outline rays (K, 3), unit vectors in the camera
+    """Fit a sphere's silhouette cone to outline rays (3, K), unit vectors in the camera
     frame (linear, 3 unknowns).
 
     Returns:
@@ -195,11 +185,11 @@ def _fit_cone(rays: np.ndarray, f: float):
     keep = None  # every point
     c, alpha = None, 0.0
     for _ in range(3):
-        rk = rays if keep is None else rays[keep]
-        if len(rk) < 5:
+        rk = rays if keep is None else rays[:, keep]
+        if rk.shape[1] < 5:
             return None
         # normal equations of rays . m = 1 (3x3; well conditioned for a visible arc)
-        m = _solve((rk.T @ rk).tolist(), rk.sum(axis=0).tolist())
+        m = _solve3((rk @ rk.T).tolist(), rk.sum(axis=1).tolist())
         if m is None:
             return None
         nm = math.sqrt(m[0] * m[0] + m[1] * m[1] + m[2] * m[2])
@@ -207,7 +197,7 @@ def _fit_cone(rays: np.ndarray, f: float):
             return None
         c, alpha = np.array(m) / nm, math.acos(1.0 / nm)
         # Points well inside the cone (angle < alpha - 1.5 px) were cut by an occluder.
-        new = rays @ c <= math.cos(max(alpha - 1.5 / f, 0.0))
+        new = c @ rays <= math.cos(max(alpha - 1.5 / f, 0.0))
         if new.all() if keep is None else np.array_equal(new, keep):
             break
         keep = new
@@ -229,11 +219,6 @@ def _ground_cone(x: float, y: float, ground: tuple[float, float, float]):
     return np.array(c), math.asin(radius / dist)
 
 
-def _angles(rays: np.ndarray, c: np.ndarray) -> np.ndarray:
-    """Angle of each ray (K, 3) from the unit axis c, rad."""
-    return np.arccos(np.maximum(np.minimum(rays @ c, 1.0), -1.0))
-
-
 def _fit_ground(rays: np.ndarray, c0: np.ndarray, f: float, ground):
     """Fit only the direction of a ball known to rest on the ground (2 unknowns, Gauss-Newton
     from ``c0``): robust where the border or the robot's own bumper leaves a short arc."""
@@ -246,7 +231,7 @@ def _fit_ground(rays: np.ndarray, c0: np.ndarray, f: float, ground):
         cone = _ground_cone(x, y, ground)
         if cone is None:
             return None
-        return _angles(rays, cone[0]) + edge - cone[1]
+        return np.arccos(np.maximum(np.minimum(cone[0] @ rays, 1.0), -1.0)) + edge - cone[1]
 
     for _ in range(8):
         r0 = resid(*p)
@@ -301,10 +286,13 @@ def _ball(mask: np.ndarray, robot_mask: np.ndarray, f: float, ground) -> np.ndar
             return None
     else:
         use = None  # every point
-    rays = np.empty((len(ij), 3))
-    rays[:, :2] = (ij + (0.5 - np.array([w / 2, h / 2]))) / f
-    rays[:, 2] = 1.0
-    rays /= np.sqrt(np.einsum("ij,ij->i", rays, rays))[:, None]
+    rays = np.empty((3, len(ij)))  # unit viewing rays of the outermost pixel centres
+    rays[:2] = ij.T
+    rays[0] += 0.5 - w / 2
+    rays[1] += 0.5 - h / 2
+    rays[:2] /= f
+    rays[2] = 1.0
+    rays /= np.sqrt(rays[0] * rays[0] + rays[1] * rays[1] + 1.0)
     # Outline points next to the keeper may be where the keeper hides the ball (a cap above
     # the keeper also fits a small, far circle): leave them out unless they are most of the
     # outline (then the ball is in front of the keeper and they are its true edge).
@@ -320,7 +308,7 @@ def _ball(mask: np.ndarray, robot_mask: np.ndarray, f: float, ground) -> np.ndar
             use = free
         else:
             touching = False
-    ray_use = rays if use is None else rays[use]
+    ray_use = rays if use is None else rays[:, use]
     fit = _fit_cone(ray_use, f)
     if fit is not None and fit[2] and not cut and not touching:
         c, alpha = fit[0], fit[1] + _BALL_EDGE_PX / f  # whole outline seen: free fit
@@ -335,10 +323,11 @@ def _ball(mask: np.ndarray, robot_mask: np.ndarray, f: float, ground) -> np.ndar
         if fit is None:
             return None
         c, alpha = fit
-    # The fitted silhouette must contain the whole blob (else the fit is degenerate).
-    ang = _angles(rays, c)
-    k = int(0.95 * (len(ang) - 1))
-    if np.partition(ang, k)[k] > alpha + 2.0 / f:
+    # The fitted silhouette must contain the whole blob (else the fit is degenerate): the
+    # 95th percentile of the outline's angles from the axis is within 2 px of the cone's.
+    dots = c @ rays
+    k = len(ij) - 1 - int(0.95 * (len(ij) - 1))
+    if np.partition(dots, k)[k] < math.cos(alpha + 2.0 / f):
         return None
     ell = _ellipse_from_cone(c.tolist(), math.sin(alpha), f, w, h)
     if ell is None:
@@ -413,7 +402,7 @@ def _occluded_edge(a, b, sign: float, occluder: np.ndarray) -> bool:
     hits = 0
     for t in (0.25, 0.5, 0.75):
         iu, iv = int(a[0] + t * dx + ox), int(a[1] + t * dy + oy)
-        hits += 0 <= iu < w and 0 <= iv < h and occluder[iv, iu] > 0
+        hits += 0 <= iu < w and 0 <= iv < h and occluder.item(iv, iu) > 0
     return hits >= 2
 
 
