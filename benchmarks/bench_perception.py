@@ -6,7 +6,9 @@ of the goal): visibility agreement, centroid error (px at 320x240; objects both 
 and at most 2 % hidden by a nearer object), area error (objects fully in view), goal corner
 error (goal fully in view), for each condition (clean, Gaussian noise sigma 8, brightness and
 contrast +-30 %, Gaussian blur 5x5 sigma 1, JPEG quality 70); then the per-frame time on one
-core (``cv2.setNumThreads(1)``) at 160x120, 320x240 and 640x480.
+core (``cv2.setNumThreads(1)``) at 160x120, 320x240 and 640x480: wall and thread CPU time,
+beside the frame's HSV conversion alone (a floor no perception can go under, measured in the
+same loop, so the ratio holds on a loaded machine).
 
 Usage: ``python benchmarks/bench_perception.py [--scenes 500] [--seed 0]``
 """
@@ -88,15 +90,20 @@ def _speed(seed: int) -> None:
             imgs = S.render_images(world, cam, sc)
             for im in imgs:
                 extract_features(im)  # warm-up
-            times = []
+            times, cpu, floor = [], [], []
             for _ in range(15):
                 for im in imgs:
-                    t0 = time.perf_counter()
+                    c0, t0 = time.thread_time(), time.perf_counter()
                     extract_features(im)
                     times.append(time.perf_counter() - t0)
-            med = float(np.median(times))
+                    cpu.append(time.thread_time() - c0)
+                    t0 = time.perf_counter()
+                    cv2.cvtColor(im, cv2.COLOR_RGB2HSV)
+                    floor.append(time.perf_counter() - t0)
+            med, fl = float(np.median(times)), float(np.median(floor))
             print(f"  {w}x{h}: median {1e3 * med:.3f} ms, p95 {1e3 * np.percentile(times, 95):.3f}"
-                  f" ms, {1 / med:.0f} fps")
+                  f" ms, {1 / med:.0f} fps; thread CPU median {1e3 * np.median(cpu):.3f} ms; "
+                  f"the frame's HSV conversion alone {1e3 * fl:.3f} ms ({med / fl:.1f}x)")
 
 
 def _projection_speed() -> None:

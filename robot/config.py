@@ -10,14 +10,15 @@ Layout (see ``configs/*.toml``)::
     [camera]     backend = "pybullet" | "opencv" | "fake" | "replay", then its config keys
     [controller] kind = "scripted" | "learned", policy = PATH (learned), scripted gains
     [telemetry]  robot.telemetry.TelemetryConfig
+    [perception] calibration = FILE (``soccerbot calibrate``; default: the simulator's colours)
     [sim]        sim.world.WorldConfig (only with clock = "sim" or a pybullet backend), and
                  process = true | false: on the wall clock, the world, its simulated CAN nodes
                  and the camera run in a child process (robot.sim_process), as on the robot
 
 Unknown tables and keys are rejected, values type-checked and validated by each dataclass;
 every error is a :class:`hal.errors.ConfigError` whose message names the key. Relative paths
-in the file (``controller.policy``, ``telemetry.key_file``, ``run.record``) are relative to the
-file's folder.
+in the file (``controller.policy``, ``telemetry.key_file``, ``run.record``,
+``perception.calibration``) are relative to the file's folder.
 """
 
 from __future__ import annotations
@@ -90,6 +91,16 @@ class ControllerConfig:
 
 
 @dataclass(frozen=True, slots=True)
+class PerceptionConfig:
+    """Attributes:
+        calibration: colour calibration file (``soccerbot calibrate``); "" = the simulator's
+            colours (``perception/data/colors.json``).
+    """
+
+    calibration: str = ""
+
+
+@dataclass(frozen=True, slots=True)
 class DeviceConfig:
     """A chosen backend and its own config object.
 
@@ -118,6 +129,7 @@ class RobotConfig:
     raw: dict = field(default_factory=dict, repr=False)
     #: ``[sim] process``: the world in a child process (robot.sim_process.SimProcess)
     sim_process: bool = False
+    perception: PerceptionConfig = field(default_factory=PerceptionConfig)
 
     @property
     def needs_world(self) -> bool:
@@ -125,7 +137,8 @@ class RobotConfig:
                 or self.camera.backend in SIM_CAMERAS)
 
 
-TABLES = ("run", "loop", "safety", "drive", "camera", "controller", "telemetry", "sim")
+TABLES = ("run", "loop", "safety", "drive", "camera", "controller", "telemetry", "sim",
+          "perception")
 
 
 def _backend_target(kind: str, name: str) -> str:
@@ -175,6 +188,21 @@ def _resolve(path: str, base: Path) -> str:
     return str(p if p.is_absolute() else (base / p))
 
 
+def _perception(table: Any, base: Path) -> PerceptionConfig:
+    """``[perception]``, its calibration file read now (a bad file stops before the robot
+    starts)."""
+    from perception.calibration import load_calibration
+
+    cfg = config_from_mapping(PerceptionConfig, table, where="perception")
+    cfg = dataclasses.replace(cfg, calibration=_resolve(cfg.calibration, base))
+    if cfg.calibration:
+        try:
+            load_calibration(cfg.calibration)
+        except (OSError, ValueError) as err:
+            raise ConfigError(f"[perception] calibration: {err}") from err
+    return cfg
+
+
 def config_from_dict(data: dict, base_dir: str | Path = ".", source: str = "") -> RobotConfig:
     """Build a :class:`RobotConfig` from a parsed TOML mapping (see the module docstring)."""
     unknown = sorted(set(data) - set(TABLES))
@@ -195,7 +223,8 @@ def config_from_dict(data: dict, base_dir: str | Path = ".", source: str = "") -
     drive = _device("drive", data.get("drive", {}))
     camera = _device("camera", data.get("camera", {}))
     sim = None
-    cfg = RobotConfig(run, loop, safety, drive, camera, controller, telemetry, None, source, data)
+    cfg = RobotConfig(run, loop, safety, drive, camera, controller, telemetry, None, source, data,
+                      perception=_perception(data.get("perception", {}), base))
     if cfg.needs_world or "sim" in data:
         try:
             from sim.world import WorldConfig

@@ -235,7 +235,7 @@ def run_config(cfg, log=None, on_loop=None) -> RunResult:
                                 seed=getattr(cfg.sim, "seed", None))
         safety = SafetyMonitor(cfg.safety)
         loop = ControlLoop(drive, camera, controller, clock, cfg.loop, safety,
-                           recorder=recorder, events=_events_of(clock))
+                           perceive=perceiver(cfg), recorder=recorder, events=_events_of(clock))
         if sim is not None:
             sim.on_exit(lambda why, loop=loop: (log(f"FAULT: {why}; stopping the motors"),
                                                 loop.request_stop(why)))
@@ -347,6 +347,18 @@ def _events_of(clock):
         return [e[1] if isinstance(e, tuple) else e for e in drain()]
 
     return events
+
+
+def perceiver(cfg):
+    """The loop's perception: ``perception.extract_features`` with ``[perception]
+    calibration`` (None: the loop's default, the simulator's colours)."""
+    if not cfg.perception.calibration:
+        return None
+    from functools import partial
+
+    from perception import extract_features, load_calibration
+
+    return partial(extract_features, calibration=load_calibration(cfg.perception.calibration))
 
 
 def _run_trials(cfg, loop, world, clock, recorder, result: RunResult, log) -> None:

@@ -326,3 +326,34 @@ def test_calibrate_command_reports_missing_inputs(tmp_path, capsys):
     assert "cannot read image" in capsys.readouterr().err
     assert main(["calibrate", "--log", str(tmp_path / "missing.mcap")]) == 2
     assert "missing.mcap" in capsys.readouterr().err
+
+
+# --- the robot uses the calibration -----------------------------------------------------------
+def _config(tmp_path, calibration: str):
+    from robot.config import load_config
+
+    text = open("configs/sim.toml").read() + f'\n[perception]\ncalibration = "{calibration}"\n'
+    (tmp_path / "robot.toml").write_text(text)
+    return load_config(tmp_path / "robot.toml")
+
+
+def test_the_robot_loop_perceives_with_the_configured_calibration(tmp_path):
+    from robot.commands.run import perceiver
+
+    img = next(im for im in _scene_with_masks() if extract_features(im).ball_visible)
+    blind = default_calibration().replace(ball=(HsvRange(90, 91, 250, 255, 250, 255),))
+    save_calibration(blind, tmp_path / "blind.json")  # a ball colour no pixel has
+    cfg = _config(tmp_path, "blind.json")  # relative to the config file's folder
+    assert cfg.perception.calibration == str(tmp_path / "blind.json")
+    f = perceiver(cfg)(img)
+    assert not f.ball_visible and f.goal_visible == extract_features(img).goal_visible
+
+
+@pytest.mark.parametrize("content", [None, "{not json"])
+def test_a_bad_calibration_in_the_robot_config_is_a_config_error(tmp_path, content):
+    from hal.errors import ConfigError
+
+    if content is not None:
+        (tmp_path / "cal.json").write_text(content)
+    with pytest.raises(ConfigError, match=r"\[perception\] calibration: .*cal\.json"):
+        _config(tmp_path, "cal.json")
