@@ -14,8 +14,8 @@ range through red is no special case):
 1. **Pixels.** The object's own pixels are its mask less a :data:`CORE_PX` edge (robust to a
    mask drawn a pixel or two outside the silhouette, or one that takes in the fringe that
    blur and JPEG leave). The background is every pixel farther than :data:`FRINGE_PX` from
-   every mark (and outside the ``unknown`` pixels). Between them lies the fringe, which
-   counts for nothing.
+   every mark (and outside the ``unknown`` pixels), counted against the objects marked in its
+   image only. Between them lies the fringe, which counts for nothing.
 2. **Start** from the robust box of the own pixels: hue 0.5th..99.5th percentile, the 1st
    percentile of saturation and of value (their upper bounds are 255).
 3. **Shrink** while the box takes more of another object's pixels than
@@ -85,9 +85,11 @@ def _circular_hue_stats(h: np.ndarray) -> tuple[float, np.ndarray]:
     return mean, off
 
 
-def dominant_hue_mask(hsv: np.ndarray, region: np.ndarray | None = None) -> np.ndarray:
+def dominant_hue_mask(hsv: np.ndarray, region: np.ndarray | None = None,
+                      seed: np.ndarray | None = None) -> np.ndarray:
     """Pixels of the most common strongly coloured hue (see module docstring) in the image,
-    or in ``region`` ((H, W) bool) of it; (H, W) bool."""
+    or in ``region`` ((H, W) bool) of it; with ``seed`` ((H, W) bool), of the hue most
+    common among the seed's pixels instead. (H, W) bool."""
     h, s, v = hsv[..., 0], hsv[..., 1], hsv[..., 2]
     coloured = (s >= 60) & (v >= 40)
     if region is not None:
@@ -95,9 +97,14 @@ def dominant_hue_mask(hsv: np.ndarray, region: np.ndarray | None = None) -> np.n
     if not coloured.any():
         raise ValueError("no strongly coloured pixels in the image: mark the object with a "
                          "mask, or use an image where the object is dominant")
-    hist = np.bincount(h[coloured].ravel(), minlength=180).astype(float)[:180]
-    hist = (np.roll(hist, 1) + 2 * hist + np.roll(hist, -1)) / 4  # circular smoothing
-    peak = int(np.argmax(hist))
+
+    def histogram(sel):
+        hist = np.bincount(h[sel].ravel(), minlength=180).astype(float)[:180]
+        return (np.roll(hist, 1) + 2 * hist + np.roll(hist, -1)) / 4  # circular smoothing
+
+    hist = histogram(coloured)
+    start = coloured & np.asarray(seed, bool) if seed is not None else None
+    peak = int(np.argmax(histogram(start) if start is not None and start.any() else hist))
     keep = np.zeros(180, bool)
     for step in (1, -1):
         i = peak
@@ -115,7 +122,8 @@ class Proposal:
         ranges: the proposed range of each marked object.
         accepted: ``accepted[k][c]``: the share of class ``c``'s pixels (each object's own
             pixels, the mask less its :data:`CORE_PX` edge, and ``"background"``: pixels
-            farther than :data:`FRINGE_PX` from every mark) that object ``k``'s range takes.
+            farther than :data:`FRINGE_PX` from every mark, in the images where ``k`` is
+            marked) that object ``k``'s range takes.
         pixels: the number of pixels of each class.
         problems: why the ranges must not be used (empty when they may).
     """
@@ -142,19 +150,16 @@ def _disk(r: int) -> np.ndarray:
     return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
 
 
-def _class_pixels(hsv_images, masks, unknown, names, core_px, fringe_px
-                  ) -> dict[str, np.ndarray]:
-    """Each object's own (core) pixels and the background's, (N, 3) uint8 HSV each."""
+def _class_pixels(hsv_images, masks, unknown, names, core_px, fringe_px):
+    """Each object's own (core) pixels, (N, 3) uint8 HSV, and the background against each
+    object: the pixels far from every mark in the images where that object is marked."""
     own = {n: [[] for _ in range(core_px + 1)] for n in names}
-    background = []
+    background = {n: [] for n in names}
+    n_background = 0
     for i, (hsv, frame, unk) in enumerate(zip(hsv_images, masks, unknown)):
-        missing = [n for n in names if n not in frame]
-        if missing:
-            raise ValueError(f"frame {i} has no mask for {', '.join(missing)}: give every "
-                             "frame a mask of every object (an empty one where it is not seen)")
         union = np.zeros(hsv.shape[:2], np.uint8)
-        for n in names:
-            m = np.asarray(frame[n], bool)
+        for n, m in frame.items():
+            m = np.asarray(m, bool)
             if m.shape != hsv.shape[:2]:
                 raise ValueError(f"frame {i}: the {n} mask is {m.shape[1]}x{m.shape[0]}, the "
                                  f"image {hsv.shape[1]}x{hsv.shape[0]}; they must match")
@@ -164,7 +169,10 @@ def _class_pixels(hsv_images, masks, unknown, names, core_px, fringe_px
                 own[n][r].append(hsv[(cv2.erode(m8, _disk(r)) if r else m8) > 0])
         if unk is not None:
             union |= np.asarray(unk, bool).astype(np.uint8)
-        background.append(hsv[cv2.dilate(union, _disk(fringe_px)) == 0])
+        bg = hsv[cv2.dilate(union, _disk(fringe_px)) == 0]
+        n_background += len(bg)
+        for n in frame:
+            background[n].append(bg)
     out = {}
     for n in names:
         for r in range(core_px, -1, -1):
@@ -175,8 +183,7 @@ def _class_pixels(hsv_images, masks, unknown, names, core_px, fringe_px
             raise ValueError(f"only {len(px)} pixels of the {n} are marked; need at least 20 "
                              "(mark it in more frames, or in closer views)")
         out[n] = px
-    out[BACKGROUND] = np.concatenate(background) if background else np.zeros((0, 3), np.uint8)
-    return out
+    return out, {n: np.concatenate(background[n]) for n in names}, n_background
 
 
 def _hue_centre(h: np.ndarray) -> int:
@@ -345,9 +352,10 @@ def propose(hsv_images: list[np.ndarray], masks: list[dict[str, np.ndarray]],
 
     Args:
         hsv_images: HSV images (OpenCV scales), each (H, W, 3) uint8.
-        masks: per image, ``{object: (H, W) bool mask}`` with the same objects in every
-            image (an empty mask where the object is not seen); unmarked pixels count as not
-            those objects.
+        masks: per image, ``{object: (H, W) bool mask}`` of the objects marked in it (an
+            empty mask: the object is not in view). The image's pixels far from every mark
+            are background against the objects marked in it; an object absent from an
+            image's dict is not known there, and that image says nothing about its colours.
         fixed: ranges of objects that are not proposed (a base calibration's), which the
             proposed ranges must not overlap.
         unknown: per image, an optional (H, W) bool mask of pixels that are neither the
@@ -358,15 +366,19 @@ def propose(hsv_images: list[np.ndarray], masks: list[dict[str, np.ndarray]],
         The :class:`Proposal`; its ``problems`` say why it must be refused.
 
     Raises:
-        ValueError: no images, masks missing or of the wrong size, or too few marked pixels.
+        ValueError: no images or marks, masks of the wrong size, or too few marked pixels.
     """
     if not hsv_images or len(masks) != len(hsv_images):
         raise ValueError(f"need one mask set per image: {len(hsv_images)} images, "
                          f"{len(masks)} mask sets")
-    names = tuple(masks[0])
+    names = tuple(dict.fromkeys(n for frame in masks for n in frame))
+    if not names:
+        raise ValueError("no object is marked in any frame")
     unknown = list(unknown) if unknown is not None else [None] * len(masks)
-    px = _class_pixels(hsv_images, masks, unknown, names, core_px, fringe_px)
-    fits = {n: _Fit(n, px) for n in names}
+    own, background, n_background = _class_pixels(hsv_images, masks, unknown, names, core_px,
+                                                  fringe_px)
+    px = {n: {**own, BACKGROUND: background[n]} for n in names}  # the classes against n
+    fits = {n: _Fit(n, px[n]) for n in names}
     for fit in fits.values():
         fit.shrink()
         fit.widen()
@@ -374,7 +386,7 @@ def propose(hsv_images: list[np.ndarray], masks: list[dict[str, np.ndarray]],
         for b in names[i + 1:]:
             _split(fits[a], fits[b])
     ranges = {n: fit.range() for n, fit in fits.items()}
-    accepted = {k: {c: _taken(r, p) for c, p in px.items()} for k, r in ranges.items()}
+    accepted = {k: {c: _taken(r, p) for c, p in px[k].items()} for k, r in ranges.items()}
     problems = []
     pairs = [(a, b, ranges[a], ranges[b]) for i, a in enumerate(names) for b in names[i + 1:]]
     pairs += [(a, f"{b} (base calibration)", ranges[a], rb) for a in names
@@ -394,11 +406,12 @@ def propose(hsv_images: list[np.ndarray], masks: list[dict[str, np.ndarray]],
             if c != k and a > limit:
                 problems.append(f"the {k} range takes {100 * a:.2f} % of the {c}'s pixels "
                                 f"(at most {100 * limit:.1f} % allowed)")
-    return Proposal(ranges, accepted, {c: len(p) for c, p in px.items()}, tuple(problems))
+    return Proposal(ranges, accepted, {**{n: len(p) for n, p in own.items()},
+                                       BACKGROUND: n_background}, tuple(problems))
 
 
-def feature_marks(features, hsv: np.ndarray, clear_px: float = 5.0, clear_frac: float = 0.25
-                  ) -> tuple[dict[str, np.ndarray], np.ndarray]:
+def feature_marks(features, hsv: np.ndarray, base=None, clear_px: float = 5.0,
+                  clear_frac: float = 0.25) -> tuple[dict[str, np.ndarray], np.ndarray]:
     """Mark the objects of a frame from the features perception found in it (the
     click-free rule of ``soccerbot calibrate --log --marks perception``).
 
@@ -407,19 +420,23 @@ def feature_marks(features, hsv: np.ndarray, clear_px: float = 5.0, clear_frac: 
     disc less the keeper's box, the goal's its polygon less the ball's disc and the keeper's
     box, the keeper's the middle 80 % (in width and height) of its box less the ball's disc.
     Each object's mark is the pixels of its region's dominant colour
-    (:func:`dominant_hue_mask`): the bumper, the field or a post inside a region are left
-    out. Unknown (neither an object nor background): each region grown by
-    ``max(clear_px, clear_frac * its size)``, so that an object which the features cover only
-    in part does not count as background.
+    (:func:`dominant_hue_mask`), the hue most common among the pixels the ``base``
+    calibration takes for the object there (the base found the object by them): the
+    bumper, the field or a post inside a region are left out. Unknown (neither an object
+    nor background): each region grown by ``max(clear_px, clear_frac * its size)``, so that
+    an object which the features cover only in part does not count as background.
 
     Args:
-        features: a :class:`perception.Features` with all three objects visible.
+        features: a :class:`perception.Features`; only the objects it sees are marked.
         hsv: the frame in HSV (OpenCV scales), (H, W, 3) uint8.
+        base: the :class:`perception.Calibration` that found the features (None: the
+            regions' most common hue).
 
     Returns:
-        ``({"ball", "goal", "robot"}: (H, W) bool marks, (H, W) bool unknown)``.
+        ``({object: (H, W) bool mark} for the visible objects, (H, W) bool unknown)``.
     """
     h, w = hsv.shape[:2]
+    empty = np.zeros((h, w), bool)
 
     def px(x, y):
         return (x + 1.0) * w / 2, (y + 1.0) * h / 2
@@ -446,18 +463,30 @@ def feature_marks(features, hsv: np.ndarray, clear_px: float = 5.0, clear_frac: 
     def poly(m):
         cv2.fillPoly(m, [np.round(corners).astype(np.int32)], 1)
 
-    ball_r, goal_r, keeper_r = draw(disc), draw(poly), draw(box)
+    seen = {"ball": features.ball_visible, "goal": features.goal_visible,
+            "robot": features.robot_visible}
+    ball_r = draw(disc) if seen["ball"] else empty
+    goal_r = draw(poly) if seen["goal"] else empty
+    keeper_r = draw(box) if seen["robot"] else empty
     regions = {"ball": ball_r & ~keeper_r, "goal": goal_r & ~ball_r & ~keeper_r,
-               "robot": draw(lambda m: box(m, 0.8)) & ~ball_r}
+               "robot": (draw(lambda m: box(m, 0.8)) if seen["robot"] else empty) & ~ball_r}
     marks = {}
     for name, reg in regions.items():
+        if not seen[name]:
+            continue
+        seed = None
+        if base is not None:
+            seed = np.any([cv2.inRange(hsv, lo, hi) > 0 for lo, hi in base.bounds(name)], axis=0)
         try:
-            marks[name] = dominant_hue_mask(hsv, reg)
+            marks[name] = dominant_hue_mask(hsv, reg, seed)
         except ValueError:  # no coloured pixel in the region
-            marks[name] = np.zeros((h, w), bool)
-    gsize = float(np.ptp(corners, axis=0).max())
-    unknown = (draw(lambda m: disc(m, max(clear_px, clear_frac * 2 * rad))) |
-               draw(lambda m: box(m, 1.0, max(clear_px, clear_frac * max(rw, rh)))) |
-               (cv2.dilate(goal_r.astype(np.uint8),
-                           _disk(int(round(max(clear_px, clear_frac * gsize))))) > 0))
+            marks[name] = empty
+    unknown = empty.copy()
+    if seen["ball"]:
+        unknown |= draw(lambda m: disc(m, max(clear_px, clear_frac * 2 * rad)))
+    if seen["robot"]:
+        unknown |= draw(lambda m: box(m, 1.0, max(clear_px, clear_frac * max(rw, rh))))
+    if seen["goal"]:
+        grow = int(round(max(clear_px, clear_frac * float(np.ptp(corners, axis=0).max()))))
+        unknown |= cv2.dilate(goal_r.astype(np.uint8), _disk(grow)) > 0
     return marks, unknown

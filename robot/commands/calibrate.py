@@ -5,7 +5,8 @@ Frames and marks:
 
 * ``IMAGE... --masks DIR``: for each image ``NAME.png``, ``DIR/NAME-ball.png``,
   ``DIR/NAME-goal.png`` and ``DIR/NAME-robot.png`` (non-zero = the object; an all-black
-  image where it is not in view); an optional ``DIR/NAME-unknown.png`` marks pixels that are
+  image where it is not in view; no file where it is not marked, so that the frame says
+  nothing about its colours); an optional ``DIR/NAME-unknown.png`` marks pixels that are
   neither an object nor background.
 * ``--log FILE``: ``--frames`` frames spread over a recorded log's camera topic, marked by
   ``--marks``:
@@ -13,12 +14,13 @@ Frames and marks:
   - ``truth`` (simulator logs; the default when the log holds ``/sim/ground_truth``): the
     recorded poses of the learner, the ball and the keeper, projected through the camera
     model: each object's visible silhouette, exactly.
-  - ``perception`` (a robot's own log): perception with ``--base`` finds the objects; frames
-    in which it finds all three are marked from the features' geometry
+  - ``perception`` (a robot's own log): perception with ``--base`` finds the objects; the
+    frames in which it finds the most are marked from the features' geometry
     (:func:`perception.proposal.feature_marks`: the dominant colour in the ball's disc, the
-    goal's corner polygon and the keeper's box). The marks come from the fitted shapes, not from the
-    base thresholds, so a base that finds only part of an object still marks its middle;
-    run again with ``--base`` the result to refine.
+    goal's corner polygon and the keeper's box). The marks come from the fitted shapes, not
+    from the base thresholds, so a base that finds only part of an object still marks its
+    middle; run again with ``--base`` the result to refine. An object it finds in no frame keeps
+    the base calibration's range.
   - ``--masks DIR`` instead: masks named by the frame's sequence number,
     ``DIR/<sequence>-ball.png`` ... ``--export DIR`` writes the chosen frames as
     ``<sequence>.png`` with the marks used beside them, to check or correct.
@@ -97,16 +99,17 @@ def _read_mask(path, shape):
 
 
 def _dir_masks(folder: Path, name: str, shape):
-    """The marks of frame ``name`` in ``folder``: every object's mask, and unknown or None."""
+    """The marks of frame ``name`` in ``folder``: the masks found, and unknown or None."""
     if not folder.is_dir():
         raise FileNotFoundError(f"mask folder {str(folder)!r} does not exist")
-    missing = [f"{name}-{o}.png" for o in OBJECTS if not (folder / f"{name}-{o}.png").exists()]
-    if missing:
-        raise ValueError(f"{folder}: no {', '.join(missing)}; draw one mask per object per "
-                         "frame (an all-black image where the object is not in view)")
+    marks = {o: _read_mask(folder / f"{name}-{o}.png", shape) for o in OBJECTS
+             if (folder / f"{name}-{o}.png").exists()}
+    if not marks:
+        raise ValueError(f"{folder}: no {name}-ball.png, {name}-goal.png or {name}-robot.png; "
+                         "draw the objects' masks (an all-black image where one is not in "
+                         "view)")
     unk = folder / f"{name}-unknown.png"
-    return ({o: _read_mask(folder / f"{name}-{o}.png", shape) for o in OBJECTS},
-            _read_mask(unk, shape) if unk.exists() else None)
+    return marks, _read_mask(unk, shape) if unk.exists() else None
 
 
 def _log_frames(path: str, topic: str):
@@ -165,30 +168,36 @@ def _truth_marks(path: str, frames: list, n: int):
 
 
 def _perception_marks(frames: list, n: int, base):
-    """Frames marked by perception's features: ``[(sequence, rgb, marks, unknown)]``."""
+    """Frames marked by perception's features: ``[(sequence, rgb, marks, unknown)]``, the
+    frames that show the most objects first."""
     import cv2
 
     from logs.reader import decode_image
     from perception import extract_features
     from perception.proposal import feature_marks
 
-    out = []
-    # Look at up to 4n frames spread over the log; keep n of those where all three are seen.
-    tried = _spread(frames, 4 * n)
+    tried = _spread(frames, 4 * n)  # up to 4n frames spread over the log
     found = []
-    for _, seq, data in tried:
+    counts = dict.fromkeys(OBJECTS, 0)
+    for k, (_, seq, data) in enumerate(tried):
         rgb = decode_image(data)
         f = extract_features(rgb, base)
-        if f.ball_visible and f.goal_visible and f.robot_visible:
-            found.append((seq, rgb, f))
+        seen = [o for o, v in zip(OBJECTS, (f.ball_visible, f.goal_visible, f.robot_visible))
+                if v]
+        for o in seen:
+            counts[o] += 1
+        if seen:
+            found.append((-len(seen), k, seq, rgb, f))
     if not found:
-        raise ValueError(f"perception with the base calibration finds the ball, the goal and "
-                         f"the keeper together in none of {len(tried)} frames: start from a "
-                         "calibration that finds them (--base), or mark frames with --masks")
-    for seq, rgb, f in _spread(found, n):
-        marks, unknown = feature_marks(f, cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV))
+        raise ValueError(f"perception with the base calibration finds no object in any of "
+                         f"{len(tried)} frames: start from a calibration that finds them "
+                         "(--base), or mark frames with --masks")
+    chosen = sorted(sorted(found)[:n], key=lambda item: item[1])  # most objects, in time order
+    out = []
+    for _, _, seq, rgb, f in chosen:
+        marks, unknown = feature_marks(f, cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV), base)
         out.append((seq, rgb, marks, unknown))
-    return out
+    return out, counts, len(tried)
 
 
 def _export(folder: str, marked: list) -> None:
@@ -217,13 +226,13 @@ def _frames(args, base) -> tuple[list, str]:
 
             marked = []
             for _, seq, data in frames:
-                if (Path(args.masks) / f"{seq}-ball.png").exists():
+                if any((Path(args.masks) / f"{seq}-{o}.png").exists() for o in OBJECTS):
                     rgb = decode_image(data)
                     marked.append((seq, rgb, *_dir_masks(Path(args.masks), str(seq),
                                                          rgb.shape[:2])))
             if not marked:
-                raise ValueError(f"{args.masks}: no masks named <sequence>-ball.png for the "
-                                 f"frames of {args.log} (--export DIR writes the frames)")
+                raise ValueError(f"{args.masks}: no masks named <sequence>-<object>.png for "
+                                 f"the frames of {args.log} (--export DIR writes the frames)")
             return marked, f"masks of {len(marked)} frames"
         rule = args.marks
         if rule == "auto":
@@ -231,11 +240,18 @@ def _frames(args, base) -> tuple[list, str]:
 
             truth = next(iter(read_messages(args.log, "/sim/ground_truth")), None)
             rule = "truth" if truth is not None else "perception"
-        marked = (_truth_marks(args.log, frames, args.frames) if rule == "truth" else
-                  _perception_marks(frames, args.frames, base))
+        if rule == "truth":
+            marked = _truth_marks(args.log, frames, args.frames)
+            how = f"{len(marked)} of {len(frames)} frames marked by truth"
+        else:
+            marked, counts, tried = _perception_marks(frames, args.frames, base)
+            seen = ", ".join(f"the {'keeper' if o == 'robot' else o} in {c}"
+                             for o, c in counts.items())
+            how = (f"{len(marked)} of {len(frames)} frames marked by perception (of {tried} "
+                   f"frames looked at, the base calibration found {seen})")
         if args.export:
             _export(args.export, marked)
-        return marked, f"{len(marked)} of {len(frames)} frames marked by {rule}"
+        return marked, how
     if not args.images:
         raise ValueError("give IMAGE files (with --masks DIR or --object), or --log FILE")
     if args.masks and (args.object or args.mask):
@@ -278,15 +294,18 @@ def run(args: argparse.Namespace) -> int:
         base = load_calibration(args.base) if args.base else default_calibration()
         marked, how = _frames(args, base)
         hsvs = [cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV) for _, rgb, _, _ in marked]
-        fixed = {o: getattr(base, o) for o in OBJECTS if o != args.object} if args.object \
-            else None
-        prop = propose(hsvs, [m for _, _, m, _ in marked], fixed=fixed,
+        masks = [m for _, _, m, _ in marked]
+        kept = [o for o in OBJECTS if not any(o in m for m in masks)]
+        prop = propose(hsvs, masks, fixed={o: getattr(base, o) for o in kept},
                        unknown=[u for _, _, _, u in marked])
     except (ValueError, FileNotFoundError, LogError) as err:
         print(f"soccerbot calibrate: error: {err}", file=sys.stderr)
         return 2
     print(f"calibrating from {how} (OpenCV HSV scales)", file=sys.stderr)
     print(prop.report(), file=sys.stderr)
+    for o in kept:
+        print(f"{o}: not marked in any frame; the base calibration's range is kept",
+              file=sys.stderr)
     if prop.problems:
         print("soccerbot calibrate: error: thresholds refused (nothing written): "
               f"{prop.problems[0]}", file=sys.stderr)

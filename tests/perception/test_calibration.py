@@ -168,6 +168,19 @@ def test_exported_log_frames_and_marks_calibrate_the_same(logs_, tmp_path, capsy
     assert load_calibration(a) == load_calibration(b) == load_calibration(c)
 
 
+def test_an_object_perception_never_finds_keeps_the_base_range(faulted, logs_, tmp_path,
+                                                                capsys):
+    base = default_calibration().replace(robot=(HsvRange(90, 91, 250, 255, 250, 255),))
+    save_calibration(base, tmp_path / "base.json")  # finds no keeper
+    out = tmp_path / "cal.json"
+    assert main(["calibrate", "--log", str(logs_[1]), "--base", str(tmp_path / "base.json"),
+                 "--out", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert "the keeper in 0" in err and "robot: not marked in any frame" in err
+    cal = load_calibration(out)
+    assert cal.robot == base.robot and cal.ball != base.ball
+
+
 def test_truth_marks_on_a_log_without_ground_truth_are_a_clear_error(logs_, capsys):
     assert main(["calibrate", "--log", str(logs_[1]), "--marks", "truth"]) == 2
     err = capsys.readouterr().err
@@ -193,6 +206,19 @@ def test_objects_of_one_colour_are_refused_with_the_reason():
     prop = propose([hsv], [masks])
     assert prop.problems
     assert any("ball" in p and "goal" in p for p in prop.problems), prop.problems
+
+
+def test_a_frame_says_nothing_of_the_objects_it_does_not_mark():
+    hsv, masks = _flat({"ball": (255, 102, 0), "goal": (242, 217, 13), "robot": (217, 26, 191)})
+    # the first frame marks the ball and the goal only: its keeper is not background for the
+    # keeper (the second frame marks it), but it is for the ball and the goal
+    prop = propose([hsv, hsv], [{"ball": masks["ball"], "goal": masks["goal"]}, masks])
+    assert not prop.problems, prop.report()
+    assert prop.accepted["robot"]["robot"] == 1.0
+    assert prop.accepted["robot"]["background"] == 0.0
+    # marked nowhere as the keeper, the keeper's colour is background against the others
+    alone = propose([hsv], [{"ball": masks["ball"], "goal": masks["goal"]}])
+    assert set(alone.ranges) == {"ball", "goal"} and not alone.problems
 
 
 def test_a_hue_range_through_red_wraps_and_stays_clear_of_orange():
@@ -308,7 +334,7 @@ def test_one_object_overlapping_the_base_calibration_is_refused(tmp_path, capsys
 
 @pytest.mark.parametrize("extra, match", [
     (["--object", "ball", "--mask", "A", "A"], "one --mask per image"),
-    (["--masks", "M"], "no A-ball.png, A-goal.png, A-robot.png"),
+    (["--masks", "M"], "no A-ball.png, A-goal.png or A-robot.png"),
     ([], "mark the objects"),
 ])
 def test_calibrate_command_reports_bad_arguments(tmp_path, capsys, extra, match):
