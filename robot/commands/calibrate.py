@@ -144,20 +144,28 @@ def _truth_marks(path: str, frames: list, n: int):
         raise ValueError(f"{path}: no /sim/ground_truth messages for --marks truth (a "
                          "simulator run records them; for a robot's log use --marks "
                          "perception or --masks)")
+    def poses(gt):
+        ok = isinstance(gt, dict) and all(
+            isinstance(gt.get(o), list) and len(gt[o]) >= n and None not in gt[o][:n]
+            for o, n in (("learner", 3), ("ball", 2), ("keeper", 3)))
+        return gt if ok else None
+
+    truth = [(t, poses(gt)) for t, gt in truth]
+    truth = [(t, gt) for t, gt in truth if gt is not None]
+    if not truth:
+        raise ValueError(f"{path}: no /sim/ground_truth message holds the learner's, the "
+                         "ball's and the keeper's poses ([x, y, yaw], [x, y], [x, y, yaw])")
     stamps = [t for t, _ in truth]
     usable = []
     for stamp, seq, data in frames:
         k = bisect.bisect_left(stamps, stamp)
         near = min((j for j in (k - 1, k) if 0 <= j < len(truth)),
                    key=lambda j: abs(stamps[j] - stamp))
-        gt = truth[near][1]
-        if abs(stamps[near] - stamp) <= TRUTH_SKEW_NS and all(
-                isinstance(gt.get(o), list) and None not in gt[o]
-                for o in ("learner", "ball", "keeper")):
-            usable.append((seq, data, gt))
+        if abs(stamps[near] - stamp) <= TRUTH_SKEW_NS:
+            usable.append((seq, data, truth[near][1]))
     if not usable:
         raise ValueError(f"{path}: no frame has ground truth within "
-                         f"{TRUTH_SKEW_NS / 1e6:.0f} ms of its stamp")
+                         f"{TRUTH_SKEW_NS / 1e6:.0f} ms of its stamp (use --marks perception)")
     out = []
     for seq, data, gt in _spread(usable, n):
         rgb = decode_image(data)
