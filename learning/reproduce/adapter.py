@@ -144,7 +144,7 @@ def train_run(spec: RunSpec, model_files: dict[str, bytes], progress=None) -> di
         "wall_s": float(result.wall_s), "steps": int(result.steps),
         "model_orders": {o: int(m.order) for o, m in models.items()},
         "model_fingerprint": model_fingerprint(models),
-        "spec": spec.to_dict(), "learner_config": _jsonable(result.config),
+        "spec": spec.to_dict(), "learner_config": jsonable(result.config),
     }
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "policy.npz"
@@ -172,17 +172,13 @@ def baseline_run(seed: int, profile: dict, evaluation: EvalPlan, controllers) ->
             "profile": prof.name, "evaluation": grids, "wall_s": time.perf_counter() - t0}
 
 
-def _finite(d: dict) -> dict:
-    """JSON has no NaN: replace non-finite floats by None."""
-    return {k: (None if isinstance(v, float) and not math.isfinite(v) else v)
-            for k, v in d.items()}
-
-
-def _jsonable(obj):
+def jsonable(obj):
+    """``obj`` as JSON can hold it: NaN (no data) as None, keys as strings, tuples as lists,
+    anything else by its repr."""
     if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
+        return {str(k): jsonable(v) for k, v in obj.items()}
     if isinstance(obj, list | tuple):
-        return [_jsonable(v) for v in obj]
+        return [jsonable(v) for v in obj]
     if isinstance(obj, float) and not math.isfinite(obj):
         return None
     if isinstance(obj, str | int | float | bool) or obj is None:

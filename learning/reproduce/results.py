@@ -126,15 +126,22 @@ def _grid_rows(rows, path) -> list:
     return rows
 
 
-def load_baselines(out) -> list[dict]:
-    """The baseline records under ``OUT/baselines`` (may be none)."""
-    folder = Path(out) / "baselines"
-    recs = []
+def _records(folder: Path, what: str) -> list[tuple[Path, dict]]:
+    """Every JSON record in ``folder`` (none when it does not exist), a clear error for a file
+    that is not JSON."""
+    out = []
     for p in sorted(folder.glob("*.json")) if folder.is_dir() else []:
         try:
-            d = json.loads(p.read_text())
+            out.append((p, json.loads(p.read_text())))
         except (OSError, json.JSONDecodeError) as err:
-            raise ResultError(f"cannot read baseline record {p}: {err}") from err
+            raise ResultError(f"cannot read {what} record {p}: {err}") from err
+    return out
+
+
+def load_baselines(out) -> list[dict]:
+    """The baseline records under ``OUT/baselines`` (may be none)."""
+    recs = []
+    for p, d in _records(Path(out) / "baselines", "baseline"):
         if d.get("schema") != BASELINE_SCHEMA:
             raise ResultError(f"{p} is not a {BASELINE_SCHEMA} record")
         for rows in d.get("evaluation", {}).values():
@@ -160,16 +167,7 @@ def by_variant(runs: list[Run]) -> dict[str, list[Run]]:
 
 def load_closedloop(out) -> list[dict]:
     """Closed-loop check records under ``OUT/closedloop`` (may be none)."""
-    folder = Path(out) / "closedloop"
-    recs = []
-    for p in sorted(folder.glob("*.json")) if folder.is_dir() else []:
-        try:
-            d = json.loads(p.read_text())
-        except (OSError, json.JSONDecodeError) as err:
-            raise ResultError(f"cannot read closed-loop record {p}: {err}") from err
-        d["_path"] = str(p)
-        recs.append(d)
-    return recs
+    return [{**d, "_path": str(p)} for p, d in _records(Path(out) / "closedloop", "closed-loop")]
 
 
 # --- pure statistics ---------------------------------------------------------------------------

@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from learning.reproduce.adapter import jsonable
 from learning.reproduce.plan import DIRECT_SPEEDS, TARGET_DIFFICULTY
 from learning.reproduce.results import Run, by_variant, grid_value, mean_ci
 
@@ -201,7 +202,7 @@ def build_summary(out) -> dict:
 
 def write_summary(out) -> Path:
     path = Path(out) / "summary.json"
-    path.write_text(json.dumps(_json_safe(build_summary(out)), indent=1))
+    path.write_text(json.dumps(jsonable(build_summary(out)), indent=1))
     return path
 
 
@@ -210,14 +211,3 @@ def _read(path: Path) -> dict:
         return json.loads(path.read_text()) if path.is_file() else {}
     except (OSError, json.JSONDecodeError):
         return {}
-
-
-def _json_safe(obj):
-    """NaN (no data) as None, dict keys as strings."""
-    if isinstance(obj, dict):
-        return {str(k): _json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_json_safe(v) for v in obj]
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return obj

@@ -6,6 +6,7 @@ import pytest
 from learning.controller import LearnedController
 from learning.modular import ModularQ
 from learning.policy import check_hold_on, hold_codes, parse_hold_on
+from learning.profile import Profile
 from learning.train import TrainConfig, build_model, evaluate, train
 
 
@@ -101,22 +102,17 @@ def test_easy_missions_move_on_after_lem_max_trials(small_model):
     assert res.lem_changes[1] == (150, 1.0)
 
 
-def test_short_seeded_run_with_the_departures_learns_to_score_from_the_full_starts():
-    """Loose bound for the best set-up of learning/EXPERIMENTS.md section 10.8 (the paper's
-    one-step modular learner with hold_on, a falling learning rate, 11 easy-mission levels,
-    the pocket world, mixed identification on 2,000 exploration trials), cut to 15,000
-    trials: from the FULL starts the frozen policy (10 % random actions) scores clearly more
-    than the untrained table. Measured on seeds 0-5: 47, 27, 39, 35, 20, 33 % trained
-    against 1 % untrained; the 80,000-trial figure is bench_learning's."""
-    models, quantiser = build_model(seed=0, n_trials=2000, starts="mixed", thresholds="kmeans",
-                                    pocket=True)
-    hold = {"ball": 1, "goal": 2, "keeper": 1}
-    cfg = TrainConfig(dim=1, trials=15_000, seed=1, max_speed=0.0, pocket=True, hold_on=hold,
-                      lem_levels=tuple(round(0.1 * i, 1) for i in range(11)),
-                      lem_max_trials=500, alpha=0.15, alpha_end=0.0)
+def test_the_best_profile_learns_to_score_from_the_full_starts_in_a_short_run():
+    """What configs/profiles/best.toml promises, cut to 15,000 trials at keeper speed 0: from
+    the FULL starts its frozen policy (10 % random actions) scores clearly more than the
+    untrained table. Measured on seeds 0-5 (with the earlier 600-trial-guard settings): 47,
+    27, 39, 35, 20, 33 % trained against 1 % untrained; the 80,000-trial figures are
+    bench_learning's and the reproduction's."""
+    prof = Profile.load("best")
+    models, quantiser = build_model(seed=0, **prof.identify_kwargs())
+    cfg = prof.train_config(1, trials=15_000, max_speed=0.0, lem_max_trials=500)
     res = train(models, quantiser, cfg, eval_trials=0)
     trained = evaluate(res.policy, 500, seed=9)["success"]
-    fresh = type(res.policy)(models, quantiser, ModularQ(4, 2, 1), 20,
-                             {"pocket": True, "hold_on": hold})
+    fresh = type(res.policy)(models, quantiser, ModularQ(4, 2, 1), 20, dict(res.policy.meta))
     untrained = evaluate(fresh, 500, seed=9)["success"]
     assert trained > untrained + 0.15

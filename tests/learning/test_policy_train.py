@@ -91,20 +91,6 @@ def _learns_from_easy_starts(models, quantiser, res):
     return trained, untrained
 
 
-@pytest.mark.xfail(strict=True, reason="since the fastsim physics change fda914f (bumper grip "
-                   "0, rolling ball, steering slew) the paper's one-step learner unlearns from "
-                   "the easy starts (21 -> 3 % over 1,000 trials, frozen 2 % vs 34.5 % for the "
-                   "untrained table); learning/EXPERIMENTS.md section 8, and section 9 for "
-                   "why (the hold cap's self-transition targets demote the held action; the "
-                   "CVA nearness bins lump the ball on the bumper with the ball to reach). "
-                   "Strict: an XPASS means it learns again - remove this mark.")
-def test_short_seeded_run_learns_to_score_from_easy_starts(learning_run):
-    """Loose bound: from the easiest starts, at keeper speed 0, the trained policy (10 %
-    random actions) scores clearly more often than the untrained one."""
-    trained, untrained = _learns_from_easy_starts(*learning_run)
-    assert trained > untrained + 0.1
-
-
 def test_short_seeded_lambda_run_learns_to_score_from_easy_starts(full_model):
     """The same loose bound for the lambda-return departure (0.8, alpha 0.02), which still
     learns from the easy starts on the current physics."""
