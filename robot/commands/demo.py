@@ -26,6 +26,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import sys
 import time
 from pathlib import Path
 
@@ -64,7 +65,11 @@ def run(args: argparse.Namespace) -> int:
     from robot.timing import format_summary
 
     out = Path(args.out).resolve()
-    profile = profile_from_args(args)
+    try:
+        profile = profile_from_args(args)
+    except ValueError as err:
+        print(f"soccerbot demo: error: {err}", file=sys.stderr)
+        return 2
     robot_cfg = load_config(args.config)  # before the long steps: a config error ends it now
     out.mkdir(parents=True, exist_ok=True)
     t_start = time.perf_counter()

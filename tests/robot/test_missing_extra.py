@@ -33,7 +33,7 @@ sys.meta_path.insert(0, _NotInstalled())
     ["run", "--config", "configs/sim-can.toml"],
     ["run", "--config", "configs/sim-can-wall.toml"],
     ["run", "--config", "configs/sim-gcs.toml"],
-    ["demo", "--loop-trials", "1", "--train-trials", "10", "--out", "{tmp}/demo"],
+    ["demo", "--loop-trials", "1", "--trials", "100", "--out", "{tmp}/demo"],
     ["sim", "--trials", "1"],
 ], ids=lambda a: " ".join(a[:3]))
 def test_command_needing_pybullet_names_the_sim_extra_in_one_line(tmp_path, args):
