@@ -179,6 +179,7 @@ class CanDrive(DriveBase):
         self._clock, self._sleep = clock, sleep
         self._recorder = recorder
         self._own_recorder = None
+        self._taps: tuple = ()
         names = self.config.node_names()
         self._drive = [_Axis(n, names[n]) for n in self.config.drive_node_ids]
         self._steer = [_Axis(n, names[n]) for n in self.config.steer_node_ids]
@@ -209,6 +210,12 @@ class CanDrive(DriveBase):
     @property
     def bus(self) -> can.BusABC | None:
         return self._bus
+
+    def tap(self, sink) -> None:
+        """Also hand every frame sent and received to ``sink.record(frame, rx=bool)``
+        (the control loop's recording, ``robot.record.CanFrameTap``). ``record`` runs on
+        the thread that sends or receives: it must not block."""
+        self._taps = (*self._taps, sink)
 
     def feedback_latencies_ns(self) -> np.ndarray:
         """Set-point -> next encoder estimate of the same axis, ns; returns and clears."""
@@ -367,9 +374,12 @@ class CanDrive(DriveBase):
             with self._lock:
                 self._stats["send_errors"] += 1
             raise error
-        if self._recorder is not None:
+        if self._recorder is not None or self._taps:
             frame.timestamp = time.time()
-            self._recorder.record(frame, rx=False)
+            if self._recorder is not None:
+                self._recorder.record(frame, rx=False)
+            for sink in self._taps:
+                sink.record(frame, rx=False)
 
     def _stop_axes(self) -> None:
         """Best effort: zero speed on every drive axis, steering held (feeds the watchdogs)."""
@@ -429,6 +439,8 @@ class CanDrive(DriveBase):
         stats["rx_frames"] += 1
         if self._recorder is not None:
             self._recorder.record(frame, rx=True)
+        for sink in self._taps:
+            sink.record(frame, rx=True)
         try:
             msg = cp.decode(frame.arbitration_id, frame.data, is_extended_id=frame.is_extended_id,
                             is_remote_frame=frame.is_remote_frame,

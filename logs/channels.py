@@ -5,6 +5,8 @@ Encoding decisions:
 * Camera frames are ``foxglove.CompressedImage`` (protobuf) holding a JPEG (or PNG, for
   lossless logs), so Foxglove shows them as images. The frame's sequence number is the MCAP
   message's ``sequence`` field.
+* The perception overlay is ``foxglove.ImageAnnotations`` (protobuf, :mod:`logs.overlay`),
+  stamped like its frame, so Foxglove's Image panel draws it over the camera.
 * Everything else is JSON (message encoding ``json``) with a JSON Schema (schema encoding
   ``jsonschema``), consistently. A message may be a dict, a (slotted) dataclass, a list or
   tuple, a numpy array or scalar, nested in any way; it is turned into plain JSON by
@@ -15,7 +17,9 @@ Encoding decisions:
 * Time: every message's MCAP ``log_time`` is its ``stamp_ns`` (integer nanoseconds,
   ``time.monotonic_ns()`` on the robot, simulated time in the simulator).
 * One metadata record per file, named :data:`METADATA_NAME`, holds the run's configuration
-  (JSON), the project version, the git revision and the seed: see :func:`run_metadata`.
+  (JSON), the project version, the git revision, the seed and the log format
+  (:data:`LOG_FORMAT`, :data:`LOG_FORMAT_VERSION`: what these channels hold; a reader of
+  another format version refuses the file): see :func:`run_metadata`.
 
 To add a topic, add a :class:`ChannelSpec` to :data:`CHANNELS`; the recorder registers every
 listed channel in every file, so the file's summary always lists all of them.
@@ -37,14 +41,23 @@ from typing import Any
 
 import numpy as np
 
+from logs import overlay
 from logs.errors import UnknownTopicError
 
 __all__ = ["CHANNELS", "ChannelSpec", "UnknownTopicError", "channel", "encode_json",
            "run_metadata", "to_jsonable"]
 
 METADATA_NAME = "soccerbot.run"
+#: What the channels hold; bumped whenever a channel's meaning changes.
+LOG_FORMAT, LOG_FORMAT_VERSION = "soccerbot.log", 2
 IMAGE_SCHEMA_NAME = "foxglove.CompressedImage"
-KIND_JSON, KIND_IMAGE = "json", "image"
+ANNOTATIONS_SCHEMA_NAME = "foxglove.ImageAnnotations"
+KIND_JSON, KIND_IMAGE, KIND_PROTO = "json", "image", "protobuf"
+#: protobuf schema name -> "module:class" of its message
+PROTO_CLASSES = {
+    IMAGE_SCHEMA_NAME: "foxglove_schemas_protobuf.CompressedImage_pb2:CompressedImage",
+    ANNOTATIONS_SCHEMA_NAME: "foxglove_schemas_protobuf.ImageAnnotations_pb2:ImageAnnotations",
+}
 
 
 def _num_array(n: int | None = None, what: str = "") -> dict:
@@ -112,12 +125,14 @@ class ChannelSpec:
 
     Attributes:
         topic: MCAP topic name.
-        kind: :data:`KIND_JSON` or :data:`KIND_IMAGE`.
+        kind: :data:`KIND_JSON`, :data:`KIND_IMAGE` or :data:`KIND_PROTO`.
         schema_name: MCAP schema name.
         json_schema: the JSON Schema (JSON channels only).
         description: what the messages hold, with units.
         adapt: optional function applied to a message before :func:`to_jsonable` (on the
             writer thread), e.g. to accept a ``can.Message``.
+        encode: ``(message, stamp_ns) -> bytes`` of a :data:`KIND_PROTO` channel (on the
+            writer thread).
     """
 
     topic: str
@@ -126,39 +141,65 @@ class ChannelSpec:
     json_schema: dict | None = None
     description: str = ""
     adapt: Callable[[Any], Any] | None = field(default=None, compare=False)
+    encode: Callable[[Any, int], bytes] | None = field(default=None, compare=False)
 
     @property
     def message_encoding(self) -> str:
-        return "protobuf" if self.kind == KIND_IMAGE else "json"
+        return "json" if self.kind == KIND_JSON else "protobuf"
 
     @property
     def schema_encoding(self) -> str:
-        return "protobuf" if self.kind == KIND_IMAGE else "jsonschema"
+        return "jsonschema" if self.kind == KIND_JSON else "protobuf"
 
+
+_OBJECT_STATE = {
+    "type": "object",
+    "properties": {"x": _num_array(None, "CVA state, components in canonical-correlation order"),
+                   "lost": {"type": "integer", "minimum": 0, "maximum": 2},
+                   "age_steps": _INT, "age_s": _NUM},
+    "required": ["x", "lost", "age_steps"],
+}
+_STEP = {"step": _INT, "trial": _INT, "frame_seq": _INT}
+_Q7 = _num_array(7, "one value per action 0..6")
 
 _SPECS = (
     ChannelSpec("/camera/image", KIND_IMAGE, IMAGE_SCHEMA_NAME,
                 description="camera frames, JPEG (or PNG) in foxglove.CompressedImage; "
                             "MCAP sequence = frame sequence number"),
+    ChannelSpec("/perception/overlay", KIND_PROTO, ANNOTATIONS_SCHEMA_NAME,
+                description="what perception found on a recorded frame, drawn in pixels: the "
+                            "ball's fitted circle, the goal's corner polygon, the keeper's box "
+                            "(same stamp as its /camera/image frame)",
+                encode=lambda obj, stamp_ns: overlay.encode(obj, stamp_ns)),
     ChannelSpec("/perception/features", KIND_JSON, "soccerbot.Features", _obj(
         {"ball": _num_array(4, "area, centroid x, y, radius (normalised)"),
          "goal": _num_array(11, "area, centroid x, y, 4 corners x, y (normalised)"),
          "robot": _num_array(5, "area, centroid x, y, bbox width, height (normalised)"),
-         "ball_visible": _BOOL, "goal_visible": _BOOL, "robot_visible": _BOOL},
+         "ball_visible": _BOOL, "goal_visible": _BOOL, "robot_visible": _BOOL, **_STEP},
         required=("ball", "goal", "robot"), extra=True, title="image features y(t)"),
-        description="perception.Features of one frame"),
+        description="perception.Features of every perceived frame (stamp = the frame's; "
+                    "frame_seq = its sequence number, step = the loop cycle)"),
     ChannelSpec("/estimator/state", KIND_JSON, "soccerbot.EstimatorState", _obj(
-        {"keeper": _num_array(), "ball": _num_array(), "goal": _num_array(),
-         "discrete": {"type": "array", "items": _INT}},
-        extra=_num_array(), title="estimated state x(t) per object"),
-        description="CVA state estimate per object, and the quantised state"),
+        {**_STEP, "ball": _OBJECT_STATE, "goal": _OBJECT_STATE, "keeper": _OBJECT_STATE},
+        extra=True, title="estimated state x(t) per object"),
+        description="per decision: each object's CVA state estimate, its lost code (0 "
+                    "visible, 1 lost left, 2 lost right) and its age (control periods / s "
+                    "since the object was last seen)"),
+    ChannelSpec("/state/discrete", KIND_JSON, "soccerbot.DiscreteState", _obj(
+        {**_STEP, "ball": _INT, "goal": _INT, "keeper": _INT, "shoot": _INT, "combined": _INT,
+         "hold_key": _INT},
+        required=("ball", "goal", "keeper"), extra=True, title="quantised state"),
+        description="per decision: the quantiser's code of each object, the shooting "
+                    "module's state and the combined state"),
     ChannelSpec("/policy/action", KIND_JSON, "soccerbot.Action", _obj(
         {"action": {"type": "integer", "minimum": 0, "maximum": 6},
          "v": {"type": "integer", "minimum": -1, "maximum": 1},
          "phi": {"type": "integer", "minimum": -1, "maximum": 1},
-         "random": _BOOL, "q_values": _num_array()},
+         "name": _STR, "module": _STR, "decided": _BOOL, "random": _BOOL,
+         "previous_action": _INT, "q_values": _Q7, "q_shoot": _Q7, "q_avoid": _Q7, **_STEP},
         required=("action",), extra=True, title="policy output u(t)"),
-        description="action index 0..6 (sim.kinematics.ACTIONS), its (v, phi)"),
+        description="per decision: action index 0..6 (sim.kinematics.ACTIONS), its (v, phi), "
+                    "the module that chose it and the values it acted on"),
     ChannelSpec("/drive/command", KIND_JSON, "soccerbot.DriveCommand", _obj(
         {"modules": {"type": "array", "items": _WHEEL_COMMAND, "minItems": 4, "maxItems": 4}},
         required=("modules",), title="hal.types.DriveCommand"),
@@ -168,27 +209,35 @@ _SPECS = (
          "stamp_ns": _INT, "faults": _STRS, "active": _BOOL},
         required=("modules",), title="hal.types.DriveState"),
         description="measured wheel-module states"),
+    ChannelSpec("/safety/state", KIND_JSON, "soccerbot.SafetyState", _obj(
+        {"step": _INT, "armed": _BOOL, "estop": _BOOL, "moving": _BOOL,
+         "stop_reasons": _STRS, "last_stop_reason": _STR, "last_stop_step": _INT},
+        required=("armed", "estop", "stop_reasons"), extra=True, title="safety state"),
+        description="per cycle: armed, e-stop latched, the stop reasons of this cycle and "
+                    "the reason of the last stop"),
     ChannelSpec("/trial/event", KIND_JSON, "soccerbot.TrialEvent", _obj(
         {"event": {"type": "string", "enum": list(TRIAL_EVENTS)}, "trial": _INT,
-         "keeper_speed": _NUM, "detail": _STR},
+         "keeper_speed": _NUM, "detail": _STR, "step": _INT},
         required=("event",), extra=True, title="trial event"),
         description="trial start/goal/collision/timeout/ball_out/end/abort"),
     ChannelSpec("/loop/timing", KIND_JSON, "soccerbot.LoopTiming", _obj(
         {"cycle": _INT, "period_s": _NUM, "total_s": _NUM, "overrun": _BOOL,
-         "sections_s": {"type": "object", "additionalProperties": _NUM}},
+         "sections_s": {"type": "object", "additionalProperties": _NUM},
+         "cpu_sections_s": {"type": "object", "additionalProperties": _NUM}},
         extra=True, title="control-loop timing"),
-        description="time spent per loop section, s"),
+        description="time spent per loop section, s (wall and the loop thread's CPU time)"),
     ChannelSpec("/can/frames", KIND_JSON, "soccerbot.CanFrame", _obj(
         {"arbitration_id": _INT, "is_extended_id": _BOOL, "is_rx": _BOOL, "dlc": _INT,
          "data_hex": {"type": "string", "pattern": "^([0-9a-f]{2})*$"}, "channel": _STR,
          "timestamp_s": _NUM},
         required=("arbitration_id", "data_hex"), title="raw CAN frame"),
-        description="raw CAN frames (a can.Message or a dict)", adapt=_can_frame),
+        description="raw CAN frames sent (is_rx false) and received by the drive (a "
+                    "can.Message or a dict)", adapt=_can_frame),
     ChannelSpec("/sim/ground_truth", KIND_JSON, "soccerbot.GroundTruth", _obj(
         {"learner": _num_array(3, "x m, y m, yaw rad"), "keeper": _num_array(3, "x, y, yaw"),
-         "ball": _num_array(2, "x m, y m"), "events": _STRS},
+         "ball": _num_array(2, "x m, y m"), "events": _STRS, "step": _INT},
         extra=True, title="simulator poses"),
-        description="true poses from the simulator (PybulletWorld.poses())"),
+        description="per cycle, in the simulator: true poses (PybulletWorld.poses())"),
     ChannelSpec("/recorder/stats", KIND_JSON, "soccerbot.RecorderStats", _obj(
         {"handed": _INT, "written": _INT, "dropped": _INT, "rejected": _INT,
          "queue_size": _INT}, extra=True, title="recorder counters"),
@@ -198,6 +247,8 @@ _SPECS = (
 #: topic -> spec, for every recorded topic.
 CHANNELS: dict[str, ChannelSpec] = {spec.topic: spec for spec in _SPECS}
 IMAGE_TOPICS = tuple(t for t, s in CHANNELS.items() if s.kind == KIND_IMAGE)
+#: the channels the loop writes (everything but the recorder's own counters)
+LOOP_TOPICS = tuple(t for t in CHANNELS if t != "/recorder/stats")
 
 
 def channel(topic: str) -> ChannelSpec:
@@ -252,18 +303,26 @@ def encode_json(spec: ChannelSpec, obj: Any) -> bytes:
     return json.dumps(to_jsonable(obj), separators=(",", ":"), allow_nan=False).encode()
 
 
-def image_file_descriptor_set() -> bytes:
-    """The serialized protobuf ``FileDescriptorSet`` of ``foxglove.CompressedImage``."""
-    from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
+def proto_class(schema_name: str) -> type:
+    """The protobuf message class of a protobuf channel's schema name."""
+    import importlib
+
+    module, _, name = PROTO_CLASSES[schema_name].partition(":")
+    return getattr(importlib.import_module(module), name)
+
+
+def file_descriptor_set(schema_name: str = IMAGE_SCHEMA_NAME) -> bytes:
+    """The serialized protobuf ``FileDescriptorSet`` of a protobuf schema (default
+    ``foxglove.CompressedImage``)."""
     from mcap_protobuf.schema import build_file_descriptor_set
 
-    return build_file_descriptor_set(CompressedImage).SerializeToString()
+    return build_file_descriptor_set(proto_class(schema_name)).SerializeToString()
 
 
 def schema_bytes(spec: ChannelSpec) -> bytes:
     """The MCAP schema data of ``spec``."""
-    if spec.kind == KIND_IMAGE:
-        return image_file_descriptor_set()
+    if spec.kind != KIND_JSON:
+        return file_descriptor_set(spec.schema_name)
     return json.dumps(spec.json_schema, separators=(",", ":")).encode()
 
 
@@ -298,9 +357,11 @@ def run_metadata(config: Any = None, seed: int | None = None,
 
     Returns:
         Keys ``config``, ``version``, ``git_revision``, ``seed``, ``created_utc``,
-        ``pid`` plus ``extra``.
+        ``pid``, ``log_format``, ``log_format_version`` plus ``extra``.
     """
     out = {
+        "log_format": LOG_FORMAT,
+        "log_format_version": str(LOG_FORMAT_VERSION),
         "config": json.dumps(to_jsonable(config) if config is not None else {}, sort_keys=True),
         "version": project_version(),
         "git_revision": _git_revision(Path(__file__).resolve().parent),

@@ -16,7 +16,8 @@ Two readers over the same files:
   :class:`~logs.errors.LogTruncatedError`.
 
 The time range is half-open, ``start_ns <= stamp_ns < end_ns`` (either may be None).
-Decoded values: images become RGB arrays; JSON becomes dicts/lists (``null`` for non-finite
+Decoded values: images become RGB arrays; other protobuf channels (the overlay) their
+protobuf message; JSON becomes dicts/lists (``null`` for non-finite
 numbers, see :mod:`logs.channels`). To get project types (``hal.types.DriveCommand`` ...),
 pass ``decoders={topic: function}``; ``logs`` itself imports nothing of the project.
 
@@ -222,6 +223,13 @@ def decode_payload(message_encoding: str, schema_name: str, data: bytes) -> Any:
             raise LogDecodeError(f"message is not valid JSON: {err}") from err
     if message_encoding == "protobuf" and schema_name == ch.IMAGE_SCHEMA_NAME:
         return decode_image(data)
+    if message_encoding == "protobuf" and schema_name in ch.PROTO_CLASSES:
+        from google.protobuf.message import DecodeError
+
+        try:
+            return ch.proto_class(schema_name).FromString(data)
+        except DecodeError as err:
+            raise LogDecodeError(f"message is not a {schema_name}: {err}") from err
     raise LogDecodeError(f"no decoder for message encoding {message_encoding!r} with schema "
                          f"{schema_name!r}; pass raw=True to get the bytes")
 
@@ -321,3 +329,29 @@ def read_metadata(path: str | os.PathLike) -> dict[str, Any]:
         fh.close()
     raise LogFormatError(f"{path} has no {ch.METADATA_NAME!r} metadata record; it was not "
                          "written by logs.Recorder")
+
+
+def read_attachments(path: str | os.PathLike) -> dict[str, bytes]:
+    """The attachments of ``path`` (name -> data), streaming: a file cut short gives those
+    written before the cut.
+
+    Raises:
+        LogFormatError: the file is not an MCAP file.
+    """
+    from mcap.records import Attachment
+    from mcap.stream_reader import StreamReader
+
+    out: dict[str, bytes] = {}
+    fh = SafeFile(path)
+    try:
+        records = StreamReader(fh, record_size_limit=fh.size).records
+        try:
+            for record in records:
+                if isinstance(record, Attachment):
+                    out.setdefault(record.name, bytes(record.data))
+        except _mcap_errors():
+            if not out and fh.size < 8:
+                raise LogFormatError(f"{path} is not an MCAP file") from None
+    finally:
+        fh.close()
+    return out

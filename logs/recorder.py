@@ -163,7 +163,8 @@ class Recorder:
         self.path = Path(path)
         self._metadata = ch.run_metadata(run_config, seed, metadata)
         self._metadata["recorder_config"] = _json_of(dataclasses.asdict(cfg))
-        self._json_specs = {t: s for t, s in ch.CHANNELS.items() if s.kind == ch.KIND_JSON}
+        #: topics of write(): JSON, and protobuf channels encoded from a plain message
+        self._json_specs = {t: s for t, s in ch.CHANNELS.items() if s.kind != ch.KIND_IMAGE}
         self._image_specs = {t: s for t, s in ch.CHANNELS.items() if s.kind == ch.KIND_IMAGE}
         self._schema_data = {t: ch.schema_bytes(s) for t, s in ch.CHANNELS.items()}
         self._queue: collections.deque = collections.deque(maxlen=cfg.queue_size)
@@ -184,6 +185,8 @@ class Recorder:
         self._fh = None
         self._seq: dict[str, int] = {}
         self._last_stamp = 0
+        self._attach_queue: collections.deque = collections.deque()
+        self._attachments: list[tuple] = []  # written into every file of the recording
         self._prev_handlers: dict[int, Any] = {}
         try:
             self._open_file()
@@ -204,7 +207,7 @@ class Recorder:
         """Hand one message to the recorder (non-blocking, no encoding here).
 
         Args:
-            topic: a JSON topic of :data:`logs.channels.CHANNELS`.
+            topic: a JSON (or non-image protobuf) topic of :data:`logs.channels.CHANNELS`.
             message: dict, dataclass, list, tuple, numpy array or scalar; it must not be
                 mutated afterwards (it is encoded later, on the writer thread).
             stamp_ns: message time, integer ns >= 0 (becomes the MCAP log time).
@@ -274,6 +277,17 @@ class Recorder:
         q.append((stamp_ns, spec, image.copy() if copy else image, publish_ns, seq, frame_id,
                   self._handed))
         self._handed += 1
+        return True
+
+    def attach(self, name: str, data: bytes, media_type: str = "application/octet-stream",
+               stamp_ns: int = 0) -> bool:
+        """Attach a file to the recording (every file of it, rotated ones too), e.g. the
+        policy the run acted with, so that the log replays without it. Written by the writer
+        thread; returns False when the recording has stopped."""
+        if self._stopped:
+            self._lost += 1
+            return False
+        self._attach_queue.append((int(stamp_ns), str(name), str(media_type), bytes(data)))
         return True
 
     def write_frame(self, frame: Any, topic: str = "/camera/image", **kwargs: Any) -> bool:
@@ -385,6 +399,8 @@ class Recorder:
                 topic, spec.message_encoding, sid, meta)
         self._mcap.add_metadata(ch.METADATA_NAME,
                                 {**self._metadata, "file_index": str(self._file_index)})
+        for item in self._attachments:
+            self._add_attachment(*item)
         self._fh.flush()  # header and metadata reach the OS now: a killed file is recoverable
         self._pending = 0
         self._chunk_t0 = 0.0
@@ -411,6 +427,12 @@ class Recorder:
         self._close_file()
         self._file_index += 1
         self._open_file()
+
+    def _add_attachment(self, stamp_ns: int, name: str, media_type: str, data: bytes) -> None:
+        if self._pending:
+            self._flush_chunk()  # mcap closes the open chunk before an attachment
+        self._mcap.add_attachment(stamp_ns, stamp_ns, name, media_type, data)
+        self._fh.flush()
 
     def _flush_chunk(self) -> None:
         self._mcap.flush()
@@ -449,6 +471,8 @@ class Recorder:
         stamp_ns, spec, obj, _, _, frame_id, _ = item
         if spec.kind == ch.KIND_IMAGE:
             return _encode_image(obj, stamp_ns, frame_id, self.config)
+        if spec.kind == ch.KIND_PROTO:
+            return spec.encode(obj, stamp_ns)
         data = ch.encode_json(spec, obj)
         if self.config.validate:
             import json
@@ -529,6 +553,10 @@ class Recorder:
                     self._discarded += 1  # queued before the error: lost
                 continue
             try:
+                while self._attach_queue:
+                    attachment = self._attach_queue.popleft()
+                    self._attachments.append(attachment)
+                    self._add_attachment(*attachment)
                 if item is not None:
                     self._process(item)
                     continue

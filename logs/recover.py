@@ -24,6 +24,16 @@ from logs.reader import MAGIC, SafeFile, _mcap_errors
 #: at most this many uncompressed bytes per compressed byte are believed (zstd tops out far
 #: below for real data); a larger claim is a damaged length, not a chunk
 _MAX_RATIO = 2000
+#: record opcodes of an MCAP data section (header, schema, channel, message, chunk, message
+#: index, attachment, metadata, data end); mcap's reader skips unknown ones silently, so a
+#: damaged opcode would otherwise drop a chunk from the middle without a word
+_DATA_OPCODES = frozenset({0x01, 0x03, 0x04, 0x05, 0x06, 0x07, 0x09, 0x0C, 0x0F})
+#: what may follow a data end: the summary's records and the footer
+_SUMMARY_OPCODES = frozenset({0x02, 0x03, 0x04, 0x08, 0x0A, 0x0B, 0x0D, 0x0E})
+
+
+class _Damage(Exception):
+    """A record that cannot be where it is (damaged opcode)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -137,6 +147,20 @@ def _cut_short(fh: SafeFile, start: int) -> bool:
     return start + 9 + int.from_bytes(head[1:], "little") > fh.size
 
 
+def _check_opcode(fh: SafeFile, pos: int, allowed: frozenset, after_end: int = -1) -> None:
+    """Raise :class:`_Damage` when the record at ``pos`` has an opcode not in ``allowed``."""
+    fh.seek(pos)
+    head = fh.read(1)
+    fh.seek(pos)
+    if not head or head[0] in allowed:
+        return
+    if after_end >= 0:
+        raise _Damage(f"damaged record at byte {after_end}: a data end followed by a data "
+                      f"record (opcode 0x{head[0]:02x}); kept what comes before it")
+    raise _Damage(f"damaged record at byte {pos}: opcode 0x{head[0]:02x} does not belong in "
+                  "the data section")
+
+
 def _open_output(dst: Path, profile: str) -> _Output:
     try:
         return _Output(dst, profile)
@@ -158,6 +182,8 @@ def _copy(fh: SafeFile, src: Path, dst: Path) -> RecoverReport:
     try:
         while True:
             start = fh.tell()
+            if start > 8:
+                _check_opcode(fh, start, _DATA_OPCODES)
             try:
                 record = next(records)
             except StopIteration:
@@ -181,6 +207,8 @@ def _copy(fh: SafeFile, src: Path, dst: Path) -> RecoverReport:
                 out.writer.add_attachment(record.create_time, record.log_time, record.name,
                                           record.media_type, record.data)
             elif isinstance(record, (DataEnd, Footer)):
+                if isinstance(record, DataEnd):
+                    _check_opcode(fh, fh.tell(), _SUMMARY_OPCODES, after_end=start)
                 good = fh.tell()
                 complete = True
                 break  # the summary that follows is rebuilt, not copied
@@ -188,6 +216,8 @@ def _copy(fh: SafeFile, src: Path, dst: Path) -> RecoverReport:
                 out = out or _open_output(dst, "")
                 out.add(record)  # schema/channel/message outside chunks; indexes skipped
             good = fh.tell()
+    except _Damage as err:
+        damage = str(err)
     except EndOfFile:
         damage = f"the file ends inside a record at byte {good} (writer killed?)"
     except _mcap_errors() as err:

@@ -8,7 +8,8 @@ Layout (see ``configs/*.toml``)::
     [drive]      backend = "pybullet" | "can" | "fake" | "can_pybullet", then the backend's
                  own <Class>Config keys (e.g. hal.can_drive.CanDriveConfig)
     [camera]     backend = "pybullet" | "opencv" | "fake" | "replay", then its config keys
-    [controller] kind = "scripted" | "learned", policy = PATH (learned), scripted gains
+    [controller] kind = "scripted" | "learned" | "explore", policy = PATH (learned), scripted
+                 gains, explore settings (robot.controllers.ExploreControllerConfig)
     [telemetry]  robot.telemetry.TelemetryConfig
     [sim]        sim.world.WorldConfig (only with clock = "sim" or a pybullet backend), and
                  process = true | false: on the wall clock, the world, its simulated CAN nodes
@@ -32,7 +33,7 @@ from typing import Any
 from hal.config import config_from_mapping, load_toml
 from hal.errors import ConfigError
 from hal.registry import BACKENDS, load_backend
-from robot.controllers import ScriptedControllerConfig
+from robot.controllers import ExploreControllerConfig, ScriptedControllerConfig
 from robot.loop import LoopConfig
 from robot.safety import SafetyConfig
 from robot.telemetry import TelemetryConfig
@@ -70,21 +71,29 @@ class RunConfig:
             raise ValueError(f"duration_s must be >= 0, got {self.duration_s}")
 
 
+CONTROLLER_KINDS = ("scripted", "learned", "explore")
+
+
 @dataclass(frozen=True, slots=True)
 class ControllerConfig:
     """Attributes:
-        kind: ``"scripted"`` (robot.controllers.ScriptedController) or ``"learned"``.
+        kind: ``"scripted"`` (robot.controllers.ScriptedController), ``"learned"``, or
+            ``"explore"`` (robot.controllers.ExploreController: random actions held for
+            random durations, to record data for identification).
         policy: policy file for ``"learned"`` (learning.controller.LearnedController.load).
         scripted: gains of the scripted controller.
+        explore: settings of the exploring controller.
     """
 
     kind: str = "scripted"
     policy: str = ""
     scripted: ScriptedControllerConfig = field(default_factory=ScriptedControllerConfig)
+    explore: ExploreControllerConfig = field(default_factory=ExploreControllerConfig)
 
     def __post_init__(self) -> None:
-        if self.kind not in ("scripted", "learned"):
-            raise ValueError(f"kind must be 'scripted' or 'learned', got {self.kind!r}")
+        if self.kind not in CONTROLLER_KINDS:
+            raise ValueError(f"kind must be one of {', '.join(map(repr, CONTROLLER_KINDS))}, "
+                             f"got {self.kind!r}")
         if self.kind == "learned" and not self.policy:
             raise ValueError("kind = 'learned' needs policy = PATH of a trained policy")
 

@@ -1,4 +1,4 @@
-"""Hand-written controllers on image features, for bring-up and tests.
+"""Hand-written controllers on image features: bring-up, tests, and exploration for identification.
 
 They follow the :class:`robot.loop.Controller` protocol of
 ``learning.controller.LearnedController``: ``reset()`` and
@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sim.kinematics import ACTION_BY_NAME
+from sim.kinematics import ACTION_BY_NAME, NUM_ACTIONS
 
 FORWARD = ACTION_BY_NAME["forward"].index
 LEFT = ACTION_BY_NAME["forward_left"].index  # positive steering turns left
@@ -109,6 +109,9 @@ class ScriptedController:
             aim = 0.5 * bx + 0.5 * goal_aim_x(goal, robot)
         return self._steer(aim)
 
+    def explain(self) -> dict:
+        return {"module": "scripted"}
+
 
 class ConstantController:
     """Always the same action (bring-up: check the drive's response to one action)."""
@@ -121,3 +124,55 @@ class ConstantController:
 
     def act(self, features: np.ndarray, stamp_ns: int) -> int:
         return self.action
+
+    def explain(self) -> dict:
+        return {"module": "constant"}
+
+
+@dataclass(frozen=True, slots=True)
+class ExploreControllerConfig:
+    """Settings of :class:`ExploreController`.
+
+    Attributes:
+        mean_hold: mean number of decisions an action is held (geometric; 5 = 0.5 s).
+        seed: seed of its random generator.
+    """
+
+    mean_hold: float = 5.0
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if not self.mean_hold >= 1:
+            raise ValueError(f"mean_hold must be >= 1 decision, got {self.mean_hold}")
+
+
+class ExploreController:
+    """The paper's exploration for identification: a uniformly random action of the 7, held
+    for a random number of decisions (a new draw with probability ``1 / mean_hold`` each
+    decision, so holds are geometric with mean ``mean_hold``), whatever the features say.
+
+    The same scheme as ``soccerbot collect`` in the fast simulator, so that a log of the robot
+    loop (``soccerbot run --controller explore --record ...``) and a ``collect`` log identify
+    the same way. The generator runs on across trials (``reset`` does not reseed): every trial
+    explores differently, and a replay of the whole log draws the same actions.
+    """
+
+    def __init__(self, config: ExploreControllerConfig | None = None) -> None:
+        self.config = config or ExploreControllerConfig()
+        self._rng = np.random.default_rng(self.config.seed)
+        self._action: int | None = None
+        self._changed = False
+
+    def reset(self) -> None:
+        self._action = None
+
+    def act(self, features: np.ndarray, stamp_ns: int) -> int:
+        rng = self._rng
+        change = rng.random() < 1.0 / self.config.mean_hold
+        self._changed = self._action is None or change
+        if self._changed:
+            self._action = int(rng.integers(0, NUM_ACTIONS))
+        return self._action
+
+    def explain(self) -> dict:
+        return {"module": "explore", "decided": self._changed}

@@ -41,7 +41,7 @@ from hal.types import DriveCommand, Frame
 from robot import safety as S
 from robot.timing import Clock, LoopStats, is_lockstep
 from sim.field import CONTROL_PERIOD_S
-from sim.kinematics import ACTIONS, NUM_ACTIONS, twist_of_action, twist_to_modules
+from sim.kinematics import NUM_ACTIONS, twist_of_action, twist_to_modules
 
 SECTIONS = ("capture", "drive_read", "perceive", "decide", "act", "publish")
 CAPTURE_MODES = ("auto", "thread", "triggered", "inline")
@@ -70,6 +70,8 @@ class LoopConfig:
         rt_priority: SCHED_FIFO priority for the loop thread (0 = leave the scheduler alone).
         cpu: CPU to pin the loop thread to (-1 = no pinning).
         record_images_every: record every n-th camera frame (0 = no images).
+        record_can_frames: record the CAN frames the drive sends and receives
+            (``/can/frames``; CAN drives only).
     """
 
     rate_hz: float = 30.0
@@ -78,6 +80,7 @@ class LoopConfig:
     rt_priority: int = 0
     cpu: int = -1
     record_images_every: int = 3
+    record_can_frames: bool = False
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.rate_hz) and 0 < self.rate_hz <= 1000):
@@ -186,22 +189,33 @@ class ControlLoop:
         perceive: image (H, W, 3) uint8 -> features with ``.vector()`` (20,); default
             ``perception.extract_features``.
         recorder: anything with ``write(topic, message, stamp_ns)`` that does not block
-            (``logs.Recorder``), or None.
+            (``logs.Recorder``), or None; what is recorded: :mod:`robot.record`.
         link: the telemetry link (``robot.telemetry.MavlinkLink``) or None: ``publish(dict)``,
             ``statustext(text, severity)``, ``gcs_heartbeat_ns()``.
         events: optional callable returning the simulator's events since the last call
             (``["goal", ...]``); a trial ends on ``goal``, ``timeout`` or ``ball_out``.
+        truth: optional callable returning the simulator's true poses (recorded).
+        can_tap: a :class:`robot.record.CanFrameTap` on the drive (its frames are recorded).
     """
 
     def __init__(self, drive, camera, controller: Controller, clock: Clock,
                  config: LoopConfig | None = None, safety: S.SafetyMonitor | None = None,
                  perceive: Callable[[np.ndarray], Any] | None = None, recorder=None,
-                 link=None, events: Callable[[], list[str]] | None = None) -> None:
+                 link=None, events: Callable[[], list[str]] | None = None,
+                 truth: Callable[[], dict] | None = None, can_tap=None) -> None:
         self.drive, self.camera, self.controller, self.clock = drive, camera, controller, clock
         self.config = config or LoopConfig()
         self.safety = safety or S.SafetyMonitor()
         self.perceive = perceive or _default_perceive
         self.recorder, self.link, self.events = recorder, link, events
+        self._log = None
+        if recorder is not None:
+            from robot.record import LoopRecorder
+
+            self._log = LoopRecorder(recorder, self.config.record_images_every, truth, can_tap)
+        self._explain = getattr(controller, "explain", None)
+        #: trials run (calls of :meth:`run`; the controller is reset at each)
+        self.runs = 0
         self.stats = LoopStats(SECTIONS)
         mode = self.config.capture
         if mode == "auto":
@@ -221,7 +235,6 @@ class ControlLoop:
         self._prev_end_ns: int | None = None
         self._prev_start_ns: int | None = None
         self._drive_state = None
-        self._recorded_seq = -1
         self.drive_errors = 0
         self.last_drive_error = ""
         #: added to every recorded stamp (the simulator's clock restarts at 0 every trial)
@@ -277,6 +290,7 @@ class ControlLoop:
         """
         self.start()
         self.controller.reset()
+        self.runs += 1
         period = self.config.period_ns
         t0 = self.clock.now_ns()
         end_ns = t0 + int(duration_s * 1e9) if duration_s is not None else None
@@ -329,7 +343,8 @@ class ControlLoop:
         t_b = pc()
         faults = self._read_drive()
         t_c = pc()
-        if frame is not None and frame.seq != self._frame_seq:
+        perceived = frame is not None and frame.seq != self._frame_seq
+        if perceived:
             self._frame_seq = frame.seq
             try:
                 self._features = self.perceive(frame.image)
@@ -358,7 +373,7 @@ class ControlLoop:
             reasons = reasons + (S.SHUTDOWN,)
         self._apply(reasons)
         t_f = pc()
-        self._publish(now, frame, decided, reasons, faults, events or [])
+        self._publish(now, frame if perceived else None, decided, reasons, events or [])
         if self.capture_mode == "triggered" and self._capture is not None:
             self._capture.trigger()
         t_g = pc()
@@ -452,29 +467,19 @@ class ControlLoop:
         severity = 4 if (set(reasons) - {S.NOT_ARMED}) else 6  # WARNING / INFO
         self.link.statustext(text, severity)
 
-    def _publish(self, now: int, frame: Frame | None, decided: bool, reasons, faults,
+    def _publish(self, now: int, frame: Frame | None, decided: bool, reasons,
                  events: list[str]) -> None:
-        rec, off = self.recorder, self.stamp_offset_ns
-        if rec is not None:
-            every = self.config.record_images_every
-            if (frame is not None and every and frame.seq % every == 0
-                    and frame.seq != self._recorded_seq):
-                self._recorded_seq = frame.seq
-                if hasattr(rec, "write_image"):
-                    rec.write_image("/camera/image", frame.image, frame.stamp_ns + off,
-                                    seq=frame.seq)
-                else:
-                    rec.write("/camera/image", frame, frame.stamp_ns + off)
-            if decided and self._features is not None:
-                rec.write("/perception/features", self._features, now + off)
-                a = ACTIONS[self._action]
-                rec.write("/policy/action", {"action": a.index, "v": a.v, "phi": a.phi,
-                                             "name": a.name}, now + off)
-            rec.write("/drive/command", self._applied, now + off)
-            if self._drive_state is not None:
-                rec.write("/drive/state", self._drive_state, now + off)
-            for e in events:
-                rec.write("/trial/event", {"event": e}, now + off)
+        log, off = self._log, self.stamp_offset_ns
+        if log is not None:
+            step = self.stats.cycles - 1
+            if frame is not None:
+                log.frame(frame, self._features, step, off)
+            if decided:
+                info = self._explain() if self._explain is not None else {}
+                log.decision(now + off, step, self.runs - 1, self._frame_seq, self._action,
+                             info)
+            log.cycle(now + off, step, self._applied, self._drive_state, self.safety, reasons,
+                      events, off)
         if self.link is not None and decided:
             self.link.publish({"action": self._action, "stopped": bool(reasons),
                                "cycles": self.stats.cycles, "overruns": self.stats.overruns})

@@ -1,7 +1,12 @@
 """``soccerbot run``: the control loop on the configured drive, camera and controller.
 
     soccerbot run --config configs/sim.toml [--record FILE] [--trials N]
-                  [--controller scripted|PATH] [--duration S]
+                  [--controller scripted|explore|PATH] [--duration S]
+
+``--controller explore`` drives the paper's exploration for identification (random actions
+held for random durations, :class:`robot.controllers.ExploreController`); in the simulator it
+also puts the keeper at full speed, as identification wants. Record it and hand the log to
+``soccerbot identify``.
 
 With ``[run] clock = "sim"`` it runs trials in lock-step with the pybullet world and prints
 the success and collision rates; with ``clock = "wall"`` it runs on the wall clock until
@@ -32,6 +37,8 @@ from hal.errors import ConfigError
 
 #: CPython's GIL switch interval while the loop runs on the wall clock, s.
 GIL_SWITCH_INTERVAL_S = 0.0005
+#: name of the policy file attached to a log of a learned controller's run
+POLICY_ATTACHMENT = "policy.npz"
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -40,7 +47,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--record", default=None, help="record an MCAP log to this file")
     p.add_argument("--trials", type=int, default=None, help="trials to run (simulator)")
     p.add_argument("--controller", default=None,
-                   help="'scripted', or the path of a trained policy file")
+                   help="'scripted', 'explore' (random actions for identification; keeper at "
+                        "full speed in the simulator), or the path of a trained policy file")
     p.add_argument("--duration", type=float, default=None,
                    help="stop after this many seconds of loop time (0 = no limit)")
     p.set_defaults(func=run)
@@ -71,7 +79,7 @@ class RunResult:
 
 def apply_overrides(cfg, record=None, trials=None, controller=None, duration=None):
     """The config with the command-line overrides applied (validated again)."""
-    from robot.config import ControllerConfig, RunConfig
+    from robot.config import RunConfig
 
     run = cfg.run
     try:
@@ -81,19 +89,25 @@ def apply_overrides(cfg, record=None, trials=None, controller=None, duration=Non
     except ValueError as err:
         raise ConfigError(f"command line: {err}") from err
     ctl = cfg.controller
-    if controller is not None:
-        ctl = (ControllerConfig("scripted", "", ctl.scripted) if controller == "scripted"
-               else ControllerConfig("learned", controller, ctl.scripted))
-    return dataclasses.replace(cfg, run=run, controller=ctl)
+    if controller in ("scripted", "explore"):
+        ctl = dataclasses.replace(ctl, kind=controller, policy="")
+    elif controller is not None:
+        ctl = dataclasses.replace(ctl, kind="learned", policy=controller)
+    sim = cfg.sim
+    if ctl.kind == "explore" and sim is not None:
+        sim = dataclasses.replace(sim, keeper_speed=1.0)  # identification: keeper at full speed
+    return dataclasses.replace(cfg, run=run, controller=ctl, sim=sim)
 
 
 def build_controller(cfg):
     """The configured controller; a missing policy file is a :class:`ConfigError`."""
-    from robot.controllers import ScriptedController
+    from robot.controllers import ExploreController, ScriptedController
 
     c = cfg.controller
     if c.kind == "scripted":
         return ScriptedController(c.scripted)
+    if c.kind == "explore":
+        return ExploreController(c.explore)
     path = Path(c.policy)
     if not path.is_file():
         raise ConfigError(f"controller policy file {path} does not exist; train one "
@@ -228,14 +242,24 @@ def run_config(cfg, log=None, on_loop=None) -> RunResult:
                 camera = RestampedCamera(camera, clock.now_ns)
         else:
             camera = _open(camera, f"camera ({cfg.camera.backend})")
+        truth = can_tap = None
         if cfg.run.record:
             from logs import Recorder
 
             recorder = Recorder(cfg.run.record, run_config=cfg.raw,
                                 seed=getattr(cfg.sim, "seed", None))
+            _attach_policy(recorder, cfg)
+            if world is not None and sim is None:
+                truth = world.poses
+            if cfg.loop.record_can_frames and hasattr(drive, "tap"):
+                from robot.record import CanFrameTap
+
+                can_tap = CanFrameTap(clock.now_ns)
+                drive.tap(can_tap)
         safety = SafetyMonitor(cfg.safety)
         loop = ControlLoop(drive, camera, controller, clock, cfg.loop, safety,
-                           recorder=recorder, events=_events_of(clock))
+                           recorder=recorder, events=_events_of(clock), truth=truth,
+                           can_tap=can_tap)
         if sim is not None:
             sim.on_exit(lambda why, loop=loop: (log(f"FAULT: {why}; stopping the motors"),
                                                 loop.request_stop(why)))
@@ -304,6 +328,13 @@ def run_config(cfg, log=None, on_loop=None) -> RunResult:
     if loop is not None:
         result.summary = loop.summary()
     return result
+
+
+def _attach_policy(recorder, cfg) -> None:
+    """The learned controller's policy file goes into the log: a replay needs no other file."""
+    if cfg.controller.kind == "learned":
+        recorder.attach(POLICY_ATTACHMENT, Path(cfg.controller.policy).read_bytes(),
+                        "application/x-npz")
 
 
 def _sim_process(cfg, log):

@@ -25,15 +25,32 @@ def field_image(h: int = 24, w: int = 32, k: int = 0) -> np.ndarray:
 def sample_messages(n: int = 20, t0: int = 1_000_000_000, dt: int = 33_000_000):
     """(kind, topic, value, stamp) tuples covering every channel, time-ordered."""
     out = []
+    h, w = field_image().shape[:2]
     for i in range(n):
         t = t0 + i * dt
         out.append(("image", "/camera/image", field_image(k=i), t))
         out.append(("json", "/perception/features", {
             "ball": [0.1 * i, 0.5, 0.5, 0.02], "goal": [0.0] * 11, "robot": [0.3] * 5,
             "ball_visible": True, "goal_visible": False, "robot_visible": True}, t))
-        out.append(("json", "/estimator/state", {"keeper": [1.0, -2.0], "ball": [0.5],
-                                                 "goal": [0.25, 0.0], "discrete": [0, 2]}, t))
-        out.append(("json", "/policy/action", {"action": i % 7, "v": 1, "phi": -1}, t))
+        out.append(("json", "/perception/overlay", {
+            "width": w, "height": h, "ball": [0.01, 0.1 * (i % 5), 0.2, 0.05],
+            "goal": [0.1, 0.0, -0.5, -0.4, -0.6, 0.4, -0.6, 0.4, -0.3, -0.4, -0.3],
+            "robot": [0.02, 0.1, -0.4, 0.1, 0.2], "ball_visible": True, "goal_visible": True,
+            "robot_visible": i % 2 == 0}, t))
+        state = {"x": [1.0, -2.0], "lost": 0, "age_steps": 0, "age_s": 0.0}
+        out.append(("json", "/estimator/state", {"step": i, "trial": 0, "frame_seq": i,
+                                                 "keeper": state, "ball": state,
+                                                 "goal": {**state, "lost": 2, "age_steps": 3,
+                                                          "age_s": 0.3}}, t))
+        out.append(("json", "/state/discrete", {"step": i, "ball": 3, "goal": 1, "keeper": 0,
+                                                "shoot": 7, "combined": 7, "hold_key": 7}, t))
+        out.append(("json", "/policy/action", {"action": i % 7, "v": 1, "phi": -1,
+                                               "module": "shoot+avoid",
+                                               "q_values": [0.1] * 7}, t))
+        out.append(("json", "/safety/state", {"step": i, "armed": True, "estop": False,
+                                              "moving": True, "stop_reasons": [],
+                                              "last_stop_reason": "not_armed",
+                                              "last_stop_step": 0}, t))
         out.append(("json", "/drive/command", {"modules": [
             {"speed_mps": 0.1 * j, "steer_rad": -0.1 * j} for j in range(4)]}, t))
         out.append(("json", "/drive/state", {"modules": [

@@ -59,7 +59,7 @@ def test_fuzzed_files_give_clear_errors_and_recover_keeps_a_prefix(tmp_path):
     record(base_path, sample_messages(n=6), RecorderConfig(chunk_bytes=1500, **ROOMY))
     base = base_path.read_bytes()
     original = _keys(base_path)
-    assert len(base) < 30_000 and len(original) > 50
+    assert len(base) < 40_000 and len(original) > 50
     rng = np.random.default_rng(1234)
     path, fixed = tmp_path / "case.mcap", tmp_path / "fixed.mcap"
     cases = kept = 0

@@ -59,7 +59,8 @@ def test_json_messages_match_their_channels_json_schema(sample_file):
                 continue
             jsonschema.validate(json.loads(message.data), json.loads(schema.data))
             seen.add(channel.topic)
-    assert len(seen) == len(ch.CHANNELS) - 1  # every JSON channel had a message
+    # every JSON channel had a message
+    assert seen == {t for t, s in ch.CHANNELS.items() if s.kind == ch.KIND_JSON}
 
 
 def test_every_json_schema_is_a_valid_json_schema():

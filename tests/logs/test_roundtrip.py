@@ -107,15 +107,15 @@ def test_round_trip_dataclass_and_numpy_become_plain_json(tmp_path, seeking):
     path = tmp_path / "np.mcap"
     with Recorder(path, RecorderConfig(validate=True)) as rec:
         rec.write("/perception/features", feats, 5)
-        rec.write("/estimator/state", {"keeper": np.array([1.5, -2.0]), "discrete":
-                                       np.array([0, 1, 2], np.int64)}, 6)
+        rec.write("/estimator/state", {"keeper": {"x": np.array([1.5, -2.0]),
+                                                  "lost": np.int64(2), "age_steps": 3}}, 6)
         rec.write("/sim/ground_truth", {"learner": (1.0, 2.0, 0.5), "ball": (0.0, math.inf)}, 7)
     assert rec.rejections == []
     got = {m.topic: m.value for m in read_messages(path, seeking=seeking)}
     assert got["/perception/features"] == {
         "ball": [0.1, 0.2, 0.3, None], "goal": list(np.arange(11.0)), "robot": [0.0] * 5,
         "ball_visible": True, "goal_visible": False, "robot_visible": True}
-    assert got["/estimator/state"] == {"keeper": [1.5, -2.0], "discrete": [0, 1, 2]}
+    assert got["/estimator/state"] == {"keeper": {"x": [1.5, -2.0], "lost": 2, "age_steps": 3}}
     assert got["/sim/ground_truth"] == {"learner": [1.0, 2.0, 0.5], "ball": [0.0, None]}
 
 

@@ -22,7 +22,7 @@ from robot.config import load_config  # noqa: E402
 from robot.controllers import FORWARD, ConstantController  # noqa: E402
 from robot.loop import ControlLoop, LoopConfig  # noqa: E402
 from sim.world import PybulletWorld, WorldConfig  # noqa: E402
-from tests.robot.test_full_loop import check_log, easy  # noqa: E402
+from tests.robot.test_full_loop import SIM_TOPICS, check_log, easy  # noqa: E402
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 _channels = itertools.count()
@@ -79,4 +79,4 @@ def test_sim_can_config_full_loop_scores_and_records(tmp_path):
     result = run_config(cfg, log=lambda *a: None)
     assert result.trials == 3
     assert result.goals >= 1, result.outcomes
-    check_log(tmp_path / "can.mcap", 3)
+    check_log(tmp_path / "can.mcap", 3, SIM_TOPICS + ("/can/frames",))

@@ -27,18 +27,25 @@ def easy(cfg, trials: int, record: Path):
                                sim=dataclasses.replace(cfg.sim, difficulty=0.0, seed=3))
 
 
-def check_log(path: Path, trials: int) -> None:
+#: what every simulator run records, whatever its drive and controller
+SIM_TOPICS = ("/camera/image", "/perception/overlay", "/perception/features", "/policy/action",
+              "/drive/command", "/drive/state", "/safety/state", "/sim/ground_truth",
+              "/loop/timing", "/trial/event")
+
+
+def check_log(path: Path, trials: int, topics_wanted=SIM_TOPICS) -> dict[str, int]:
+    """Every wanted topic has messages, and the trials' events are there; topic -> count."""
     topics: dict[str, int] = {}
     events = []
     for msg in read_messages(path):
         topics[msg.topic] = topics.get(msg.topic, 0) + 1
         if msg.topic == "/trial/event":
             events.append(msg.value["event"])
-    for topic in ("/camera/image", "/perception/features", "/policy/action", "/drive/command",
-                  "/drive/state", "/loop/timing", "/trial/event"):
+    for topic in topics_wanted:
         assert topics.get(topic, 0) > 0, f"no {topic} in the log: {topics}"
     assert events.count("start") == trials and events.count("end") == trials
     assert "goal" in events
+    return topics
 
 
 def test_sim_config_full_loop_scores_and_records(tmp_path):

@@ -1,0 +1,84 @@
+"""A ``soccerbot run --record`` log of ``configs/sim-can.toml`` with a learned policy: every
+channel the run produces has messages, and a replay of it reproduces every decision."""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("pybullet", reason="the simulator (sim extra) is not installed")
+
+from logs import channels as ch  # noqa: E402
+from logs import read_messages  # noqa: E402
+from robot.commands.run import run_config  # noqa: E402
+from robot.config import load_config  # noqa: E402
+from tests.robot.test_full_loop import easy  # noqa: E402
+
+CONFIGS = Path(__file__).resolve().parents[2] / "configs"
+_channels = itertools.count()
+
+
+def tiny_policy(folder: Path) -> Path:
+    """A policy trained for a few hundred trials on a small model (seconds): it is a real
+    learned policy, estimator and quantiser included, not a good one."""
+    from learning.train import TrainConfig, build_model, train
+
+    models, quantiser = build_model(seed=0, n_trials=60, steps=120)
+    result = train(models, quantiser, TrainConfig(mode="fixed", trials=300, batch=64, seed=0),
+                   eval_trials=0)
+    result.save(folder)
+    return folder / "policy.npz"
+
+
+def sim_can(record: Path, controller: str, trials: int = 2, duration: float = 3.0):
+    """``configs/sim-can.toml`` at 160x120 from the easy starts, on a channel of its own."""
+    cfg = easy(load_config(CONFIGS / "sim-can.toml"), trials=trials, record=record)
+    cfg = dataclasses.replace(
+        cfg, run=dataclasses.replace(cfg.run, duration_s=duration),
+        controller=dataclasses.replace(cfg.controller, kind="learned", policy=str(controller)),
+        drive=dataclasses.replace(cfg.drive, config=dataclasses.replace(
+            cfg.drive.config, channel=f"run-log-{next(_channels)}")))
+    return run_config(cfg, log=lambda *a: None)
+
+
+@pytest.fixture(scope="module")
+def can_log(tmp_path_factory):
+    """A 2-trial sim-can run of a learned policy, recorded."""
+    folder = tmp_path_factory.mktemp("run-log")
+    policy = tiny_policy(folder / "policy")
+    path = folder / "run.mcap"
+    result = sim_can(path, policy)
+    assert result.trials == 2
+    return path
+
+
+def test_sim_can_run_of_a_learned_policy_records_every_channel(can_log):
+    counts: dict[str, int] = {}
+    for msg in read_messages(can_log, raw=True):
+        counts[msg.topic] = counts.get(msg.topic, 0) + 1
+    missing = [t for t in ch.LOOP_TOPICS if not counts.get(t)]
+    assert not missing, f"no messages on {missing}: {counts}"
+    # One features message per frame, one state and codes message per decision.
+    assert counts["/perception/features"] >= counts["/camera/image"] * 2
+    assert counts["/estimator/state"] == counts["/state/discrete"] == counts["/policy/action"]
+    assert counts["/perception/overlay"] == counts["/camera/image"]
+
+
+def test_recorded_decisions_hold_states_codes_module_and_q_values(can_log):
+    actions = [m.value for m in read_messages(can_log, "/policy/action")]
+    states = [m.value for m in read_messages(can_log, "/estimator/state")]
+    assert [a["step"] for a in actions] == [s["step"] for s in states]
+    assert {a["trial"] for a in actions} == {0, 1}
+    assert all(len(a["q_values"]) == 7 and a["module"] in ("shoot+avoid", "combined", "hold")
+               for a in actions)
+    for s in states:
+        for obj in ("ball", "goal", "keeper"):
+            assert s[obj]["lost"] in (0, 1, 2) and s[obj]["age_steps"] >= 0
+            assert (s[obj]["lost"] == 0) == (s[obj]["age_steps"] == 0)
+    truth = next(read_messages(can_log, "/sim/ground_truth")).value
+    assert len(truth["learner"]) == 3 and len(truth["ball"]) == 2
+    frames = [m.value for m in read_messages(can_log, "/can/frames")]
+    assert {f["is_rx"] for f in frames} == {True, False}  # set-points out, feedback in
