@@ -11,6 +11,7 @@ Layout (see ``configs/*.toml``)::
     [controller] kind = "scripted" | "learned" | "explore", policy = PATH (learned), scripted
                  gains, explore settings (robot.controllers.ExploreControllerConfig)
     [telemetry]  robot.telemetry.TelemetryConfig
+    [recorder]   logs.RecorderConfig (image format, chunk size, queues) of ``--record``
     [sim]        sim.world.WorldConfig (only with clock = "sim" or a pybullet backend), and
                  process = true | false: on the wall clock, the world, its simulated CAN nodes
                  and the camera run in a child process (robot.sim_process), as on the robot
@@ -33,6 +34,7 @@ from typing import Any
 from hal.config import config_from_mapping, load_toml
 from hal.errors import ConfigError
 from hal.registry import BACKENDS, load_backend
+from logs.recorder import RecorderConfig
 from robot.controllers import ExploreControllerConfig, ScriptedControllerConfig
 from robot.loop import LoopConfig
 from robot.safety import SafetyConfig
@@ -127,6 +129,8 @@ class RobotConfig:
     raw: dict = field(default_factory=dict, repr=False)
     #: ``[sim] process``: the world in a child process (robot.sim_process.SimProcess)
     sim_process: bool = False
+    #: ``[recorder]``: the recorder's settings (logs.RecorderConfig)
+    recorder: RecorderConfig = field(default_factory=RecorderConfig)
 
     @property
     def needs_world(self) -> bool:
@@ -134,7 +138,8 @@ class RobotConfig:
                 or self.camera.backend in SIM_CAMERAS)
 
 
-TABLES = ("run", "loop", "safety", "drive", "camera", "controller", "telemetry", "sim")
+TABLES = ("run", "loop", "safety", "drive", "camera", "controller", "telemetry", "sim",
+          "recorder")
 
 
 def _backend_target(kind: str, name: str) -> str:
@@ -204,7 +209,9 @@ def config_from_dict(data: dict, base_dir: str | Path = ".", source: str = "") -
     drive = _device("drive", data.get("drive", {}))
     camera = _device("camera", data.get("camera", {}))
     sim = None
-    cfg = RobotConfig(run, loop, safety, drive, camera, controller, telemetry, None, source, data)
+    recorder = config_from_mapping(RecorderConfig, data.get("recorder", {}), where="recorder")
+    cfg = RobotConfig(run, loop, safety, drive, camera, controller, telemetry, None, source, data,
+                      recorder=recorder)
     if cfg.needs_world or "sim" in data:
         try:
             from sim.world import WorldConfig

@@ -246,8 +246,9 @@ def run_config(cfg, log=None, on_loop=None) -> RunResult:
         if cfg.run.record:
             from logs import Recorder
 
-            recorder = Recorder(cfg.run.record, run_config=cfg.raw,
-                                seed=getattr(cfg.sim, "seed", None))
+            recorder = Recorder(cfg.run.record, cfg.recorder, run_config=cfg.raw,
+                                seed=getattr(cfg.sim, "seed", None),
+                                metadata={"controller": dataclasses.asdict(cfg.controller)})
             _attach_policy(recorder, cfg)
             if world is not None and sim is None:
                 truth = world.poses

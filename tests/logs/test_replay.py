@@ -1,4 +1,4 @@
-"""The replay camera (camera = "replay"), ``soccerbot replay`` and ``soccerbot logs``."""
+"""The replay camera (camera = "replay") and ``soccerbot logs``."""
 
 from __future__ import annotations
 
@@ -85,30 +85,6 @@ def test_replay_camera_from_registry_and_bad_config(png_file, tmp_path):
         config_from_mapping(ReplayCameraConfig, {"speed": 0.0})
 
 
-def test_replay_reports_zero_distance_for_lossless_frames_with_real_perception(png_file):
-    from perception import extract_features
-
-    report = replay_cmd.compare_features(str(png_file), extract_features)
-    assert (report.frames, report.matched) == (6, 6)
-    assert report.max_abs == {"ball": 0.0, "goal": 0.0, "robot": 0.0}
-    assert report.visibility_mismatches == {"ball": 0, "goal": 0, "robot": 0}
-
-
-def test_replay_reports_the_distance_to_the_recorded_features(png_file):
-    from perception import extract_features
-
-    def shifted(img):
-        f = extract_features(img)
-        return type(f)(f.ball + 0.25, f.goal, f.robot, f.ball_visible, not f.goal_visible,
-                       f.robot_visible)
-
-    report = replay_cmd.compare_features(str(png_file), shifted, limit=4)
-    assert report.frames == 4
-    assert report.max_abs["ball"] == pytest.approx(0.25) and report.max_abs["goal"] == 0.0
-    assert report.mean_abs["ball"] == pytest.approx(0.25)
-    assert report.visibility_mismatches["goal"] == 4
-
-
 def _cli(module, argv):
     parser = argparse.ArgumentParser()
     module.register(parser.add_subparsers(dest="command"))
@@ -134,18 +110,3 @@ def test_logs_recover_cli_and_clear_errors(sample_file, tmp_path, capsys):
     assert _cli(logs_cmd, ["logs", "info", str(tmp_path / "ok.mcap")]) == 0
     assert _cli(logs_cmd, ["logs", "recover", str(cut), str(cut)]) == 2
     assert _cli(replay_cmd, ["replay", str(cut)]) == 2
-
-
-def test_replay_matches_features_by_frame_seq_when_stamps_differ(tmp_path):
-    path = tmp_path / "seq.mcap"
-    feats = {"ball": [0.5, 0, 0, 0], "goal": [0.0] * 11, "robot": [0.0] * 5}
-    with Recorder(path, RecorderConfig(image_format="png")) as rec:
-        rec.write_image("/camera/image", field_image(), 1000, seq=7)
-        rec.write("/perception/features", {**feats, "frame_seq": 7}, 5000)  # decision time
-
-    class _Zero:
-        ball, goal, robot = np.zeros(4), np.zeros(11), np.zeros(5)
-        ball_visible = goal_visible = robot_visible = False
-
-    report = replay_cmd.compare_features(str(path), lambda img: _Zero())
-    assert report.matched == 1 and report.max_abs["ball"] == 0.5

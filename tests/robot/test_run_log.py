@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
+import json
 from pathlib import Path
 
 import pytest
@@ -82,3 +83,18 @@ def test_recorded_decisions_hold_states_codes_module_and_q_values(can_log):
     assert len(truth["learner"]) == 3 and len(truth["ball"]) == 2
     frames = [m.value for m in read_messages(can_log, "/can/frames")]
     assert {f["is_rx"] for f in frames} == {True, False}  # set-points out, feedback in
+
+
+def test_replay_json_of_the_sim_can_log_matches_every_frame_and_every_action(can_log, tmp_path):
+    from robot.cli import main
+
+    out = tmp_path / "replay.json"
+    assert main(["replay", str(can_log), "--json", str(out)]) == 0
+    figures = json.loads(out.read_text())
+    assert figures["frames"] > 0 and figures["matched"] == figures["frames"]
+    assert figures["input"] == "recorded features"  # JPEG, one frame in three
+    assert figures["decisions"] > 20 and figures["trials"] == 2
+    assert figures["actions"]["agreement"] == 1.0
+    assert figures["states"]["agreement"] == 1.0
+    assert all(d["max_abs"] == 0.0 for d in figures["states"]["distance"].values())
+    assert set(figures["features"]) >= {"ball", "goal", "robot"}
