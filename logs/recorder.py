@@ -44,7 +44,7 @@ import os
 import signal
 import threading
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
@@ -53,6 +53,7 @@ import numpy as np
 
 from logs import channels as ch
 from logs.errors import LogWriteError, UnknownTopicError
+from logs.files import lock_file
 
 log = logging.getLogger(__name__)
 
@@ -143,24 +144,35 @@ class Recorder:
     """Records messages to MCAP through a bounded queue and a writer thread.
 
     Args:
-        path: the first file (created or truncated now; its folder must exist).
+        path: the first file (created now; its folder must exist). An existing file is
+            refused unless ``overwrite`` (use :func:`logs.files.resolve_target` for a new
+            name per run).
         config: queue, chunk, rotation and image settings.
         run_config: the run's configuration, stored in the metadata record.
         seed: the run's seed, stored in the metadata record.
         metadata: more metadata key/values.
         handle_signals: finish the recording on SIGINT/SIGTERM, then chain to the previous
             handler (only from the main thread).
+        overwrite: truncate an existing file instead of refusing it.
+        on_file: called with the path of every file the recording opens (the first one
+            here, rotated ones on the writer thread), e.g. to apply a retention rule.
+
+    Every file is held under an exclusive ``flock`` while it is written, so a start-up scan
+    (:func:`logs.files.recover_unfinished`) can tell a killed run's file from a live one.
 
     Raises:
-        LogWriteError: the first file cannot be created.
+        LogWriteError: the first file exists (without ``overwrite``) or cannot be created.
     """
 
     def __init__(self, path: str | os.PathLike, config: RecorderConfig | None = None, *,
                  run_config: Any = None, seed: int | None = None,
                  metadata: Mapping[str, Any] | None = None,
-                 handle_signals: bool = False) -> None:
+                 handle_signals: bool = False, overwrite: bool = False,
+                 on_file: Callable[[Path], Any] | None = None) -> None:
         self.config = cfg = config or RecorderConfig()
         self.path = Path(path)
+        self._overwrite = overwrite
+        self._on_file = on_file
         self._metadata = ch.run_metadata(run_config, seed, metadata)
         self._metadata["recorder_config"] = _json_of(dataclasses.asdict(cfg))
         #: topics of write(): JSON, and protobuf channels encoded from a plain message
@@ -190,6 +202,10 @@ class Recorder:
         self._prev_handlers: dict[int, Any] = {}
         try:
             self._open_file()
+        except FileExistsError:
+            raise LogWriteError(
+                f"{self.path} exists; the recorder never overwrites a log: pick a new name "
+                "(logs.files.resolve_target) or pass overwrite=True") from None
         except OSError as err:
             raise LogWriteError(
                 f"cannot create the log file {self.path}: {err.strerror or err}; "
@@ -386,7 +402,9 @@ class Recorder:
         from mcap.writer import CompressionType, Writer
 
         path = rotated_path(self.path, self._file_index)
-        self._fh = open(path, "wb")  # noqa: SIM115 - closed in _close_file
+        mode = "wb" if self._overwrite else "xb"
+        self._fh = open(path, mode)  # noqa: SIM115 - closed in _close_file
+        lock_file(self._fh)
         self._files.append(str(path))
         self._mcap = Writer(self._fh, chunk_size=1 << 62, compression=CompressionType.ZSTD)
         self._mcap.start(profile="", library="soccerbot-logs")
@@ -405,6 +423,11 @@ class Recorder:
         self._pending = 0
         self._chunk_t0 = 0.0
         self._file_t0_ns: int | None = None
+        if self._on_file is not None:
+            try:
+                self._on_file(path)
+            except Exception as err:  # noqa: BLE001 - a retention bug must not stop recording
+                log.warning("on_file(%s) failed: %s", path, err)
 
     def _close_file(self) -> None:
         if self._mcap is None:

@@ -27,6 +27,7 @@ from __future__ import annotations
 import dataclasses
 import importlib
 import math
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -56,13 +57,22 @@ class RunConfig:
         clock: ``"sim"`` (lock-step with the pybullet world) or ``"wall"``.
         trials: trials to run in the simulator (each until goal, ball out or time-out).
         duration_s: stop after this long (0 = until a signal or the trials are done).
-        record: MCAP file to record to ("" = no recording).
+        record: where to record ("" = no recording): a folder or a name template
+            (``run-{start:%Y%m%dT%H%M%S}.mcap``) for a new file per run, or a file name,
+            refused when it exists unless ``overwrite`` (:func:`logs.files.resolve_target`).
+        overwrite: let ``record`` replace an existing file.
+        keep_files: keep at most this many log files of a folder/template target, deleting
+            the oldest at start-up and at each new file (0 = no limit).
+        keep_gib: keep at most this many GiB of them (0 = no limit).
     """
 
     clock: str = "sim"
     trials: int = 1
     duration_s: float = 0.0
     record: str = ""
+    overwrite: bool = False
+    keep_files: int = 0
+    keep_gib: float = 0.0
 
     def __post_init__(self) -> None:
         if self.clock not in ("sim", "wall"):
@@ -71,6 +81,9 @@ class RunConfig:
             raise ValueError(f"trials must be >= 1, got {self.trials}")
         if not (math.isfinite(self.duration_s) and self.duration_s >= 0):
             raise ValueError(f"duration_s must be >= 0, got {self.duration_s}")
+        if self.keep_files < 0 or not (math.isfinite(self.keep_gib) and self.keep_gib >= 0):
+            raise ValueError(f"keep_files and keep_gib must be >= 0 (0 = no limit), got "
+                             f"{self.keep_files} and {self.keep_gib}")
 
 
 CONTROLLER_KINDS = ("scripted", "learned", "explore")
@@ -197,7 +210,11 @@ def config_from_dict(data: dict, base_dir: str | Path = ".", source: str = "") -
                           f"valid tables: {', '.join('[' + t + ']' for t in TABLES)}")
     base = Path(base_dir)
     run = config_from_mapping(RunConfig, data.get("run", {}), where="run")
-    run = dataclasses.replace(run, record=_resolve(run.record, base))
+    # A trailing separator says "a folder": keep it (Path() would drop it).
+    record = _resolve(run.record, base)
+    if run.record.endswith(("/", os.sep)) and not record.endswith(os.sep):
+        record += os.sep
+    run = dataclasses.replace(run, record=record)
     loop = config_from_mapping(LoopConfig, data.get("loop", {}), where="loop")
     safety = config_from_mapping(SafetyConfig, data.get("safety", {}), where="safety")
     controller = config_from_mapping(ControllerConfig, data.get("controller", {}),

@@ -76,6 +76,18 @@ def simulate(trials: int, keeper_speed: float, seed: int = 0, batch: int = 256,
 
 
 def run(args: argparse.Namespace) -> int:
+    import sys
+
+    from logs.errors import LogError
+
+    try:
+        return _collect(args)
+    except LogError as err:
+        print(f"soccerbot collect: error: {err}", file=sys.stderr)
+        return 2
+
+
+def _collect(args: argparse.Namespace) -> int:
     import time
 
     from logs.recorder import Recorder, RecorderConfig

@@ -110,7 +110,8 @@ def run(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     mcap = out / "demo.mcap"
     robot_cfg = apply_overrides(load_config(args.config), record=str(mcap),
-                                trials=args.loop_trials, controller=str(policy_path))
+                                trials=args.loop_trials, controller=str(policy_path),
+                                overwrite=True)
     robot_cfg = dataclasses.replace(
         robot_cfg, loop=dataclasses.replace(robot_cfg.loop, rate_hz=args.loop_rate),
         sim=dataclasses.replace(robot_cfg.sim, difficulty=args.difficulty, keeper_speed=0.0))

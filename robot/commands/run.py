@@ -44,7 +44,16 @@ POLICY_ATTACHMENT = "policy.npz"
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("run", help="run the control loop from a config file")
     p.add_argument("--config", required=True, help="robot config (TOML), e.g. configs/sim.toml")
-    p.add_argument("--record", default=None, help="record an MCAP log to this file")
+    p.add_argument("--record", default=None,
+                   help="record an MCAP log: a folder or a name template such as "
+                        "'logs/run-{start:%%Y%%m%%dT%%H%%M%%S}.mcap' (a new file per run), or "
+                        "a file name (refused if it exists)")
+    p.add_argument("--overwrite", action="store_true",
+                   help="let --record FILE replace an existing file")
+    p.add_argument("--keep-files", type=int, default=None, metavar="N",
+                   help="keep the newest N logs of the --record folder/template")
+    p.add_argument("--keep-gib", type=float, default=None, metavar="G",
+                   help="keep the newest G GiB of logs of the --record folder/template")
     p.add_argument("--trials", type=int, default=None, help="trials to run (simulator)")
     p.add_argument("--controller", default=None,
                    help="'scripted', 'explore' (random actions for identification; keeper at "
@@ -77,15 +86,13 @@ class RunResult:
     stopped_by: str = ""
 
 
-def apply_overrides(cfg, record=None, trials=None, controller=None, duration=None):
+def apply_overrides(cfg, record=None, trials=None, controller=None, duration=None,
+                    overwrite=None, keep_files=None, keep_gib=None):
     """The config with the command-line overrides applied (validated again)."""
-    from robot.config import RunConfig
-
-    run = cfg.run
+    given = {"trials": trials, "duration_s": duration, "record": record,
+             "overwrite": overwrite, "keep_files": keep_files, "keep_gib": keep_gib}
     try:
-        run = RunConfig(run.clock, trials if trials is not None else run.trials,
-                        duration if duration is not None else run.duration_s,
-                        record if record is not None else run.record)
+        run = dataclasses.replace(cfg.run, **{k: v for k, v in given.items() if v is not None})
     except ValueError as err:
         raise ConfigError(f"command line: {err}") from err
     ctl = cfg.controller
@@ -244,11 +251,8 @@ def run_config(cfg, log=None, on_loop=None) -> RunResult:
             camera = _open(camera, f"camera ({cfg.camera.backend})")
         truth = can_tap = None
         if cfg.run.record:
-            from logs import Recorder
-
-            recorder = Recorder(cfg.run.record, cfg.recorder, run_config=cfg.raw,
-                                seed=getattr(cfg.sim, "seed", None),
-                                metadata={"controller": dataclasses.asdict(cfg.controller)})
+            recorder = _open_recorder(cfg, log)
+            result.record = str(recorder.path)
             _attach_policy(recorder, cfg)
             if world is not None and sim is None:
                 truth = world.poses
@@ -316,7 +320,7 @@ def run_config(cfg, log=None, on_loop=None) -> RunResult:
             link.close()
         if recorder is not None:
             stats = recorder.finish()
-            log(f"recording finished: {cfg.run.record} ({stats.written} messages, "
+            log(f"recording finished: {recorder.path} ({stats.written} messages, "
                 f"{stats.dropped} dropped)")
         if sim is not None:
             _log_sim_stats(sim, log)
@@ -329,6 +333,33 @@ def run_config(cfg, log=None, on_loop=None) -> RunResult:
     if loop is not None:
         result.summary = loop.summary()
     return result
+
+
+def _open_recorder(cfg, log):
+    """The run's recorder on a new file of ``[run] record`` (never an existing one), after
+    recovering what killed runs left there; the retention rule runs on every new file."""
+    from logs import Recorder
+    from logs.files import apply_retention, recover_unfinished, resolve_target
+
+    target = resolve_target(cfg.run.record, overwrite=cfg.run.overwrite)
+    folder = target.path.parent
+    for line in recover_unfinished(folder, target.pattern):
+        log(line)
+    recorder = None
+
+    def retain(path) -> None:
+        protect = tuple(recorder.stats.files) if recorder is not None else ()
+        for gone in apply_retention(folder, target.pattern, cfg.run.keep_files,
+                                    cfg.run.keep_gib, protect=(*protect, path)):
+            log(f"retention (newest {cfg.run.keep_files or 'any number of'} files, "
+                f"{cfg.run.keep_gib or 'any'} GiB): deleted {gone}")
+
+    recorder = Recorder(target.path, cfg.recorder, run_config=cfg.raw,
+                        seed=getattr(cfg.sim, "seed", None), overwrite=cfg.run.overwrite,
+                        metadata={"controller": dataclasses.asdict(cfg.controller)},
+                        on_file=retain if target.templated else None)
+    log(f"recording to {target.path}")
+    return recorder
 
 
 def _attach_policy(recorder, cfg) -> None:
@@ -479,12 +510,17 @@ def _restore_signals(previous: dict) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from logs.errors import LogError
     from robot.config import load_config
     from robot.timing import format_summary
 
     cfg = apply_overrides(load_config(args.config), args.record, args.trials, args.controller,
-                          args.duration)
-    result = run_config(cfg)
+                          args.duration, args.overwrite or None, args.keep_files, args.keep_gib)
+    try:
+        result = run_config(cfg)
+    except LogError as err:  # the --record target (exists, bad template, cannot be created)
+        print(f"soccerbot run: error: {err}", file=sys.stderr)
+        return 2
     if result.trials:
         n = result.trials
         print(f"trials {n}: goals {result.goals} ({100 * result.goals / n:.0f} %), "
