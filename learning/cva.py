@@ -374,7 +374,8 @@ def compute_moments(inputs, outputs, lag: int | None = None, max_lag: int = 15) 
     if n < need:
         raise ValueError(f"only {n} usable windows of 2*lag = {2 * lag} samples inside the "
                          f"trials, need at least {need} for lag {lag} with {m} inputs and {q} "
-                         "outputs; record more/longer trials or use a smaller lag")
+                         f"outputs: record {need - n} more samples in trials of at least "
+                         f"{2 * lag} (or use a smaller lag)")
     return CvaMoments(scaling, lag, m, q, n, g / n, lag_aic, data)
 
 

@@ -50,6 +50,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--config", default=str(CONFIG),
                    help="robot config of the closed-loop run (default configs/sim-can.toml)")
+    p.add_argument("--explore-in", choices=("fastsim", "pybullet"), default="fastsim",
+                   help="where the exploration data come from: the fast simulator (default, "
+                        "seconds) or the pybullet loop of --config, recorded and identified "
+                        "as on the robot (minutes)")
+    p.add_argument("--explore-trials", type=int, default=20,
+                   help="exploration trials with --explore-in pybullet (20 s each)")
     p.set_defaults(func=run)
 
 
@@ -71,7 +77,14 @@ def run(args: argparse.Namespace) -> int:
 
     _say("1-2/4 collecting exploration data at keeper speed 1.0 and identifying the models")
     t0 = time.perf_counter()
-    models, quantiser = build_model(seed=args.seed)
+    if args.explore_in == "pybullet":
+        from robot.commands.identify import explore_and_identify
+
+        models, quantiser = explore_and_identify(args.config, out / "explore",
+                                                 args.explore_trials,
+                                                 log=lambda line: _say("    " + line))
+    else:
+        models, quantiser = build_model(seed=args.seed)
     model_dir = save_model(out / "model", models, quantiser)
     plots = _identification_report(models, model_dir)
     times["identify_s"] = time.perf_counter() - t0

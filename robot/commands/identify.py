@@ -1,20 +1,32 @@
 """``soccerbot identify LOG.mcap|TRIALS.npz ... --out MODEL_DIR``: the local predictive model.
 
 Reads recorded trials, identifies the keeper/ball/goal CVA models
-(:class:`learning.local_model.LocalPredictiveModel`) and writes into ``MODEL_DIR``: the model
-files (``local_model.json`` + ``<object>.npz``), ``report.json``, ``report.md`` and PNG plots
-(``aic_<object>.png``: the order criteria; ``cancorr_<object>.png``: canonical correlations).
+(:class:`learning.local_model.LocalPredictiveModel`), fits the quantiser's thresholds on their
+states over the same data, and writes into ``MODEL_DIR``: the model files
+(``local_model.json`` + ``<object>.npz``), ``quantiser.npz``, ``report.json``, ``report.md``
+and PNG plots (``aic_<object>.png``: the order criteria; ``cancorr_<object>.png``: canonical
+correlations). The folder is what ``soccerbot train --model MODEL_DIR`` trains from, the same
+format whichever log it came from.
 
-Inputs:
-    * MCAP logs (``logs``): ``/perception/features`` (one per step) and ``/policy/action``
-      (the action chosen after those features, same or later stamp, before the next
-      features). Trials are split at ``/trial/event`` ``start`` events. A step without an
-      action keeps the previous one. The inputs are aligned with
-      :func:`learning.cva.align_actions` (input = action in effect when the features were
-      captured).
+Inputs (one format per step: the features observed, then the action chosen after them):
+    * MCAP logs of the robot loop (``soccerbot run --controller explore --record DIR/``, on
+      the robot or in the simulator): every decision (``/policy/action``) with the features it
+      decided on (``/perception/features`` of the same ``frame_seq``); trials by the
+      decisions' ``trial`` index. A decision taken while the motors were stopped (safety:
+      not armed, e-stop, a fault) counts as the stop action, which is what the robot did. A
+      log cut short is read up to its last complete chunk.
+    * MCAP logs of ``soccerbot collect`` (fast simulator): ``/perception/features`` and
+      ``/policy/action`` at the same stamps; trials split at ``/trial/event`` ``start``.
     * ``.npz`` files holding ``features_<i>`` (T, 20) and either ``actions_<i>`` (T,) action
       indices 0..6 or (T, 2) codes (v, phi), chosen after each features row, or ``inputs_<i>``
       (T, 2) already aligned.
+
+The inputs are aligned with :func:`learning.cva.align_actions` (input = the action in effect
+when the features were captured). Each object's model is identified on the stretches where
+it is in view (at least ``--min-segment`` steps; ``--whole-trials`` takes every step), the
+rule ``soccerbot train --identify`` uses, with the orders capped at the paper's 4 / 4 / 2
+unless ``--max-order`` says otherwise. Too little data is refused with how much more is
+needed.
 
 Prediction errors (NRMSE normalised by the training data's channel std, Kalman predictor of
 each model, k = 1, 5, 10) are computed on the last 20 % of the trials, held out of
@@ -31,16 +43,26 @@ from pathlib import Path
 import numpy as np
 
 K_STEPS = (1, 5, 10)
+#: the paper's orders, the default cap (the goal's correlations have no knee on sim data)
+PAPER_CAP = {"keeper": 4, "ball": 4, "goal": 2}
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("identify", help="identify the per-object CVA models from logs")
-    p.add_argument("logs", nargs="+", help="MCAP logs or .npz trial files")
+    p.add_argument("logs", nargs="+", help="MCAP logs (robot loop or collect) or .npz files")
     p.add_argument("--out", required=True, help="model folder to write")
     p.add_argument("--lag", type=int, default=None, help="past/future length (default: AIC)")
     p.add_argument("--criterion", default="aicc_knee",
                    help="order criterion: aicc_knee (default), aicc, aic, svc, knee")
-    p.add_argument("--max-order", type=int, default=None, help="largest order considered")
+    p.add_argument("--max-order", type=int, default=None,
+                   help="largest order considered for every object (default: the paper's "
+                        "4 / 4 / 2 for keeper / ball / goal)")
+    p.add_argument("--min-segment", type=int, default=30,
+                   help="shortest in-view stretch of an object used, steps")
+    p.add_argument("--whole-trials", action="store_true",
+                   help="identify on whole trials, out-of-view steps included")
+    p.add_argument("--thresholds", choices=("tercile", "kmeans"), default="tercile",
+                   help="the quantiser's rule")
     p.set_defaults(func=run)
 
 
@@ -77,57 +99,185 @@ def load_npz(path: Path) -> tuple[list[np.ndarray], list[np.ndarray]]:
     return us, fs
 
 
-def load_mcap(path: Path) -> tuple[list[np.ndarray], list[np.ndarray]]:
-    """(inputs, features) trial lists from an MCAP log (see module docstring)."""
-    from learning.cva import align_actions
+def _row(v: dict) -> list[float]:
+    return [np.nan if x is None else x for k in ("ball", "goal", "robot") for x in v[k]]
+
+
+def _read_log(path: Path) -> tuple[list, str]:
+    """The messages identification uses, in file order, and where reading stopped."""
+    from logs.errors import LogError, LogTruncatedError
     from logs.reader import read_messages
 
+    topics = ["/perception/features", "/policy/action", "/trial/event", "/safety/state"]
+    msgs, stopped = [], ""
+    try:
+        for m in read_messages(path, topics=topics, seeking=False):
+            msgs.append((m.topic, m.value))
+    except LogTruncatedError:
+        stopped = f"{path} is cut short; used it up to its last complete chunk"
+    except LogError as err:
+        if not msgs:
+            raise ValueError(str(err)) from err
+        stopped = f"{path} is damaged after {len(msgs)} messages; used what comes before"
+    return msgs, stopped
+
+
+def _loop_trials(msgs: list) -> list[tuple[list, list]]:
+    """Decisions of a robot-loop log: features by frame_seq, action (stop while stopped)."""
+    by_seq: dict[int, dict] = {}
+    moving: dict[int, bool] = {}
+    trials: dict[int, tuple[list, list]] = {}
+    for topic, v in msgs:
+        if topic == "/perception/features":
+            by_seq[v.get("frame_seq")] = v
+        elif topic == "/safety/state":
+            moving[v.get("step")] = bool(v.get("moving", True))
+        elif topic == "/policy/action":
+            feats = by_seq.get(v.get("frame_seq"))
+            if feats is None:
+                continue
+            rows, acts = trials.setdefault(int(v.get("trial", 0)), ([], []))
+            rows.append(_row(feats))
+            # The cycle's safety state is recorded after its decision: look it up at the end.
+            acts.append((v.get("step"), float(v["v"]), float(v["phi"])))
+    out = []
+    for rows, acts in trials.values():
+        codes = [(a_v, a_phi) if moving.get(step, True) else (0.0, 0.0)
+                 for step, a_v, a_phi in acts]
+        out.append((rows, codes))
+    return out
+
+
+def _collect_trials(msgs: list) -> list[tuple[list, list]]:
+    """Steps of a ``collect`` log: features and action at the same stamp."""
     trials: list[tuple[list, list]] = []
     cur: tuple[list, list] | None = None
-    last_action = (0.0, 0.0)
-    topics = ["/perception/features", "/policy/action", "/trial/event"]
-    for msg in read_messages(path, topics=topics):
-        v = msg.value
-        if msg.topic == "/trial/event":
+    for topic, v in msgs:
+        if topic == "/trial/event":
             if v.get("event") == "start":
                 cur = ([], [])
                 trials.append(cur)
-                last_action = (0.0, 0.0)
+            continue
+        if topic == "/safety/state":
             continue
         if cur is None:
             cur = ([], [])
             trials.append(cur)
-        if msg.topic == "/perception/features":
-            row = [np.nan if x is None else x for k in ("ball", "goal", "robot") for x in v[k]]
-            cur[0].append(row)
+        if topic == "/perception/features":
+            cur[0].append(_row(v))
             cur[1].append(None)
         elif cur[1] and cur[1][-1] is None:
-            last_action = (float(v["v"]), float(v["phi"]))
-            cur[1][-1] = last_action
-    us, fs = [], []
-    for feats, acts in trials:
-        if not feats:
-            continue
-        held, rows = (0.0, 0.0), []
+            cur[1][-1] = (float(v["v"]), float(v["phi"]))
+    out = []
+    for rows, acts in trials:
+        held, codes = (0.0, 0.0), []
         for a in acts:
             held = a if a is not None else held
-            rows.append(held)
-        fs.append(np.asarray(feats, dtype=float))
-        us.append(align_actions(np.asarray(rows, dtype=float)))
+            codes.append(held)
+        out.append((rows, codes))
+    return out
+
+
+def load_mcap(path: Path, notes: list[str] | None = None
+              ) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """(inputs, features) trial lists from an MCAP log (see module docstring)."""
+    from learning.cva import align_actions
+
+    msgs, stopped = _read_log(path)
+    if stopped and notes is not None:
+        notes.append(stopped)
+    loop = any(t == "/policy/action" and "frame_seq" in v for t, v in msgs)
+    trials = _loop_trials(msgs) if loop else _collect_trials(msgs)
+    us, fs = [], []
+    for rows, codes in trials:
+        if rows:
+            fs.append(np.asarray(rows, dtype=float))
+            us.append(align_actions(np.asarray(codes, dtype=float)))
     if not fs:
-        raise ValueError(f"{path}: no /perception/features messages")
+        raise ValueError(f"{path}: no decisions with their features (/perception/features "
+                         "and /policy/action); record with `soccerbot run --controller "
+                         "explore --record DIR/` or `soccerbot collect`")
     return us, fs
 
 
-def load_trials(paths) -> tuple[list[np.ndarray], list[np.ndarray]]:
+def load_trials(paths, notes: list[str] | None = None
+                ) -> tuple[list[np.ndarray], list[np.ndarray]]:
     us, fs = [], []
     for p in map(Path, paths):
         if not p.is_file():
             raise FileNotFoundError(f"{p}: no such file")
-        u, f = load_npz(p) if p.suffix == ".npz" else load_mcap(p)
+        u, f = load_npz(p) if p.suffix == ".npz" else load_mcap(p, notes)
         us += u
         fs += f
     return us, fs
+
+
+def visible_stretches(us, fs, obj: str, min_len: int) -> tuple[list, list]:
+    """The (inputs, features) stretches where ``obj`` is in view for >= ``min_len`` steps."""
+    from learning.local_model import OBJECT_SLICES
+
+    sl = OBJECT_SLICES[obj]
+    out_u, out_f = [], []
+    for u, f in zip(us, fs):
+        vis = np.concatenate([[0], (f[:, sl.start] > 0).astype(int), [0]])
+        edges = np.flatnonzero(np.diff(vis))
+        for s, e in zip(edges[::2], edges[1::2]):
+            if e - s >= min_len:
+                out_u.append(u[s:e])
+                out_f.append(f[s:e])
+    return out_u, out_f
+
+
+def identify_models(us, fs, lag=None, criterion="aicc_knee", max_order=None,
+                    min_segment: int = 30, whole_trials: bool = False):
+    """The per-object models (see the module docstring); a clear error on too little data."""
+    from learning.local_model import OBJECTS, LocalPredictiveModel
+
+    models = {}
+    for obj in OBJECTS:
+        if whole_trials:
+            ou, of = us, fs
+        else:
+            ou, of = visible_stretches(us, fs, obj, min_segment)
+        steps = sum(len(f) for f in of)
+        if not ou:
+            longest = max((len(f) for f in visible_stretches(us, fs, obj, 1)[1]), default=0)
+            raise ValueError(f"no stretch of >= {min_segment} steps with the {obj} in view in "
+                             f"{len(us)} trials ({sum(len(f) for f in fs)} steps; the longest "
+                             f"is {longest}): record more exploration, or lower --min-segment")
+        cap = PAPER_CAP[obj] if max_order is None else max_order
+        try:
+            m = LocalPredictiveModel.identify(ou, of, objects=(obj,), lag=lag,
+                                              criterion=criterion, max_order=cap)
+        except ValueError as err:
+            raise ValueError(f"{obj} ({steps} steps in view in {len(ou)} stretches): {err}"
+                             ) from err
+        models[obj] = m.models[obj]
+    return LocalPredictiveModel(models)
+
+
+def fit_quantiser(models: dict, us, fs, rule: str = "tercile"):
+    """Thresholds of each object's estimated states over the data, visible steps only,
+    computed with the pipeline the policy runs (``learning.policy.StateCoder``)."""
+    from learning.policy import OBJECTS, StateCoder
+    from learning.quantiser import Quantiser
+
+    n, steps = len(fs), max(len(f) for f in fs)
+    feats = np.zeros((n, steps, 20))
+    inputs = np.zeros((n, steps, 2))
+    valid = np.zeros((n, steps), bool)
+    for i, (u, f) in enumerate(zip(us, fs)):
+        feats[i, :len(f)] = np.nan_to_num(f)
+        inputs[i, :len(u)] = u
+        valid[i, :len(f)] = True
+    dummy = Quantiser({o: np.zeros((models[o].order, 2)) for o in OBJECTS})
+    coder = StateCoder(models, dummy, 1, n)
+    samples = {o: [] for o in OBJECTS}
+    for t in range(steps):
+        xs, lost = coder.states(inputs[:, t], feats[:, t])
+        for o in OBJECTS:
+            samples[o].append(xs[o][(lost[o] == 0) & valid[:, t]])
+    return Quantiser.fit({o: np.concatenate(samples[o]) for o in OBJECTS}, rule)
 
 
 def _plots(model, out: Path) -> list[str]:
@@ -194,20 +344,28 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from learning.local_model import PAPER_ORDERS, LocalPredictiveModel
+    from learning.local_model import PAPER_ORDERS
 
-    us, fs = load_trials(args.logs)
+    notes: list[str] = []
+    us, fs = load_trials(args.logs, notes)
+    for note in notes:
+        print(f"note: {note}")
     n_test = len(us) // 5 if len(us) >= 5 else 0
     train = slice(0, len(us) - n_test)
-    model = LocalPredictiveModel.identify(us[train], fs[train], lag=args.lag,
-                                          criterion=args.criterion, max_order=args.max_order)
+    model = identify_models(us[train], fs[train], args.lag, args.criterion, args.max_order,
+                            args.min_segment, args.whole_trials)
+    quantiser = fit_quantiser(model.models, us[train], fs[train], args.thresholds)
     out = Path(args.out)
     model.save(out)
+    np.savez(out / "quantiser.npz", **quantiser.to_arrays())
     test_us, test_fs = (us[len(us) - n_test:], fs[len(us) - n_test:]) if n_test else (us, fs)
     errors = prediction_errors(model, test_us, test_fs)
     plots = _plots(model, out)
     report = {"inputs": [str(p) for p in args.logs], "trials": len(us),
               "samples": int(sum(len(u) for u in us)), "held_out_trials": n_test,
+              "segments": "whole trials" if args.whole_trials else
+              f"in-view stretches of >= {args.min_segment} steps",
+              "thresholds": args.thresholds, "notes": notes,
               "errors_on": "held-out trials" if n_test else "training trials (fewer than 5)",
               "objects": {}}
     for obj, m in model.models.items():
@@ -230,5 +388,35 @@ def _run(args: argparse.Namespace) -> int:
     lines += ["", *[f"![{p}]({p})" for p in plots]]
     (out / "report.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines[:4 + len(model.models)]))
-    print(f"model and report written to {out}/")
+    print(f"model, quantiser and report written to {out}/ (train on it: soccerbot train "
+          f"--model {out} --out RUN)")
     return 0
+
+
+def explore_and_identify(config, folder: Path, trials: int = 20, duration_s: float = 20.0,
+                         rate_hz: float = 10.0, lag: int = 3, min_segment: int = 10,
+                         log=print):
+    """The robot's way to a model, in the pybullet loop: explore with the keeper at full
+    speed (``soccerbot run --controller explore``), record to ``folder``, identify.
+
+    Args:
+        config: a robot config file (a simulator one, e.g. ``configs/sim-can.toml``).
+        folder: where the exploration log goes (a new file per call).
+        trials, duration_s: exploration trials and their length, s.
+        rate_hz: the loop's rate (10 Hz: one decision a cycle, a third of the rendering).
+
+    Returns:
+        ``(models, quantiser)`` as :func:`learning.train.build_model` returns them.
+    """
+    import dataclasses
+
+    from robot.commands.run import apply_overrides, run_config
+    from robot.config import load_config
+
+    cfg = apply_overrides(load_config(config), record=f"{folder}/", trials=trials,
+                          controller="explore", duration=duration_s)
+    cfg = dataclasses.replace(cfg, loop=dataclasses.replace(cfg.loop, rate_hz=rate_hz))
+    result = run_config(cfg, log=log)
+    us, fs = load_mcap(Path(result.record))
+    model = identify_models(us, fs, lag=lag, min_segment=min_segment)
+    return model.models, fit_quantiser(model.models, us, fs)

@@ -21,7 +21,8 @@ def test_collect_then_identify_from_mcap_and_npz(tmp_path):
     assert all(np.array_equal(a, b) for a, b in zip(u_m, u_n))
     assert all(u[0].tolist() == [0.0, 0.0] for u in u_m)  # aligned: nothing before the start
     out = tmp_path / "model"
-    assert main(["identify", str(log), "--out", str(out), "--lag", "3"]) == 0
+    assert main(["identify", str(log), "--out", str(out), "--lag", "3",
+                 "--min-segment", "10"]) == 0
     report = json.loads((out / "report.json").read_text())
     assert set(report["objects"]) == {"keeper", "ball", "goal"}
     for obj, r in report["objects"].items():
