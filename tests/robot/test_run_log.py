@@ -98,3 +98,35 @@ def test_replay_json_of_the_sim_can_log_matches_every_frame_and_every_action(can
     assert figures["states"]["agreement"] == 1.0
     assert all(d["max_abs"] == 0.0 for d in figures["states"]["distance"].values())
     assert set(figures["features"]) >= {"ball", "goal", "robot"}
+
+
+def test_overlay_decodes_against_its_schema_and_marks_what_perception_found(can_log):
+    from mcap.reader import make_reader
+    from mcap_protobuf.decoder import DecoderFactory
+
+    features = {m.stamp_ns: m.value for m in read_messages(can_log, "/perception/features")}
+    images = {m.stamp_ns for m in read_messages(can_log, "/camera/image", raw=True)}
+    with open(can_log, "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        overlays = [(msg, dec) for _, _, msg, dec in
+                    reader.iter_decoded_messages(topics=["/perception/overlay"])]
+    assert overlays and {msg.log_time for msg, _ in overlays} == images  # one per frame
+    drawn = {"ball": 0, "goal": 0}
+    for msg, ann in overlays:
+        # Decoded by the schema stored in the file, not by our own classes.
+        assert ann.DESCRIPTOR.full_name == "foxglove.ImageAnnotations"
+        assert ann.timestamp.ToNanoseconds() == msg.log_time
+        feats = features[msg.log_time]
+        w, h = 160, 120
+        if feats["ball_visible"]:
+            (circle,) = ann.circles
+            assert circle.position.x == pytest.approx((feats["ball"][1] + 1) * w / 2)
+            assert circle.position.y == pytest.approx((feats["ball"][2] + 1) * h / 2)
+            assert circle.diameter == pytest.approx(2 * feats["ball"][3] * w)
+            drawn["ball"] += 1
+        else:
+            assert not ann.circles
+        polygons = [p for p in ann.points if len(p.points) == 4]
+        assert len(polygons) == feats["goal_visible"] + feats["robot_visible"]
+        drawn["goal"] += feats["goal_visible"]
+    assert drawn["ball"] > 0 and drawn["goal"] > 0
