@@ -180,6 +180,7 @@ class CanDrive(DriveBase):
         self._recorder = recorder
         self._own_recorder = None
         self._taps: tuple = ()
+        self._gate = None
         names = self.config.node_names()
         self._drive = [_Axis(n, names[n]) for n in self.config.drive_node_ids]
         self._steer = [_Axis(n, names[n]) for n in self.config.steer_node_ids]
@@ -210,6 +211,15 @@ class CanDrive(DriveBase):
     @property
     def bus(self) -> can.BusABC | None:
         return self._bus
+
+    def pace_with(self, window) -> None:
+        """Receive (Python work that takes the GIL) only inside ``window`` (``left() -> s``,
+        ``wait(timeout_s, at_least_s) -> s``: the control loop's sleep,
+        ``robot.timing.IdleWindow``), so the receive thread never interrupts the loop's
+        compute. Frames wait in the bus's buffer meanwhile (a few ms, against the 250 ms node
+        timeout); a cycle that computes for longer than 10 ms (an activation waiting for the
+        nodes) does not hold the receiving up. ``None`` = receive at any time."""
+        self._gate = window
 
     def tap(self, sink) -> None:
         """Also hand every frame sent and received to ``sink.record(frame, rx=bool)``
@@ -483,8 +493,17 @@ class CanDrive(DriveBase):
         assert bus is not None
         last_check = 0
         while not self._stop_rx.is_set():
+            timeout = 0.005
+            gate = self._gate
+            if gate is not None:
+                left = gate.left()
+                if left < 0.0005 and not gate.overdue(0.01):
+                    left = gate.wait(0.01, 0.0005)  # the loop computes: wait for its sleep
+                if left >= 0.0005:
+                    timeout = min(timeout, left)
+                # else the loop has computed for 10 ms (a long call): receive anyway
             try:
-                frame = bus.recv(timeout=0.005)
+                frame = bus.recv(timeout=timeout)
             except can.CanError:
                 with self._lock:
                     self._stats["rx_errors"] += 1

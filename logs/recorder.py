@@ -29,7 +29,10 @@ Decisions:
 * ``finish()`` runs on ``with`` exit, at interpreter exit (``atexit``) and, when asked
   (``handle_signals=True``), on SIGINT/SIGTERM, after which the previous handler runs.
 * The writer is a Python thread: JPEG encoding, zstd and file writes release the GIL, JSON
-  encoding does not (a few microseconds per message).
+  encoding does not (a few microseconds per message). :meth:`Recorder.pace_with` makes it
+  work only while the control loop sleeps (``robot.timing.IdleWindow``), so it never takes
+  the GIL from the loop mid-cycle; at 30 Hz the loop sleeps ~90 % of the time, far more than
+  the writer needs.
 """
 
 from __future__ import annotations
@@ -59,6 +62,8 @@ log = logging.getLogger(__name__)
 
 #: bytes a message costs in a chunk besides its payload (opcode, length, header fields)
 _MESSAGE_OVERHEAD = 31
+#: marks a queue item that holds several messages of one topic (``write_batch``)
+_BATCH = "\0batch"
 
 
 @dataclass(frozen=True, slots=True)
@@ -82,7 +87,7 @@ class RecorderConfig:
         poll_s: how long the idle writer sleeps between looks at the queue, s.
     """
 
-    queue_size: int = 4096
+    queue_size: int = 16384
     image_queue_size: int = 32
     chunk_bytes: int = 512 * 1024
     chunk_duration_s: float = 0.8
@@ -198,6 +203,7 @@ class Recorder:
         self._seq: dict[str, int] = {}
         self._last_stamp = 0
         self._attach_queue: collections.deque = collections.deque()
+        self._gate = None
         self._attachments: list[tuple] = []  # written into every file of the recording
         self._prev_handlers: dict[int, Any] = {}
         try:
@@ -247,9 +253,37 @@ class Recorder:
             return False
         q = self._queue
         if len(q) == q.maxlen:
-            self._dropped += 1
+            self._count_drop(q)
         q.append((stamp_ns, spec, message, publish_ns, None, None, self._handed))
         self._handed += 1
+        return True
+
+    def write_batch(self, topic: str, items: list) -> bool:
+        """Hand several messages of one topic at once: one queue item for all of them (the
+        CAN frames of a cycle cost one hand-off, not one each). Written as one MCAP message
+        each; a bad stamp rejects only its own message (counted in ``stats.rejected``).
+
+        Args:
+            topic: a JSON topic.
+            items: ``(stamp_ns, message)`` pairs; the list must not be changed afterwards.
+
+        Returns:
+            True when queued (or empty); False when the recording has stopped.
+        """
+        spec = self._json_specs.get(topic)
+        if spec is None:
+            self._bad_topic(topic, images=False)
+        if not items:
+            return True
+        if self._stopped:
+            self._lost += len(items)
+            return False
+        q = self._queue
+        if len(q) == q.maxlen:
+            self._count_drop(q)
+        first = items[0][0] if items[0][0].__class__ is int else 0  # for the stamp order
+        q.append((first, spec, items, None, None, _BATCH, self._handed))
+        self._handed += len(items)
         return True
 
     def write_image(self, topic: str, image: np.ndarray, stamp_ns: int, *,
@@ -310,6 +344,14 @@ class Recorder:
         """``write_image`` for a ``hal.types.Frame`` (duck-typed: image, stamp_ns, seq)."""
         return self.write_image(topic, frame.image, frame.stamp_ns, seq=frame.seq, **kwargs)
 
+    def _count_drop(self, q: collections.deque) -> None:
+        """The queue is full: its oldest item goes when the next is appended; count it."""
+        try:
+            oldest = q[0]
+        except IndexError:
+            return
+        self._dropped += len(oldest[2]) if oldest[5] is _BATCH else 1
+
     def _bad_topic(self, topic: str, images: bool) -> None:
         other = self._json_specs if images else self._image_specs
         if topic in other:
@@ -317,6 +359,13 @@ class Recorder:
             raise UnknownTopicError(f"topic {topic!r} is {'not ' if images else ''}an image "
                                     f"topic; use Recorder.{use}()")
         ch.channel(topic)  # raises with the list of topics
+
+    def pace_with(self, window) -> None:
+        """Let the writer encode and write only inside ``window`` (``left() -> s``,
+        ``wait(timeout_s, at_least_s) -> s``, ``overdue(limit_s) -> bool``:
+        ``robot.timing.IdleWindow``); it does not wait while the loop has computed for over
+        10 ms (a long call does not stall the recording). ``None`` = never wait."""
+        self._gate = window
 
     @property
     def error(self) -> LogWriteError | None:
@@ -506,7 +555,17 @@ class Recorder:
         return data
 
     def _process(self, item: tuple) -> None:
-        stamp_ns, spec, _, publish_ns, seq, _, _ = item
+        stamp_ns, spec, obj, publish_ns, seq, frame_id, _ = item
+        if frame_id is _BATCH:
+            for stamp, message in obj:
+                try:
+                    stamp = stamp if stamp.__class__ is int and stamp >= 0 else \
+                        _check_stamp(stamp)
+                except (TypeError, ValueError) as err:
+                    self._reject(spec.topic, err)
+                    continue
+                self._process((stamp, spec, message, None, None, None, 0))
+            return
         try:
             data = self._encode(item)
         except Exception as err:  # noqa: BLE001 - any bad message is counted, not fatal
@@ -566,6 +625,10 @@ class Recorder:
         cfg = self.config
         next_stats = time.monotonic() + (cfg.stats_period_s or math.inf)
         while True:
+            gate = self._gate
+            if (gate is not None and not self._stopping and gate.left() <= 0
+                    and not gate.overdue(0.01)):
+                gate.wait(0.01)  # the loop computes: encode and write when it sleeps
             item = self._next_item()
             if self._error is not None:
                 if item is None and self._stopping:

@@ -64,6 +64,9 @@ class RunConfig:
         keep_files: keep at most this many log files of a folder/template target, deleting
             the oldest at start-up and at each new file (0 = no limit).
         keep_gib: keep at most this many GiB of them (0 = no limit).
+        floor_s: on the wall clock, run an empty loop at the loop's rate this long before
+            the loop starts, to print the loop's period jitter beside this machine's floor
+            (0 = do not measure).
     """
 
     clock: str = "sim"
@@ -73,6 +76,7 @@ class RunConfig:
     overwrite: bool = False
     keep_files: int = 0
     keep_gib: float = 0.0
+    floor_s: float = 2.0
 
     def __post_init__(self) -> None:
         if self.clock not in ("sim", "wall"):
@@ -81,6 +85,8 @@ class RunConfig:
             raise ValueError(f"trials must be >= 1, got {self.trials}")
         if not (math.isfinite(self.duration_s) and self.duration_s >= 0):
             raise ValueError(f"duration_s must be >= 0, got {self.duration_s}")
+        if not (math.isfinite(self.floor_s) and 0 <= self.floor_s <= 600):
+            raise ValueError(f"floor_s must be in [0, 600] s, got {self.floor_s}")
         if self.keep_files < 0 or not (math.isfinite(self.keep_gib) and self.keep_gib >= 0):
             raise ValueError(f"keep_files and keep_gib must be >= 0 (0 = no limit), got "
                              f"{self.keep_files} and {self.keep_gib}")

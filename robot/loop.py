@@ -39,7 +39,7 @@ import numpy as np
 from hal.errors import HalError
 from hal.types import DriveCommand, Frame
 from robot import safety as S
-from robot.timing import Clock, LoopStats, is_lockstep
+from robot.timing import Clock, IdleWindow, LoopStats, is_lockstep
 from sim.field import CONTROL_PERIOD_S
 from sim.kinematics import NUM_ACTIONS, twist_of_action, twist_to_modules
 
@@ -72,6 +72,13 @@ class LoopConfig:
         record_images_every: record every n-th camera frame (0 = no images).
         record_can_frames: record the CAN frames the drive sends and receives
             (``/can/frames``; CAN drives only).
+        pace_helpers: on the wall clock, the recorder's writer and the CAN drive's receive
+            thread run only while the loop sleeps (:class:`robot.timing.IdleWindow`).
+        perception_threads: OpenCV's worker threads (``cv2.setNumThreads``, set by
+            :meth:`ControlLoop.start`). 1: perception runs on the loop's thread alone, so its
+            cost is the loop thread's CPU time and the other cores stay free for capture, CAN
+            and recording; OpenCV's default (one per core) makes each call wait for a worker
+            that the other threads of a 2-core robot keep busy. 0 = leave OpenCV's setting.
     """
 
     rate_hz: float = 30.0
@@ -81,6 +88,8 @@ class LoopConfig:
     cpu: int = -1
     record_images_every: int = 3
     record_can_frames: bool = False
+    perception_threads: int = 1
+    pace_helpers: bool = True
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.rate_hz) and 0 < self.rate_hz <= 1000):
@@ -97,6 +106,8 @@ class LoopConfig:
             raise ValueError(f"rt_priority must be in 0..99, got {self.rt_priority}")
         if self.cpu < -1:
             raise ValueError(f"cpu must be -1 (no pinning) or a CPU index, got {self.cpu}")
+        if self.perception_threads < 0:
+            raise ValueError(f"perception_threads must be >= 0, got {self.perception_threads}")
         if self.record_images_every < 0:
             raise ValueError(f"record_images_every must be >= 0, got {self.record_images_every}")
 
@@ -216,7 +227,10 @@ class ControlLoop:
         self._explain = getattr(controller, "explain", None)
         #: trials run (calls of :meth:`run`; the controller is reset at each)
         self.runs = 0
-        self.stats = LoopStats(SECTIONS)
+        self.stats = LoopStats(SECTIONS, lockstep=is_lockstep(clock))
+        #: on the wall clock, the loop's sleep: when its helper threads may run (see
+        #: :class:`robot.timing.IdleWindow`; ``run`` opens and closes it)
+        self.idle = IdleWindow()
         mode = self.config.capture
         if mode == "auto":
             mode = "inline" if is_lockstep(clock) else "thread"
@@ -274,7 +288,15 @@ class ControlLoop:
 
     # ---- running ----------------------------------------------------------------------------
     def start(self) -> None:
-        """Start the capture thread (if any); called by :meth:`run` when needed."""
+        """Start the capture thread (if any) and set OpenCV's threads; called by :meth:`run`
+        when needed."""
+        if self.config.perception_threads:
+            try:
+                import cv2
+            except ImportError:
+                pass
+            else:
+                cv2.setNumThreads(self.config.perception_threads)
         if self.capture_mode in ("thread", "triggered") and self._capture is None:
             self._capture = CaptureThread(self.camera, triggered=self.capture_mode == "triggered")
             self._capture.start()
@@ -297,7 +319,17 @@ class ControlLoop:
         self._next_decision_ns = None
         self._prev_end_ns = self._prev_start_ns = None
         seen: list[str] = []
+        pace = not self.stats.lockstep
+        try:
+            why = self._run(t0, period, end_ns, max_cycles, end_events, pace, seen)
+        finally:
+            self.idle.release()
+        return {"events": seen, "cycles": self._cycles_run, "why": why}
+
+    def _run(self, t0: int, period: int, end_ns: int | None, max_cycles: int | None,
+             end_events: tuple[str, ...], pace: bool, seen: list[str]) -> str:
         k, cycles, why = 0, 0, ""
+        self._cycles_run = 0
         while True:
             if self._stop_requested:
                 why = self._stop_why
@@ -309,11 +341,16 @@ class ControlLoop:
             if end_ns is not None and deadline > end_ns:
                 why = "duration"
                 break
+            if pace:  # helper threads may run until shortly before the deadline
+                self.idle.open(deadline)
             self.clock.sleep_until(deadline)
+            if pace:
+                self.idle.close()
             events = list(self.events()) if self.events is not None else []
             seen.extend(events)
             self.cycle(deadline, events)
             cycles += 1
+            self._cycles_run = cycles
             done = [e for e in events if e in end_events]
             if done:
                 why = done[0]
@@ -325,12 +362,12 @@ class ControlLoop:
                 missed = (now - (t0 + k * period)) // period + 1
                 self.stats.skipped_deadlines += int(missed)
                 k += int(missed)
-        return {"events": seen, "cycles": cycles, "why": why}
+        return why
 
     def cycle(self, deadline_ns: int, events: list[str] | None = None) -> None:
         """One cycle, for the deadline ``deadline_ns`` (called by :meth:`run`)."""
         cfg, clock, st = self.config, self.clock, self.stats
-        pc = time.perf_counter_ns
+        pc, tt = time.perf_counter_ns, time.thread_time_ns
         now = clock.now_ns()
         st.cycles += 1
         if self._prev_start_ns is not None:
@@ -338,11 +375,11 @@ class ControlLoop:
         st.lateness.add(max(0, now - deadline_ns))
         self._prev_start_ns = now
 
-        t_a = pc()
+        t_a, c_a = pc(), tt()
         frame = self._grab()
-        t_b = pc()
+        t_b, c_b = pc(), tt()
         faults = self._read_drive()
-        t_c = pc()
+        t_c, c_c = pc(), tt()
         perceived = frame is not None and frame.seq != self._frame_seq
         if perceived:
             self._frame_seq = frame.seq
@@ -353,7 +390,7 @@ class ControlLoop:
                 self._features, self._vector = None, None
                 self.last_drive_error = f"perception failed: {err}"
         finite = self._vector is not None and bool(np.all(np.isfinite(self._vector)))
-        t_d = pc()
+        t_d, c_d = pc(), tt()
         decided = False
         if finite and (self._next_decision_ns is None or now >= self._next_decision_ns):
             self._action = int(self.controller.act(self._vector, now))
@@ -364,7 +401,7 @@ class ControlLoop:
                                       else max(self._next_decision_ns + step, now))
             st.decisions += 1
             decided = True
-        t_e = pc()
+        t_e, c_e = pc(), tt()
         gcs = self.link.gcs_heartbeat_ns() if self.link is not None else None
         reasons = self.safety.check(
             now_ns=now, frame_stamp_ns=frame.stamp_ns if frame is not None else None,
@@ -372,17 +409,22 @@ class ControlLoop:
         if self._stop_requested:
             reasons = reasons + (S.SHUTDOWN,)
         self._apply(reasons)
-        t_f = pc()
+        t_f, c_f = pc(), tt()
         self._publish(now, frame if perceived else None, decided, reasons, events or [])
         if self.capture_mode == "triggered" and self._capture is not None:
             self._capture.trigger()
-        t_g = pc()
+        t_g, c_g = pc(), tt()
         sections = (t_b - t_a, t_c - t_b, t_d - t_c, t_e - t_d, t_f - t_e, t_g - t_f)
-        for name, dt in zip(SECTIONS, sections):
+        cpu = (c_b - c_a, c_c - c_b, c_d - c_c, c_e - c_d, c_f - c_e, c_g - c_f)
+        for name, dt, dc in zip(SECTIONS, sections, cpu):
+            if name == "perceive" and not perceived:
+                continue  # the perception figures are per frame
             st.sections[name].add(dt)
+            st.cpu_sections[name].add(dc)
         st.compute.add(t_g - t_a)
-        inline = (t_b - t_a) if self.capture_mode == "inline" else 0
-        st.compute_excl_capture.add(t_g - t_a - inline)
+        inline = self.capture_mode == "inline"  # then capture is the renderer, on this thread
+        st.compute_excl_capture.add(t_g - t_a - (t_b - t_a if inline else 0))
+        st.cpu.add(c_g - c_a - (c_b - c_a if inline else 0))
         # An overrun: this cycle ended after the next deadline. The safety check of the
         # next cycle sees the count (so a pile-up stops the motors one cycle later).
         end = clock.now_ns()
@@ -390,7 +432,7 @@ class ControlLoop:
         if overran:
             st.overruns += 1
         self.safety.note_cycle(overran)
-        self._publish_timing(now, sections, t_g - t_a, overran, reasons)
+        self._publish_timing(now, sections, cpu, t_g - t_a, overran, reasons)
         self._prev_end_ns = end
 
     # ---- the sections ---------------------------------------------------------------------
@@ -484,7 +526,7 @@ class ControlLoop:
             self.link.publish({"action": self._action, "stopped": bool(reasons),
                                "cycles": self.stats.cycles, "overruns": self.stats.overruns})
 
-    def _publish_timing(self, now: int, sections_ns, total_ns: int, overran: bool,
+    def _publish_timing(self, now: int, sections_ns, cpu_ns, total_ns: int, overran: bool,
                         reasons) -> None:
         if self.recorder is None:
             return
@@ -492,6 +534,7 @@ class ControlLoop:
             "cycle": self.stats.cycles, "period_s": self.config.period_ns / 1e9,
             "total_s": total_ns / 1e9, "overrun": overran,
             "sections_s": {k: v / 1e9 for k, v in zip(SECTIONS, sections_ns)},
+            "cpu_sections_s": {k: v / 1e9 for k, v in zip(SECTIONS, cpu_ns)},
             "stop_reasons": list(reasons), "armed": self.safety.armed,
             "estop": self.safety.estop_latched}, now + self.stamp_offset_ns)
 

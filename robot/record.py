@@ -36,7 +36,8 @@ class CanFrameTap:
     receive thread (a ``deque`` append is atomic), :meth:`drain` from the loop's thread.
 
     Args:
-        clock: stamp of a frame, ns, on the loop's time base (called in ``record``).
+        clock: stamp of a frame, ns, on the loop's recorded time base (the loop clock plus
+            its ``stamp_offset_ns``; called in ``record``).
         maxlen: frames kept before the oldest are dropped (counted in ``dropped``).
     """
 
@@ -54,7 +55,8 @@ class CanFrameTap:
         q.append((self.clock(), frame))
 
     def drain(self) -> list[tuple[int, Any]]:
-        """``(stamp_ns, can.Message)`` pairs, oldest first; empties the tap."""
+        """``(stamp_ns, can.Message)`` pairs, oldest first; empties the tap (safe against a
+        concurrent ``record``)."""
         out = []
         q = self._frames
         while q:
@@ -151,7 +153,11 @@ class LoopRecorder:
                                             poses["keeper"], "ball": poses["ball"],
                                             "step": step}, stamp)
         if self.can_tap is not None:
-            for t, frame in self.can_tap.drain():
-                rec.write("/can/frames", frame, t + off)
+            frames = self.can_tap.drain()
+            if frames and hasattr(rec, "write_batch"):
+                rec.write_batch("/can/frames", frames)
+            else:
+                for t, frame in frames:
+                    rec.write("/can/frames", frame, t)
         for e in events:
             rec.write("/trial/event", {"event": e, "step": step}, stamp)

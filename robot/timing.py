@@ -89,6 +89,67 @@ def is_lockstep(clock: Clock) -> bool:
     return bool(flag) if flag is not None else not isinstance(clock, WallClock)
 
 
+class IdleWindow:
+    """When the loop's helper threads may run Python without delaying the loop.
+
+    CPython runs one thread's Python at a time: a helper thread (the recorder's writer, the
+    CAN drive's receive thread) that wants the GIL while the loop computes makes the loop
+    hand it over at the next switch interval, and one that holds it when the loop wakes up
+    delays the wake-up. The loop opens the window when it goes to sleep, until ``margin_s``
+    before its next deadline, and closes it when it wakes; helpers do their work inside it
+    (:meth:`left`, :meth:`wait`). Before the loop runs and after it stops the window is
+    released: always open, so nothing waits on a loop that is not cycling.
+
+    A helper waits for the window only while the loop has computed for less than a limit
+    (:meth:`overdue`, 10 ms for ours): a cycle that blocks longer (a drive's activation waits
+    for its nodes, which needs the receive thread) must not starve it.
+
+    Helpers take it duck-typed (``left() -> s``, ``wait(timeout_s, at_least_s) -> s``,
+    ``overdue(limit_s) -> bool``): ``logs`` and ``hal`` do not import ``robot``.
+    """
+
+    def __init__(self, margin_s: float = 0.002) -> None:
+        import threading
+
+        self._cond = threading.Condition()
+        self._margin_ns = int(margin_s * 1e9)
+        self._until_ns: float = float("inf")
+        self._closed_ns = 0
+
+    def open(self, deadline_ns: int) -> None:
+        """The loop sleeps until ``deadline_ns`` (``time.monotonic_ns`` time)."""
+        with self._cond:
+            self._until_ns = deadline_ns - self._margin_ns
+            self._cond.notify_all()
+
+    def close(self) -> None:
+        """The loop computes."""
+        self._closed_ns = time.monotonic_ns()
+        self._until_ns = 0
+
+    def release(self) -> None:
+        """The loop does not pace anyone (not started, or stopped)."""
+        with self._cond:
+            self._until_ns = float("inf")
+            self._cond.notify_all()
+
+    def left(self) -> float:
+        """Seconds left in the window (0 = closed, inf = released)."""
+        return max(0.0, (self._until_ns - time.monotonic_ns()) / 1e9)
+
+    def wait(self, timeout_s: float, at_least_s: float = 0.0) -> float:
+        """Block (without the GIL) until a window with more than ``at_least_s`` left is
+        open, or ``timeout_s`` passed; returns :meth:`left`."""
+        with self._cond:
+            self._cond.wait_for(lambda: self.left() > at_least_s, timeout_s)
+        return self.left()
+
+    def overdue(self, limit_s: float) -> bool:
+        """Whether the loop has been computing for longer than ``limit_s``: a long call (a
+        drive's activation waits for its nodes) during which helpers must not wait."""
+        return self._until_ns == 0 and time.monotonic_ns() - self._closed_ns > limit_s * 1e9
+
+
 class SeriesStats:
     """A ring buffer of one timing series (nanoseconds) with median / p99 / max."""
 
@@ -122,17 +183,28 @@ class SeriesStats:
 class LoopStats:
     """Timing of the loop: per-section compute time, period jitter, overruns, queue drops.
 
-    Sections are timed with ``time.perf_counter_ns`` (real compute, also in the simulator);
-    the period jitter ``|actual period - nominal|`` and the wake-up lateness are measured on
-    the loop's own clock (zero in lock-step).
+    Sections are timed twice: with ``time.perf_counter_ns`` (wall time, which includes waits
+    for the GIL and for the CPU) and with ``time.thread_time_ns`` (the loop thread's own CPU
+    time: what the loop's code costs, whatever else the machine runs); ``perceive`` only in
+    cycles that perceived a new frame (its figures are per frame). ``cpu`` is a cycle's
+    thread CPU time without an inline capture (in lock-step simulation that is the renderer,
+    which a robot's camera does not cost the loop). The period jitter ``|actual period -
+    nominal|`` and the wake-up lateness are measured on the loop's own clock: meaningless in
+    lock-step (simulated time), where they are not printed. ``floor`` is the jitter of an
+    empty loop at the same rate on the same machine (:func:`measure_floor`), when measured.
     """
 
-    def __init__(self, sections: tuple[str, ...], capacity: int = 1 << 16) -> None:
+    def __init__(self, sections: tuple[str, ...], capacity: int = 1 << 16,
+                 lockstep: bool = False) -> None:
         self.sections = {name: SeriesStats(capacity) for name in sections}
-        self.compute = SeriesStats(capacity)  #: all sections of a cycle
+        self.cpu_sections = {name: SeriesStats(capacity) for name in sections}
+        self.compute = SeriesStats(capacity)  #: all sections of a cycle, wall time
         self.compute_excl_capture = SeriesStats(capacity)  #: minus a capture done inline
+        self.cpu = SeriesStats(capacity)  #: thread CPU time, minus a capture done inline
         self.jitter = SeriesStats(capacity)
         self.lateness = SeriesStats(capacity)
+        self.lockstep = bool(lockstep)
+        self.floor: dict[str, float] | None = None
         self.cycles = 0
         self.overruns = 0
         self.skipped_deadlines = 0
@@ -145,30 +217,81 @@ class LoopStats:
             "decisions": self.decisions,
             "overruns": self.overruns,
             "skipped_deadlines": self.skipped_deadlines,
+            "lockstep": self.lockstep,
             "compute_ms": self.compute.summary_ms(),
             "compute_excl_capture_ms": self.compute_excl_capture.summary_ms(),
+            "cpu_ms": self.cpu.summary_ms(),
             "jitter_ms": self.jitter.summary_ms(),
+            "floor_ms": self.floor,
             "lateness_ms": self.lateness.summary_ms(),
             "sections_ms": {k: s.summary_ms() for k, s in self.sections.items()},
+            "cpu_sections_ms": {k: s.summary_ms() for k, s in self.cpu_sections.items()},
             "queue_drops": dict(drops or {}),
         }
 
 
+def measure_floor(rate_hz: float, seconds: float, clock: WallClock | None = None
+                  ) -> dict[str, float]:
+    """Period jitter of an empty loop at ``rate_hz`` on this machine now (ms): the floor the
+    loop's own jitter is judged against. Same clock and sleep as the loop; nothing else of
+    the loop runs, so what it shows is the rest of the machine (other processes, the
+    hypervisor). Blocks for ``seconds``.
+
+    Returns:
+        ``{"median", "p99", "max"}`` in ms, plus ``"seconds"`` and ``"rate_hz"``.
+    """
+    clock = clock or WallClock()
+    period = int(round(1e9 / rate_hz))
+    n = max(2, int(seconds * rate_hz))
+    series = SeriesStats(n)
+    t0 = time.monotonic_ns() + period
+    prev = None
+    for k in range(n):
+        clock.sleep_until(t0 + k * period)
+        now = time.monotonic_ns()
+        if prev is not None:
+            series.add(abs(now - prev - period))
+        prev = now
+    return {**series.summary_ms(), "seconds": float(seconds), "rate_hz": float(rate_hz)}
+
+
+def _fmt(d: dict[str, float]) -> str:
+    return f"median {d['median']:.3f} / p99 {d['p99']:.3f} / max {d['max']:.3f} ms"
+
+
 def format_summary(summary: dict) -> str:
-    """A few human-readable lines of :meth:`LoopStats.summary`."""
+    """A few human-readable lines of :meth:`LoopStats.summary`.
 
-    def fmt(d: dict[str, float]) -> str:
-        return f"median {d['median']:.3f} / p99 {d['p99']:.3f} / max {d['max']:.3f} ms"
-
+    Lock-step: the compute per section in the loop thread's CPU time, without the renderer;
+    no wall-clock jitter (simulated time has none). Wall clock: the same, plus the period
+    jitter beside the machine's floor measured in the same run.
+    """
+    cpu_sections = summary.get("cpu_sections_ms", summary["sections_ms"])
     lines = [
         f"cycles {summary['cycles']}, decisions {summary['decisions']}, "
         f"overruns {summary['overruns']} (skipped deadlines {summary['skipped_deadlines']})",
-        f"compute per cycle: {fmt(summary['compute_ms'])}",
-        f"compute excl. inline capture: {fmt(summary['compute_excl_capture_ms'])}",
-        f"period jitter: {fmt(summary['jitter_ms'])}",
+        f"compute per cycle, loop thread CPU time without the renderer: "
+        f"{_fmt(summary.get('cpu_ms', summary['compute_excl_capture_ms']))}",
     ]
-    for name, d in summary["sections_ms"].items():
-        lines.append(f"  {name:<10} {fmt(d)}")
+    lockstep = summary.get("lockstep", False)
+    for name, d in cpu_sections.items():
+        if lockstep and name == "capture":
+            lines.append(f"  {'renderer':<10} {_fmt(d)} (inline capture: not counted)")
+        else:
+            lines.append(f"  {name:<10} {_fmt(d)}")
+    if lockstep:
+        lines.append("period jitter: none to show (lock-step: the loop runs on simulated time)")
+    else:
+        lines.append(f"compute per cycle, wall time: {_fmt(summary['compute_excl_capture_ms'])}"
+                     " (includes waiting for the CPU and the GIL)")
+        j, floor = summary["jitter_ms"], summary.get("floor_ms")
+        lines.append(f"period jitter: {_fmt(j)}")
+        if floor:
+            margin = j["p99"] - floor["p99"]
+            lines.append(f"  floor (an empty loop at {floor['rate_hz']:g} Hz on this machine, "
+                         f"{floor['seconds']:g} s before the run): {_fmt(floor)}; loop p99 - "
+                         f"floor p99 = {margin:+.3f} ms")
+        lines.append(f"wake-up lateness: {_fmt(summary['lateness_ms'])}")
     if summary["queue_drops"]:
         lines.append("queue drops: " + ", ".join(f"{k} {v}" for k, v in
                                                  summary["queue_drops"].items()))

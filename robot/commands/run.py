@@ -235,6 +235,7 @@ def run_config(cfg, log=None, on_loop=None) -> RunResult:
                 clock = WallClock()
             if drive is None:
                 drive = _create(cfg.drive, "drive", world)
+        floor = _measure_floor(cfg, clock, log)
         drive = _open(drive, f"drive ({cfg.drive.backend})")
         if camera is None:
             if world is not None and cfg.run.clock == "wall" and cfg.camera.backend == "pybullet":
@@ -265,6 +266,13 @@ def run_config(cfg, log=None, on_loop=None) -> RunResult:
         loop = ControlLoop(drive, camera, controller, clock, cfg.loop, safety,
                            recorder=recorder, events=_events_of(clock), truth=truth,
                            can_tap=can_tap)
+        loop.stats.floor = floor
+        if can_tap is not None:  # CAN frames on the recorded time base (trial offsets)
+            can_tap.clock = lambda: clock.now_ns() + loop.stamp_offset_ns
+        if cfg.loop.pace_helpers and not loop.stats.lockstep:
+            for helper in (recorder, drive):
+                if hasattr(helper, "pace_with"):
+                    helper.pace_with(loop.idle)
         if sim is not None:
             sim.on_exit(lambda why, loop=loop: (log(f"FAULT: {why}; stopping the motors"),
                                                 loop.request_stop(why)))
@@ -333,6 +341,19 @@ def run_config(cfg, log=None, on_loop=None) -> RunResult:
     if loop is not None:
         result.summary = loop.summary()
     return result
+
+
+def _measure_floor(cfg, clock, log) -> dict | None:
+    """On the wall clock: the jitter of an empty loop at the loop's rate, before the devices
+    are opened (their threads are not running yet; a simulator child already is)."""
+    from robot.timing import is_lockstep, measure_floor
+
+    if is_lockstep(clock) or cfg.run.floor_s <= 0:
+        return None
+    floor = measure_floor(cfg.loop.rate_hz, cfg.run.floor_s)
+    log(f"machine floor (an empty {cfg.loop.rate_hz:g} Hz loop, {cfg.run.floor_s:g} s): period "
+        f"jitter median {floor['median']:.3f} / p99 {floor['p99']:.3f} ms")
+    return floor
 
 
 def _open_recorder(cfg, log):

@@ -39,8 +39,8 @@ def record_tick(rec: Recorder, k: int, t: int, img: np.ndarray | None) -> None:
     rec.write_image("/camera/image", img, t, seq=k)
     rec.write("/perception/features", {"ball": [0.1, 0.5, 0.5, 0.02], "goal": [0.0] * 11,
                                        "robot": [0.0] * 5, "ball_visible": True}, t)
-    rec.write("/estimator/state", {"keeper": [0.1, 0.2, 0.3, 0.4], "ball": [0.5] * 4,
-                                   "goal": [0.1, 0.2]}, t)
+    rec.write("/estimator/state", {"keeper": {"x": [0.1, 0.2, 0.3, 0.4], "lost": 0,
+                                              "age_steps": 0}}, t)
     rec.write("/policy/action", {"action": k % 7}, t)
     rec.write("/drive/command", {"modules": [{"speed_mps": 0.2, "steer_rad": 0.1}] * 4}, t)
     rec.write("/drive/state", {"modules": [{"speed_mps": 0.2, "steer_rad": 0.1}] * 4,

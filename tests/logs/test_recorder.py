@@ -171,3 +171,29 @@ def test_uncreatable_file_fails_at_construction(tmp_path):
 
     with pytest.raises(LogWriteError, match="folder exists"):
         Recorder(tmp_path / "missing" / "x.mcap")
+
+
+def test_a_batch_is_one_hand_off_written_as_one_message_each(tmp_path):
+    path = tmp_path / "batch.mcap"
+    frames = [(1000 + k, {"arbitration_id": k, "data_hex": "00"}) for k in range(5)]
+    frames[2] = (-1, frames[2][1])  # a bad stamp: only that message is rejected
+    with Recorder(path, RecorderConfig(validate=True)) as rec:
+        assert rec.write_batch("/can/frames", frames)
+        assert rec.write_batch("/can/frames", [])
+        assert rec.stats.handed == 5
+    assert rec.stats.rejected == 1
+    got = [(m.stamp_ns, m.value["arbitration_id"]) for m in read_messages(path, "/can/frames")]
+    assert got == [(1000, 0), (1001, 1), (1003, 3), (1004, 4)]
+
+
+def test_a_full_queue_counts_every_message_of_a_dropped_batch(tmp_path):
+    rec = _HeldRecorder(tmp_path / "full.mcap", RecorderConfig(queue_size=2))
+    for b in range(5):
+        rec.write_batch("/can/frames", [(10 * b + k, {"arbitration_id": b, "data_hex": ""})
+                                        for k in range(3)])
+    rec.release.set()
+    stats = rec.finish()
+    assert (stats.handed, stats.dropped) == (15, 9)  # three whole batches of 3
+    kept = [m.value["arbitration_id"] for m in read_messages(tmp_path / "full.mcap",
+                                                             "/can/frames")]
+    assert kept == [3, 3, 3, 4, 4, 4]

@@ -29,6 +29,7 @@ TEMPLATE = "run-{start:%Y%m%dT%H%M%S}.mcap"
 CONFIG = """
 [run]
 clock = "wall"
+floor_s = 0
 [safety]
 auto_arm = true
 [drive]
@@ -173,5 +174,5 @@ def test_a_config_record_folder_keeps_its_trailing_separator(tmp_path):
     from robot.config import load_config
 
     path = tmp_path / "c.toml"
-    path.write_text(CONFIG.replace('clock = "wall"', 'clock = "wall"\nrecord = "logs/"'))
+    path.write_text(CONFIG.replace('floor_s = 0', 'floor_s = 0\nrecord = "logs/"'))
     assert load_config(path).run.record == f"{tmp_path}/logs/"
