@@ -9,21 +9,11 @@ import pytest
 from hal.errors import ConfigError
 from robot.cli import main
 from robot.config import config_from_dict, load_config
+from tests.robot.run_child import FAKE_WALL
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 
-FAKE = """
-[run]
-clock = "wall"
-duration_s = 0.3
-[safety]
-auto_arm = true
-[drive]
-backend = "fake"
-[camera]
-backend = "fake"
-paced = true
-"""
+FAKE = FAKE_WALL.replace("floor_s = 0", "floor_s = 0\nduration_s = 0.3")
 
 
 def write(tmp_path, text: str) -> str:

@@ -7,7 +7,6 @@ import os
 import signal
 import subprocess
 import sys
-import threading
 import time
 from pathlib import Path
 
@@ -23,27 +22,16 @@ from logs.files import (
 )
 from logs.recorder import Recorder
 from robot.cli import main
+from tests.robot.run_child import FAKE_WALL, RunChild
 
 ROOT = Path(__file__).resolve().parents[2]
 TEMPLATE = "run-{start:%Y%m%dT%H%M%S}.mcap"
-CONFIG = """
-[run]
-clock = "wall"
-floor_s = 0
-[safety]
-auto_arm = true
-[drive]
-backend = "fake"
-[camera]
-backend = "fake"
-paced = true
-"""
 
 
 @pytest.fixture
 def fake_config(tmp_path) -> Path:
     path = tmp_path / "fake.toml"
-    path.write_text(CONFIG)
+    path.write_text(FAKE_WALL)
     return path
 
 
@@ -92,26 +80,10 @@ def test_a_sigkilled_run_then_a_restart_leaves_the_first_log_recoverable(fake_co
                                                                           tmp_path):
     folder = tmp_path / "logs"
     record = str(folder / TEMPLATE)
-    proc = subprocess.Popen([sys.executable, "-m", "robot", "run", "--config", str(fake_config),
-                             "--record", record], cwd=ROOT, stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True,
-                            env={**os.environ, "PYTHONPATH": str(ROOT)})
-    lines: list[str] = []
-    reader = threading.Thread(target=lambda: lines.extend(proc.stdout), daemon=True)
-    reader.start()
-    try:
-        end = time.monotonic() + 30
-        while not any("loop running" in x for x in lines) and time.monotonic() < end:
-            assert proc.poll() is None, "".join(lines)
-            time.sleep(0.05)
-        time.sleep(2.0)  # a few chunks reach the disk (one every 0.8 s)
-        proc.send_signal(signal.SIGKILL)
-        proc.wait(timeout=10)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-    reader.join(5)
+    child = RunChild("--config", str(fake_config), "--record", record)
+    child.wait_running()
+    time.sleep(2.0)  # a few chunks reach the disk (one every 0.8 s)
+    child.signal(signal.SIGKILL)
     (killed,) = folder.glob("*.mcap")
     assert unfinished_logs(folder, template_glob(TEMPLATE)) == [killed]
     result = subprocess.run([sys.executable, "-m", "robot", "run", "--config",
@@ -174,5 +146,5 @@ def test_a_config_record_folder_keeps_its_trailing_separator(tmp_path):
     from robot.config import load_config
 
     path = tmp_path / "c.toml"
-    path.write_text(CONFIG.replace('floor_s = 0', 'floor_s = 0\nrecord = "logs/"'))
+    path.write_text(FAKE_WALL.replace('floor_s = 0', 'floor_s = 0\nrecord = "logs/"'))
     assert load_config(path).run.record == f"{tmp_path}/logs/"
