@@ -20,10 +20,15 @@ The figures, with their targets as ratios to this machine's floor (it moves from
 * compute per cycle in the loop thread's CPU time (no rendering: the camera's renderer is in
   another process), target p99 <= 3 ms; and the same in wall time;
 * perception per frame inside the loop against perception alone, in the same process after
-  the run on frames of the run (thread CPU and wall time): what the loop's other threads
-  (capture, recorder, CAN receive) cost perception;
-* ``--compare-recording``: the whole run twice, without and with recording, and the ratio of
-  the compute per cycle (target <= 1.10).
+  the run on frames of the run (thread CPU and wall time), back to back and paced at the
+  loop's rate: the paced figure is the fair one (a sleep between frames leaves caches and
+  clocks cold, which costs perception 1.3-1.5x here by itself); the rest is what the loop's
+  other threads (capture, recorder, CAN receive) cost it;
+* ``--compare-recording``: the whole run twice, without and with recording, and what the
+  recording adds to the compute per cycle (target <= 10 %). Wall-clock runs do not repeat
+  and perception's cost follows what the camera sees (a visible ball costs 3x an empty
+  field), so the compare takes perception out: the rest of the cycle directly, perception by
+  its ratio to perception alone in its own run.
 
     python benchmarks/bench_loop.py [--duration 60] [--in-process] [--drive can|pybullet]
                                     [--capture thread|triggered] [--switch-interval-ms 0.5]
@@ -61,7 +66,8 @@ def config(args, record: str) -> dict:
                 "floor_s": args.floor},
         "loop": {"rate_hz": 30.0, "capture": args.capture, "rt_priority": args.rt_priority,
                  "cpu": args.cpu, "record_can_frames": args.drive == "can",
-                 "pace_helpers": not args.no_pace},
+                 "pace_helpers": not args.no_pace,
+                 "perception_threads": args.perception_threads},
         "safety": {"auto_arm": True},
         "drive": drive,
         "camera": {"backend": "pybullet", "width": 320, "height": 240},
@@ -88,22 +94,29 @@ class FrameKeeper:
         return self.extract(image)
 
 
-def perception_alone(extract, frames: list[np.ndarray], repeats: int = 5) -> dict:
+def perception_alone(extract, frames: list[np.ndarray], period_s: float,
+                     repeats: int = 3) -> dict:
     """Per-frame perception, ms (median / p99 in thread CPU and wall time), nothing else of
-    ours running."""
+    ours running: back to back (what ``bench_perception`` measures: warm caches), and paced
+    at the loop's rate (a sleep between frames, as in the loop: caches and clocks go cold)."""
     for f in frames[:5]:
         extract(f)
-    cpu, wall = [], []
-    for _ in range(repeats):
-        for f in frames:
-            t0, c0 = time.perf_counter_ns(), time.thread_time_ns()
-            extract(f)
-            wall.append(time.perf_counter_ns() - t0)
-            cpu.append(time.thread_time_ns() - c0)
-    c, w = np.array(cpu) / 1e6, np.array(wall) / 1e6
-    return {"cpu_median": float(np.median(c)), "cpu_p99": float(np.percentile(c, 99)),
-            "wall_median": float(np.median(w)), "wall_p99": float(np.percentile(w, 99)),
-            "frames": len(frames)}
+    out = {"frames": len(frames)}
+    for mode in ("back_to_back", "paced"):
+        cpu, wall = [], []
+        for _ in range(repeats):
+            for f in frames:
+                if mode == "paced":
+                    time.sleep(period_s)
+                t0, c0 = time.perf_counter_ns(), time.thread_time_ns()
+                extract(f)
+                wall.append(time.perf_counter_ns() - t0)
+                cpu.append(time.thread_time_ns() - c0)
+        c, w = np.array(cpu) / 1e6, np.array(wall) / 1e6
+        out[mode] = {"cpu_median": float(np.median(c)), "cpu_p99": float(np.percentile(c, 99)),
+                     "wall_median": float(np.median(w)),
+                     "wall_p99": float(np.percentile(w, 99))}
+    return out
 
 
 def run_once(args, record: str) -> dict:
@@ -121,7 +134,8 @@ def run_once(args, record: str) -> dict:
     wall = time.perf_counter() - t0
     s = result.summary
     print(format_summary(s))
-    alone = perception_alone(keeper.extract, keeper.frames) if keeper.frames else None
+    alone = (perception_alone(keeper.extract, keeper.frames, 1 / 30) if keeper.frames
+             else None)
     loop = seen.get("loop")
     can = loop.drive.stats if loop is not None and hasattr(loop.drive, "stats") else None
     return {"summary": s, "alone": alone, "wall_s": wall, "result": result, "can": can}
@@ -145,11 +159,13 @@ def report(args, out: dict, label: str) -> None:
     if alone:
         print(f"perception per frame in the loop: CPU median {pc['median']:.3f} / p99 "
               f"{pc['p99']:.3f} ms, wall median {pw['median']:.3f} / p99 {pw['p99']:.3f} ms")
-        print(f"perception alone ({alone['frames']} frames of the run, same process): CPU "
-              f"median {alone['cpu_median']:.3f} / p99 {alone['cpu_p99']:.3f} ms, wall median "
-              f"{alone['wall_median']:.3f} / p99 {alone['wall_p99']:.3f} ms")
-        print(f"loop / alone, median: CPU {pc['median'] / alone['cpu_median']:.2f}x, wall "
-              f"{pw['median'] / alone['wall_median']:.2f}x")
+        for mode, what in (("back_to_back", "back to back"), ("paced", "paced at 30 Hz")):
+            a = alone[mode]
+            print(f"perception alone, {what} ({alone['frames']} frames of the run, same "
+                  f"process): CPU median {a['cpu_median']:.3f} / p99 {a['cpu_p99']:.3f} ms, "
+                  f"wall median {a['wall_median']:.3f} / p99 {a['wall_p99']:.3f} ms; loop / "
+                  f"alone: CPU {pc['median'] / a['cpu_median']:.2f}x, wall "
+                  f"{pw['median'] / a['wall_median']:.2f}x")
     print(f"overruns {s['overruns']} in {s['cycles']} cycles; {out['wall_s']:.1f} s wall; "
           f"stopped by {out['result'].stopped_by}; recorder drops "
           f"{s['queue_drops'].get('recorder', 0)}")
@@ -157,6 +173,35 @@ def report(args, out: dict, label: str) -> None:
     if can:
         print(f"CAN drive: rx {can.get('rx_frames', 0)} frames, tx {can.get('tx_frames', 0)}, "
               f"faults {can.get('faults', 0)}, rx errors {can.get('rx_errors', 0)}")
+
+
+def _split(out: dict) -> tuple[float, float, float]:
+    """Per cycle, ms of thread CPU time: (all, perception, the rest) as means."""
+    s = out["summary"]
+    total = s["cpu_ms"]["mean"]
+    p = s["cpu_sections_ms"]["perceive"]
+    perception = p["mean"] * p["n"] / max(1, s["cycles"]) if p["n"] else 0.0
+    return total, perception, total - perception
+
+
+def compare(without: dict, with_: dict) -> None:
+    """What recording costs the loop, from two runs whose scenes differ (wall-clock runs do
+    not repeat: perception's cost follows what the camera sees). So perception is taken out:
+    the rest of the cycle is compared directly, perception by its ratio to perception alone
+    at the same pace in its own run."""
+    (a_all, a_p, a_rest), (_, _, b_rest) = _split(without), _split(with_)
+    ratio = {k: out["summary"]["cpu_sections_ms"]["perceive"]["median"]
+             / out["alone"]["paced"]["cpu_median"]
+             for k, out in (("without", without), ("with", with_)) if out["alone"]}
+    extra_rest = b_rest - a_rest
+    extra_perception = a_p * (ratio["with"] / ratio["without"] - 1) if len(ratio) == 2 else 0.0
+    share = (extra_rest + extra_perception) / a_all if a_all else float("nan")
+    print(f"recording everything, per cycle in thread CPU time: the loop without perception "
+          f"{a_rest:.4f} -> {b_rest:.4f} ms ({extra_rest:+.4f}); perception in the loop / alone "
+          f"{ratio.get('without', float('nan')):.2f}x -> {ratio.get('with', float('nan')):.2f}x "
+          f"({extra_perception:+.3f} ms); together {100 * share:+.1f} % of the loop's "
+          f"{a_all:.3f} ms (target <= +{100 * (RECORDING_OVERHEAD - 1):.0f} %): "
+          f"{'MET' if share <= RECORDING_OVERHEAD - 1 else 'NOT MET'}")
 
 
 def main() -> None:
@@ -181,6 +226,8 @@ def main() -> None:
     ap.add_argument("--no-pace", action="store_true",
                     help="let the recorder and CAN receive threads run while the loop computes "
                          "([loop] pace_helpers = false)")
+    ap.add_argument("--perception-threads", type=int, default=1,
+                    help="OpenCV threads ([loop] perception_threads; 0 = OpenCV's default)")
     ap.add_argument("--rt-priority", type=int, default=0, help="SCHED_FIFO priority (0 = off)")
     ap.add_argument("--cpu", type=int, default=-1, help="pin the loop thread (-1 = off)")
     args = ap.parse_args()
@@ -211,12 +258,7 @@ def main() -> None:
         outs[label] = run_once(args, path)
         report(args, outs[label], label)
     if args.compare_recording:
-        a, b = (outs[k]["summary"]["cpu_ms"] for k in ("without recording", "with recording"))
-        ratio = b["median"] / a["median"]
-        print(f"recording everything: compute per cycle (thread CPU) median {a['median']:.3f} "
-              f"-> {b['median']:.3f} ms ({ratio:.2f}x), p99 {a['p99']:.3f} -> {b['p99']:.3f} ms "
-              f"(target <= {RECORDING_OVERHEAD:.2f}x): "
-              f"{'MET' if ratio <= RECORDING_OVERHEAD else 'NOT MET'}")
+        compare(outs["without recording"], outs["with recording"])
     print(f"pybullet imported in the loop's process: {'pybullet' in sys.modules}")
     for note in next(iter(outs.values()))["result"].notes or ["real-time priority / pinning: "
                                                               "not requested"]:

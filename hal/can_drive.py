@@ -212,6 +212,11 @@ class CanDrive(DriveBase):
     def bus(self) -> can.BusABC | None:
         return self._bus
 
+    @property
+    def rx_thread(self) -> threading.Thread | None:
+        """The receive thread (``receive_thread = true``, between configure and close)."""
+        return self._thread
+
     def pace_with(self, window) -> None:
         """Receive (Python work that takes the GIL) only inside ``window`` (``left() -> s``,
         ``wait(timeout_s, at_least_s) -> s``: the control loop's sleep,

@@ -175,10 +175,12 @@ _SPECS = (
         {"ball": _num_array(4, "area, centroid x, y, radius (normalised)"),
          "goal": _num_array(11, "area, centroid x, y, 4 corners x, y (normalised)"),
          "robot": _num_array(5, "area, centroid x, y, bbox width, height (normalised)"),
-         "ball_visible": _BOOL, "goal_visible": _BOOL, "robot_visible": _BOOL, **_STEP},
+         "ball_visible": _BOOL, "goal_visible": _BOOL, "robot_visible": _BOOL, **_STEP,
+         "width": _INT, "height": _INT},
         required=("ball", "goal", "robot"), extra=True, title="image features y(t)"),
         description="perception.Features of every perceived frame (stamp = the frame's; "
-                    "frame_seq = its sequence number, step = the loop cycle)"),
+                    "frame_seq = its sequence number, step = the loop cycle; the image's "
+                    "width and height, px)"),
     ChannelSpec("/estimator/state", KIND_JSON, "soccerbot.EstimatorState", _obj(
         {**_STEP, "ball": _OBJECT_STATE, "goal": _OBJECT_STATE, "keeper": _OBJECT_STATE},
         extra=True, title="estimated state x(t) per object"),

@@ -368,6 +368,11 @@ class Recorder:
         self._gate = window
 
     @property
+    def thread(self) -> threading.Thread:
+        """The writer thread (e.g. to give it a scheduling priority)."""
+        return self._thread
+
+    @property
     def error(self) -> LogWriteError | None:
         """The error that stopped the recording, or None."""
         return self._error

@@ -39,6 +39,7 @@ import numpy as np
 from hal.errors import HalError
 from hal.types import DriveCommand, Frame
 from robot import safety as S
+from robot.scheduling import apply_helper_priority, apply_realtime  # noqa: F401 - re-export
 from robot.timing import Clock, IdleWindow, LoopStats, is_lockstep
 from sim.field import CONTROL_PERIOD_S
 from sim.kinematics import NUM_ACTIONS, twist_of_action, twist_to_modules
@@ -138,6 +139,10 @@ class CaptureThread:
     def start(self) -> CaptureThread:
         self._thread.start()
         return self
+
+    @property
+    def thread(self) -> threading.Thread:
+        return self._thread
 
     def latest(self) -> Frame | None:
         with self._lock:
@@ -272,6 +277,11 @@ class ControlLoop:
     @property
     def applied(self) -> DriveCommand:
         return self._applied
+
+    @property
+    def capture_thread(self) -> threading.Thread | None:
+        """The capture thread (``"thread"``/``"triggered"`` capture, once started)."""
+        return self._capture.thread if self._capture is not None else None
 
     def drops(self) -> dict[str, int]:
         out = {}
@@ -552,28 +562,3 @@ class ControlLoop:
             if self._capture is not None:
                 self._capture.stop()
                 self._capture = None
-
-
-def apply_realtime(priority: int, cpu: int) -> list[str]:
-    """Give the calling thread SCHED_FIFO ``priority`` and pin it to ``cpu``, when permitted.
-
-    Returns:
-        One line per request saying what was done or why not (never raises for permissions).
-    """
-    import os
-
-    notes = []
-    if cpu >= 0:
-        try:
-            os.sched_setaffinity(0, {cpu})
-            notes.append(f"loop thread pinned to CPU {cpu}")
-        except (OSError, AttributeError) as err:
-            notes.append(f"CPU pinning to {cpu} not applied: {err}")
-    if priority > 0:
-        try:
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
-            notes.append(f"loop thread runs SCHED_FIFO priority {priority}")
-        except (OSError, AttributeError) as err:
-            notes.append(f"real-time priority {priority} not applied ({err}); needs "
-                         "CAP_SYS_NICE or LimitRTPRIO (see deploy/soccerbot.service)")
-    return notes

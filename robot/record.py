@@ -14,14 +14,15 @@ Per cycle:
     the drive is CAN and ``[loop] record_can_frames``), trial events, ``/loop/timing``.
 
 Everything handed over is either immutable or built fresh here; the recorder encodes it on
-its own thread. ``step`` is the loop's cycle index (0-based, counted over the whole run) and
+its own thread. Camera images are handed over without a copy: every camera of ``hal`` returns
+a new array per frame and the loop never writes into one (a camera that reuses its buffer
+must copy in ``read``). ``step`` is the loop's cycle index (0-based, counted over the whole run) and
 ``trial`` the index of :meth:`robot.loop.ControlLoop.run` calls (the controller is reset at
 each): a replay matches frames and decisions by them.
 """
 
 from __future__ import annotations
 
-import collections
 import time
 from collections.abc import Callable
 from typing import Any
@@ -33,37 +34,38 @@ class CanFrameTap:
     """Collects the CAN frames a drive sends and receives until the loop takes them.
 
     Pass to ``hal.can_drive.CanDrive.tap``; ``record`` may be called from the drive's
-    receive thread (a ``deque`` append is atomic), :meth:`drain` from the loop's thread.
+    receive thread, :meth:`drain` from the loop's thread (a lock around a list: the loop takes
+    the whole list at once, whatever its length).
 
     Args:
         clock: stamp of a frame, ns, on the loop's recorded time base (the loop clock plus
             its ``stamp_offset_ns``; called in ``record``).
-        maxlen: frames kept before the oldest are dropped (counted in ``dropped``).
+        maxlen: frames kept before new ones are dropped (counted in ``dropped``).
     """
 
     def __init__(self, clock: Callable[[], int] = time.monotonic_ns,
                  maxlen: int = 8192) -> None:
+        import threading
+
         self.clock = clock
-        self._frames: collections.deque = collections.deque(maxlen=maxlen)
+        self.maxlen = int(maxlen)
+        self._frames: list = []
+        self._lock = threading.Lock()
         self.dropped = 0
 
     def record(self, frame: Any, *, rx: bool = True) -> None:
-        q = self._frames
-        if len(q) == q.maxlen:
-            self.dropped += 1
         frame.is_rx = rx
-        q.append((self.clock(), frame))
+        item = (self.clock(), frame)
+        with self._lock:
+            if len(self._frames) >= self.maxlen:
+                self.dropped += 1
+                return
+            self._frames.append(item)
 
     def drain(self) -> list[tuple[int, Any]]:
-        """``(stamp_ns, can.Message)`` pairs, oldest first; empties the tap (safe against a
-        concurrent ``record``)."""
-        out = []
-        q = self._frames
-        while q:
-            try:
-                out.append(q.popleft())
-            except IndexError:
-                break
+        """``(stamp_ns, can.Message)`` pairs, oldest first; empties the tap."""
+        with self._lock:
+            out, self._frames = self._frames, []
         return out
 
 
@@ -94,26 +96,25 @@ class LoopRecorder:
         rec = self.rec
         stamp = frame.stamp_ns + off
         every = self.images_every
+        msg = None
         if features is not None:
-            rec.write("/perception/features", {
-                "ball": features.ball, "goal": features.goal, "robot": features.robot,
-                "ball_visible": bool(features.ball_visible),
-                "goal_visible": bool(features.goal_visible),
-                "robot_visible": bool(features.robot_visible),
-                "frame_seq": int(frame.seq), "step": step}, stamp)
+            h, w = frame.image.shape[:2]
+            # One dict for the features and the overlay (read-only from here on).
+            msg = {"ball": features.ball, "goal": features.goal, "robot": features.robot,
+                   "ball_visible": bool(features.ball_visible),
+                   "goal_visible": bool(features.goal_visible),
+                   "robot_visible": bool(features.robot_visible),
+                   "frame_seq": int(frame.seq), "step": step, "width": w, "height": h}
+            rec.write("/perception/features", msg, stamp)
         if every and frame.seq % every == 0 and frame.seq != self._recorded_seq:
             self._recorded_seq = frame.seq
             if self._has_images:
-                rec.write_image("/camera/image", frame.image, stamp, seq=frame.seq)
+                rec.write_image("/camera/image", frame.image, stamp, seq=frame.seq,
+                                copy=False)
             else:
                 rec.write("/camera/image", frame, stamp)
-            if features is not None:
-                h, w = frame.image.shape[:2]
-                rec.write("/perception/overlay", {
-                    "width": w, "height": h, "ball": features.ball, "goal": features.goal,
-                    "robot": features.robot, "ball_visible": bool(features.ball_visible),
-                    "goal_visible": bool(features.goal_visible),
-                    "robot_visible": bool(features.robot_visible)}, stamp)
+            if msg is not None:
+                rec.write("/perception/overlay", msg, stamp)
 
     def decision(self, stamp: int, step: int, trial: int, frame_seq: int, action: int,
                  info: dict) -> None:

@@ -169,14 +169,18 @@ class SeriesStats:
         return self._buf[: min(self._n, len(self._buf))]
 
     def summary_ms(self) -> dict[str, float]:
-        """``{"median": , "p99": , "max": }`` in milliseconds (NaN when empty)."""
+        """``{"median", "p99", "max", "mean"}`` in milliseconds (NaN when empty) and ``"n"``,
+        the number of values."""
         v = self.values()
         if len(v) == 0:
-            return {"median": float("nan"), "p99": float("nan"), "max": float("nan")}
+            nan = float("nan")
+            return {"median": nan, "p99": nan, "max": nan, "mean": nan, "n": 0}
         return {
             "median": float(np.median(v)) / 1e6,
             "p99": float(np.percentile(v, 99)) / 1e6,
             "max": float(v.max()) / 1e6,
+            "mean": float(v.mean()) / 1e6,
+            "n": int(len(v)),
         }
 
 
@@ -289,8 +293,9 @@ def format_summary(summary: dict) -> str:
         if floor:
             margin = j["p99"] - floor["p99"]
             lines.append(f"  floor (an empty loop at {floor['rate_hz']:g} Hz on this machine, "
-                         f"{floor['seconds']:g} s before the run): {_fmt(floor)}; loop p99 - "
-                         f"floor p99 = {margin:+.3f} ms")
+                         f"{floor['seconds']:g} s before the run, "
+                         f"{floor.get('scheduling', 'normal priority')}): {_fmt(floor)}; "
+                         f"loop p99 - floor p99 = {margin:+.3f} ms")
         lines.append(f"wake-up lateness: {_fmt(summary['lateness_ms'])}")
     if summary["queue_drops"]:
         lines.append("queue drops: " + ", ".join(f"{k} {v}" for k, v in

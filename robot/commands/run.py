@@ -201,8 +201,9 @@ def run_config(cfg, log=None, on_loop=None) -> RunResult:
         on_loop: called with the :class:`robot.loop.ControlLoop` before it runs (tests).
     """
     from hal.errors import HalError
-    from robot.loop import ControlLoop, apply_realtime
+    from robot.loop import ControlLoop
     from robot.safety import SafetyMonitor
+    from robot.scheduling import apply_helper_priority, apply_realtime
     from robot.timing import RealTimeSimClock, RestampedCamera, WallClock
 
     if log is None:
@@ -287,6 +288,9 @@ def run_config(cfg, log=None, on_loop=None) -> RunResult:
         previous = _install_signals(loop, safety, log)
         loop.start()  # the capture thread first: threads inherit the policy set below
         result.notes = apply_realtime(cfg.loop.rt_priority, cfg.loop.cpu)
+        result.notes += apply_helper_priority(
+            (getattr(recorder, "thread", None), getattr(drive, "rx_thread", None),
+             loop.capture_thread), cfg.loop.rt_priority)
         if cfg.run.clock == "wall":
             # A thread holding the GIL (recorder, CAN receive, simulator) hands it to the
             # waking loop thread after at most this long (CPython's default: 5 ms).
@@ -345,14 +349,32 @@ def run_config(cfg, log=None, on_loop=None) -> RunResult:
 
 def _measure_floor(cfg, clock, log) -> dict | None:
     """On the wall clock: the jitter of an empty loop at the loop's rate, before the devices
-    are opened (their threads are not running yet; a simulator child already is)."""
+    are opened (their threads are not running yet; a simulator child already is), with the
+    loop thread's real-time priority and pinning when they are permitted (then restored, so
+    that the threads started next do not inherit them)."""
+    import os
+
+    from robot.scheduling import apply_realtime
     from robot.timing import is_lockstep, measure_floor
 
     if is_lockstep(clock) or cfg.run.floor_s <= 0:
         return None
-    floor = measure_floor(cfg.loop.rate_hz, cfg.run.floor_s)
-    log(f"machine floor (an empty {cfg.loop.rate_hz:g} Hz loop, {cfg.run.floor_s:g} s): period "
-        f"jitter median {floor['median']:.3f} / p99 {floor['p99']:.3f} ms")
+    affinity = os.sched_getaffinity(0) if hasattr(os, "sched_getaffinity") else None
+    notes = apply_realtime(cfg.loop.rt_priority, cfg.loop.cpu)
+    try:
+        floor = measure_floor(cfg.loop.rate_hz, cfg.run.floor_s)
+    finally:
+        if cfg.loop.rt_priority > 0 and hasattr(os, "sched_setscheduler"):
+            try:
+                os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+            except OSError:
+                pass
+        if affinity is not None and cfg.loop.cpu >= 0:
+            os.sched_setaffinity(0, affinity)
+    how = "; ".join(n for n in notes if "not applied" not in n) or "normal priority"
+    log(f"machine floor (an empty {cfg.loop.rate_hz:g} Hz loop, {cfg.run.floor_s:g} s, {how}): "
+        f"period jitter median {floor['median']:.3f} / p99 {floor['p99']:.3f} ms")
+    floor["scheduling"] = how
     return floor
 
 
