@@ -3,7 +3,10 @@
 Imports nothing of the project (see DESIGN.md). The heavy parts (mcap, cv2, protobuf) are
 imported when first used.
 
-* :class:`~logs.recorder.Recorder` - bounded hand-off + writer thread -> MCAP (zstd chunks).
+* :class:`~logs.recorder.Recorder` - bounded hand-off + writer thread -> MCAP (zstd chunks);
+  its settings and counters in :mod:`logs.recorder_config`.
+* :mod:`logs.files` - new file per run, killed runs recovered at start-up, retention.
+* :mod:`logs.overlay` - the perception overlay as foxglove.ImageAnnotations.
 * :mod:`logs.channels` - every topic and its schema.
 * :func:`~logs.reader.read_messages` - by topic and time range, seeking or streaming.
 * :func:`~logs.recover.recover` - rebuild an indexed file from one cut short.
