@@ -179,6 +179,8 @@ class CanDrive(DriveBase):
         self._clock, self._sleep = clock, sleep
         self._recorder = recorder
         self._own_recorder = None
+        self._taps: tuple = ()
+        self._gate = None
         names = self.config.node_names()
         self._drive = [_Axis(n, names[n]) for n in self.config.drive_node_ids]
         self._steer = [_Axis(n, names[n]) for n in self.config.steer_node_ids]
@@ -209,6 +211,26 @@ class CanDrive(DriveBase):
     @property
     def bus(self) -> can.BusABC | None:
         return self._bus
+
+    @property
+    def rx_thread(self) -> threading.Thread | None:
+        """The receive thread (``receive_thread = true``, between configure and close)."""
+        return self._thread
+
+    def pace_with(self, window) -> None:
+        """Receive (Python work that takes the GIL) only inside ``window`` (``left() -> s``,
+        ``wait(timeout_s, at_least_s) -> s``: the control loop's sleep,
+        ``robot.timing.IdleWindow``), so the receive thread never interrupts the loop's
+        compute. Frames wait in the bus's buffer meanwhile (a few ms, against the 250 ms node
+        timeout); a cycle that computes for longer than 10 ms (an activation waiting for the
+        nodes) does not hold the receiving up. ``None`` = receive at any time."""
+        self._gate = window
+
+    def tap(self, sink) -> None:
+        """Also hand every frame sent and received to ``sink.record(frame, rx=bool)``
+        (the control loop's recording, ``robot.record.CanFrameTap``). ``record`` runs on
+        the thread that sends or receives: it must not block."""
+        self._taps = (*self._taps, sink)
 
     def feedback_latencies_ns(self) -> np.ndarray:
         """Set-point -> next encoder estimate of the same axis, ns; returns and clears."""
@@ -367,9 +389,12 @@ class CanDrive(DriveBase):
             with self._lock:
                 self._stats["send_errors"] += 1
             raise error
-        if self._recorder is not None:
+        if self._recorder is not None or self._taps:
             frame.timestamp = time.time()
-            self._recorder.record(frame, rx=False)
+            if self._recorder is not None:
+                self._recorder.record(frame, rx=False)
+            for sink in self._taps:
+                sink.record(frame, rx=False)
 
     def _stop_axes(self) -> None:
         """Best effort: zero speed on every drive axis, steering held (feeds the watchdogs)."""
@@ -429,6 +454,8 @@ class CanDrive(DriveBase):
         stats["rx_frames"] += 1
         if self._recorder is not None:
             self._recorder.record(frame, rx=True)
+        for sink in self._taps:
+            sink.record(frame, rx=True)
         try:
             msg = cp.decode(frame.arbitration_id, frame.data, is_extended_id=frame.is_extended_id,
                             is_remote_frame=frame.is_remote_frame,
@@ -471,8 +498,17 @@ class CanDrive(DriveBase):
         assert bus is not None
         last_check = 0
         while not self._stop_rx.is_set():
+            timeout = 0.005
+            gate = self._gate
+            if gate is not None:
+                left = gate.left()
+                if left < 0.0005 and not gate.overdue(0.01):
+                    left = gate.wait(0.01, 0.0005)  # the loop computes: wait for its sleep
+                if left >= 0.0005:
+                    timeout = min(timeout, left)
+                # else the loop has computed for 10 ms (a long call): receive anyway
             try:
-                frame = bus.recv(timeout=0.005)
+                frame = bus.recv(timeout=timeout)
             except can.CanError:
                 with self._lock:
                     self._stats["rx_errors"] += 1

@@ -29,7 +29,10 @@ Decisions:
 * ``finish()`` runs on ``with`` exit, at interpreter exit (``atexit``) and, when asked
   (``handle_signals=True``), on SIGINT/SIGTERM, after which the previous handler runs.
 * The writer is a Python thread: JPEG encoding, zstd and file writes release the GIL, JSON
-  encoding does not (a few microseconds per message).
+  encoding does not (a few microseconds per message). :meth:`Recorder.pace_with` makes it
+  work only while the control loop sleeps (``robot.timing.IdleWindow``), so it never takes
+  the GIL from the loop mid-cycle; at 30 Hz the loop sleeps ~90 % of the time, far more than
+  the writer needs.
 """
 
 from __future__ import annotations
@@ -39,131 +42,69 @@ import collections
 import dataclasses
 import logging
 import math
-import operator
 import os
 import signal
 import threading
 import time
-from collections.abc import Mapping
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 
 from logs import channels as ch
 from logs.errors import LogWriteError, UnknownTopicError
+from logs.files import lock_file
+from logs.recorder_config import RecorderConfig, RecorderStats, rotated_path  # noqa: F401
+from logs.recorder_config import check_stamp as _check_stamp
+from logs.recorder_config import encode_image as _encode_image
+from logs.recorder_config import json_of as _json_of
 
 log = logging.getLogger(__name__)
 
 #: bytes a message costs in a chunk besides its payload (opcode, length, header fields)
 _MESSAGE_OVERHEAD = 31
-
-
-@dataclass(frozen=True, slots=True)
-class RecorderConfig:
-    """Config of :class:`Recorder` (loadable with ``hal.config.config_from_mapping``).
-
-    Attributes:
-        queue_size: non-image items the hand-off queue holds before dropping the oldest.
-        image_queue_size: images the queue holds before dropping the oldest (bounds memory).
-        chunk_bytes: close a chunk once it holds this many (uncompressed) bytes.
-        chunk_duration_s: close a chunk once it has been open this long (wall time), s.
-        max_file_bytes: start a new file before its data section would pass this size,
-            bytes (0 = never); the summary written at its end adds about 8 KB.
-        max_file_duration_s: start a new file once it spans this much message time, s
-            (0 = never).
-        image_format: ``"jpeg"`` (default) or ``"png"`` (lossless, larger, slower).
-        jpeg_quality: 1..100.
-        fsync: fsync after every chunk (survives power loss, costs disk latency).
-        validate: check every JSON message against its schema (for tests; slow).
-        stats_period_s: how often ``/recorder/stats`` is written, s (0 = only at finish).
-        poll_s: how long the idle writer sleeps between looks at the queue, s.
-    """
-
-    queue_size: int = 4096
-    image_queue_size: int = 32
-    chunk_bytes: int = 512 * 1024
-    chunk_duration_s: float = 0.8
-    max_file_bytes: int = 0
-    max_file_duration_s: float = 0.0
-    image_format: Literal["jpeg", "png"] = "jpeg"
-    jpeg_quality: int = 85
-    fsync: bool = False
-    validate: bool = False
-    stats_period_s: float = 1.0
-    poll_s: float = 0.002
-
-    def __post_init__(self) -> None:
-        if self.queue_size < 1 or self.image_queue_size < 1:
-            raise ValueError("queue_size and image_queue_size must be at least 1")
-        if self.chunk_bytes < 1 or not (0 < self.chunk_duration_s < math.inf):
-            raise ValueError("chunk_bytes and chunk_duration_s must be positive")
-        if self.max_file_bytes < 0 or not (0 <= self.max_file_duration_s < math.inf):
-            raise ValueError("max_file_bytes and max_file_duration_s must be >= 0 (0 = off)")
-        if self.image_format not in ("jpeg", "png"):
-            raise ValueError(f"image_format must be 'jpeg' or 'png', got {self.image_format!r}")
-        if not 1 <= self.jpeg_quality <= 100:
-            raise ValueError(f"jpeg_quality must be in 1..100, got {self.jpeg_quality}")
-        if self.stats_period_s < 0 or not (0 < self.poll_s <= 0.1):
-            raise ValueError("stats_period_s must be >= 0 and poll_s in (0, 0.1]")
-
-
-@dataclass(frozen=True, slots=True)
-class RecorderStats:
-    """Counters of a recorder.
-
-    Attributes:
-        handed: items accepted by ``write``/``write_image``.
-        written: messages written to disk (including ``/recorder/stats``).
-        dropped: items dropped because a queue was full (oldest first).
-        rejected: items that could not be encoded (wrong type, schema mismatch).
-        lost: items handed after the recording stopped (error or finish).
-        bytes: bytes written to disk over all files.
-        chunks: chunks written.
-        files: paths of the files written, in order.
-    """
-
-    handed: int
-    written: int
-    dropped: int
-    rejected: int
-    lost: int
-    bytes: int
-    chunks: int
-    files: tuple[str, ...]
-
-
-def rotated_path(path: Path, index: int) -> Path:
-    """The path of file ``index`` (0 = ``path`` itself, then ``<stem>-001<suffix>`` ...)."""
-    return path if index == 0 else path.with_name(f"{path.stem}-{index:03d}{path.suffix}")
+#: marks a queue item that holds several messages of one topic (``write_batch``)
+_BATCH = "\0batch"
 
 
 class Recorder:
     """Records messages to MCAP through a bounded queue and a writer thread.
 
     Args:
-        path: the first file (created or truncated now; its folder must exist).
+        path: the first file (created now; its folder must exist). An existing file is
+            refused unless ``overwrite`` (use :func:`logs.files.resolve_target` for a new
+            name per run).
         config: queue, chunk, rotation and image settings.
         run_config: the run's configuration, stored in the metadata record.
         seed: the run's seed, stored in the metadata record.
         metadata: more metadata key/values.
         handle_signals: finish the recording on SIGINT/SIGTERM, then chain to the previous
             handler (only from the main thread).
+        overwrite: truncate an existing file instead of refusing it.
+        on_file: called with the path of every file the recording opens (the first one
+            here, rotated ones on the writer thread), e.g. to apply a retention rule.
+
+    Every file is held under an exclusive ``flock`` while it is written, so a start-up scan
+    (:func:`logs.files.recover_unfinished`) can tell a killed run's file from a live one.
 
     Raises:
-        LogWriteError: the first file cannot be created.
+        LogWriteError: the first file exists (without ``overwrite``) or cannot be created.
     """
 
     def __init__(self, path: str | os.PathLike, config: RecorderConfig | None = None, *,
                  run_config: Any = None, seed: int | None = None,
                  metadata: Mapping[str, Any] | None = None,
-                 handle_signals: bool = False) -> None:
+                 handle_signals: bool = False, overwrite: bool = False,
+                 on_file: Callable[[Path], Any] | None = None) -> None:
         self.config = cfg = config or RecorderConfig()
         self.path = Path(path)
+        self._overwrite = overwrite
+        self._on_file = on_file
         self._metadata = ch.run_metadata(run_config, seed, metadata)
         self._metadata["recorder_config"] = _json_of(dataclasses.asdict(cfg))
-        self._json_specs = {t: s for t, s in ch.CHANNELS.items() if s.kind == ch.KIND_JSON}
+        #: topics of write(): JSON, and protobuf channels encoded from a plain message
+        self._json_specs = {t: s for t, s in ch.CHANNELS.items() if s.kind != ch.KIND_IMAGE}
         self._image_specs = {t: s for t, s in ch.CHANNELS.items() if s.kind == ch.KIND_IMAGE}
         self._schema_data = {t: ch.schema_bytes(s) for t, s in ch.CHANNELS.items()}
         self._queue: collections.deque = collections.deque(maxlen=cfg.queue_size)
@@ -184,9 +125,16 @@ class Recorder:
         self._fh = None
         self._seq: dict[str, int] = {}
         self._last_stamp = 0
+        self._attach_queue: collections.deque = collections.deque()
+        self._gate = None
+        self._attachments: list[tuple] = []  # written into every file of the recording
         self._prev_handlers: dict[int, Any] = {}
         try:
             self._open_file()
+        except FileExistsError:
+            raise LogWriteError(
+                f"{self.path} exists; the recorder never overwrites a log: pick a new name "
+                "(logs.files.resolve_target) or pass overwrite=True") from None
         except OSError as err:
             raise LogWriteError(
                 f"cannot create the log file {self.path}: {err.strerror or err}; "
@@ -204,7 +152,7 @@ class Recorder:
         """Hand one message to the recorder (non-blocking, no encoding here).
 
         Args:
-            topic: a JSON topic of :data:`logs.channels.CHANNELS`.
+            topic: a JSON (or non-image protobuf) topic of :data:`logs.channels.CHANNELS`.
             message: dict, dataclass, list, tuple, numpy array or scalar; it must not be
                 mutated afterwards (it is encoded later, on the writer thread).
             stamp_ns: message time, integer ns >= 0 (becomes the MCAP log time).
@@ -228,9 +176,37 @@ class Recorder:
             return False
         q = self._queue
         if len(q) == q.maxlen:
-            self._dropped += 1
+            self._count_drop(q)
         q.append((stamp_ns, spec, message, publish_ns, None, None, self._handed))
         self._handed += 1
+        return True
+
+    def write_batch(self, topic: str, items: list) -> bool:
+        """Hand several messages of one topic at once: one queue item for all of them (the
+        CAN frames of a cycle cost one hand-off, not one each). Written as one MCAP message
+        each; a bad stamp rejects only its own message (counted in ``stats.rejected``).
+
+        Args:
+            topic: a JSON topic.
+            items: ``(stamp_ns, message)`` pairs; the list must not be changed afterwards.
+
+        Returns:
+            True when queued (or empty); False when the recording has stopped.
+        """
+        spec = self._json_specs.get(topic)
+        if spec is None:
+            self._bad_topic(topic, images=False)
+        if not items:
+            return True
+        if self._stopped:
+            self._lost += len(items)
+            return False
+        q = self._queue
+        if len(q) == q.maxlen:
+            self._count_drop(q)
+        first = items[0][0] if items[0][0].__class__ is int else 0  # for the stamp order
+        q.append((first, spec, items, None, None, _BATCH, self._handed))
+        self._handed += len(items)
         return True
 
     def write_image(self, topic: str, image: np.ndarray, stamp_ns: int, *,
@@ -276,9 +252,28 @@ class Recorder:
         self._handed += 1
         return True
 
+    def attach(self, name: str, data: bytes, media_type: str = "application/octet-stream",
+               stamp_ns: int = 0) -> bool:
+        """Attach a file to the recording (every file of it, rotated ones too), e.g. the
+        policy the run acted with, so that the log replays without it. Written by the writer
+        thread; returns False when the recording has stopped."""
+        if self._stopped:
+            self._lost += 1
+            return False
+        self._attach_queue.append((int(stamp_ns), str(name), str(media_type), bytes(data)))
+        return True
+
     def write_frame(self, frame: Any, topic: str = "/camera/image", **kwargs: Any) -> bool:
         """``write_image`` for a ``hal.types.Frame`` (duck-typed: image, stamp_ns, seq)."""
         return self.write_image(topic, frame.image, frame.stamp_ns, seq=frame.seq, **kwargs)
+
+    def _count_drop(self, q: collections.deque) -> None:
+        """The queue is full: its oldest item goes when the next is appended; count it."""
+        try:
+            oldest = q[0]
+        except IndexError:
+            return
+        self._dropped += len(oldest[2]) if oldest[5] is _BATCH else 1
 
     def _bad_topic(self, topic: str, images: bool) -> None:
         other = self._json_specs if images else self._image_specs
@@ -287,6 +282,18 @@ class Recorder:
             raise UnknownTopicError(f"topic {topic!r} is {'not ' if images else ''}an image "
                                     f"topic; use Recorder.{use}()")
         ch.channel(topic)  # raises with the list of topics
+
+    def pace_with(self, window) -> None:
+        """Let the writer encode and write only inside ``window`` (``left() -> s``,
+        ``wait(timeout_s, at_least_s) -> s``, ``overdue(limit_s) -> bool``:
+        ``robot.timing.IdleWindow``); it does not wait while the loop has computed for over
+        10 ms (a long call does not stall the recording). ``None`` = never wait."""
+        self._gate = window
+
+    @property
+    def thread(self) -> threading.Thread:
+        """The writer thread (e.g. to give it a scheduling priority)."""
+        return self._thread
 
     @property
     def error(self) -> LogWriteError | None:
@@ -372,7 +379,9 @@ class Recorder:
         from mcap.writer import CompressionType, Writer
 
         path = rotated_path(self.path, self._file_index)
-        self._fh = open(path, "wb")  # noqa: SIM115 - closed in _close_file
+        mode = "wb" if self._overwrite else "xb"
+        self._fh = open(path, mode)  # noqa: SIM115 - closed in _close_file
+        lock_file(self._fh)
         self._files.append(str(path))
         self._mcap = Writer(self._fh, chunk_size=1 << 62, compression=CompressionType.ZSTD)
         self._mcap.start(profile="", library="soccerbot-logs")
@@ -385,10 +394,17 @@ class Recorder:
                 topic, spec.message_encoding, sid, meta)
         self._mcap.add_metadata(ch.METADATA_NAME,
                                 {**self._metadata, "file_index": str(self._file_index)})
+        for item in self._attachments:
+            self._add_attachment(*item)
         self._fh.flush()  # header and metadata reach the OS now: a killed file is recoverable
         self._pending = 0
         self._chunk_t0 = 0.0
         self._file_t0_ns: int | None = None
+        if self._on_file is not None:
+            try:
+                self._on_file(path)
+            except Exception as err:  # noqa: BLE001 - a retention bug must not stop recording
+                log.warning("on_file(%s) failed: %s", path, err)
 
     def _close_file(self) -> None:
         if self._mcap is None:
@@ -411,6 +427,12 @@ class Recorder:
         self._close_file()
         self._file_index += 1
         self._open_file()
+
+    def _add_attachment(self, stamp_ns: int, name: str, media_type: str, data: bytes) -> None:
+        if self._pending:
+            self._flush_chunk()  # mcap closes the open chunk before an attachment
+        self._mcap.add_attachment(stamp_ns, stamp_ns, name, media_type, data)
+        self._fh.flush()
 
     def _flush_chunk(self) -> None:
         self._mcap.flush()
@@ -449,6 +471,8 @@ class Recorder:
         stamp_ns, spec, obj, _, _, frame_id, _ = item
         if spec.kind == ch.KIND_IMAGE:
             return _encode_image(obj, stamp_ns, frame_id, self.config)
+        if spec.kind == ch.KIND_PROTO:
+            return spec.encode(obj, stamp_ns)
         data = ch.encode_json(spec, obj)
         if self.config.validate:
             import json
@@ -459,7 +483,17 @@ class Recorder:
         return data
 
     def _process(self, item: tuple) -> None:
-        stamp_ns, spec, _, publish_ns, seq, _, _ = item
+        stamp_ns, spec, obj, publish_ns, seq, frame_id, _ = item
+        if frame_id is _BATCH:
+            for stamp, message in obj:
+                try:
+                    stamp = stamp if stamp.__class__ is int and stamp >= 0 else \
+                        _check_stamp(stamp)
+                except (TypeError, ValueError) as err:
+                    self._reject(spec.topic, err)
+                    continue
+                self._process((stamp, spec, message, None, None, None, 0))
+            return
         try:
             data = self._encode(item)
         except Exception as err:  # noqa: BLE001 - any bad message is counted, not fatal
@@ -519,6 +553,10 @@ class Recorder:
         cfg = self.config
         next_stats = time.monotonic() + (cfg.stats_period_s or math.inf)
         while True:
+            gate = self._gate
+            if (gate is not None and not self._stopping and gate.left() <= 0
+                    and not gate.overdue(0.01)):
+                gate.wait(0.01)  # the loop computes: encode and write when it sleeps
             item = self._next_item()
             if self._error is not None:
                 if item is None and self._stopping:
@@ -529,6 +567,10 @@ class Recorder:
                     self._discarded += 1  # queued before the error: lost
                 continue
             try:
+                while self._attach_queue:
+                    attachment = self._attach_queue.popleft()
+                    self._attachments.append(attachment)
+                    self._add_attachment(*attachment)
                 if item is not None:
                     self._process(item)
                     continue
@@ -547,37 +589,3 @@ class Recorder:
                 self._fail(err)
             except Exception as err:  # noqa: BLE001 - never die silently
                 self._fail(OSError(f"unexpected {type(err).__name__}: {err}"))
-
-
-def _check_stamp(stamp_ns: Any) -> int:
-    try:
-        value = operator.index(stamp_ns)
-    except TypeError:
-        raise TypeError(f"stamp_ns must be an integer number of nanoseconds, got "
-                        f"{type(stamp_ns).__name__} {stamp_ns!r}") from None
-    if value < 0 or value >= 1 << 64:
-        raise ValueError(f"stamp_ns must be in [0, 2**64) ns, got {value}")
-    return value
-
-
-def _encode_image(rgb: np.ndarray, stamp_ns: int, frame_id: str | None,
-                  cfg: RecorderConfig) -> bytes:
-    import cv2
-    from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
-
-    bgr = cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2BGR)
-    if cfg.image_format == "png":
-        ok, buf = cv2.imencode(".png", bgr)
-    else:
-        ok, buf = cv2.imencode(".jpg", bgr, [cv2.IMWRITE_JPEG_QUALITY, cfg.jpeg_quality])
-    if not ok:
-        raise ValueError(f"OpenCV could not encode a {rgb.shape} image as {cfg.image_format}")
-    msg = CompressedImage(frame_id=frame_id or "", data=buf.tobytes(), format=cfg.image_format)
-    msg.timestamp.FromNanoseconds(stamp_ns)
-    return msg.SerializeToString()
-
-
-def _json_of(obj: Any) -> str:
-    import json
-
-    return json.dumps(ch.to_jsonable(obj), sort_keys=True)

@@ -8,9 +8,11 @@ Layout (see ``configs/*.toml``)::
     [drive]      backend = "pybullet" | "can" | "fake" | "can_pybullet", then the backend's
                  own <Class>Config keys (e.g. hal.can_drive.CanDriveConfig)
     [camera]     backend = "pybullet" | "opencv" | "fake" | "replay", then its config keys
-    [controller] kind = "scripted" | "learned", policy = PATH (learned), scripted gains
+    [controller] kind = "scripted" | "learned" | "explore", policy = PATH (learned), scripted
+                 gains, explore settings (robot.controllers.ExploreControllerConfig)
     [telemetry]  robot.telemetry.TelemetryConfig
     [perception] calibration = FILE (``soccerbot calibrate``; default: the simulator's colours)
+    [recorder]   logs.RecorderConfig (image format, chunk size, queues) of ``--record``
     [sim]        sim.world.WorldConfig (only with clock = "sim" or a pybullet backend), and
                  process = true | false: on the wall clock, the world, its simulated CAN nodes
                  and the camera run in a child process (robot.sim_process), as on the robot
@@ -27,6 +29,7 @@ import dataclasses
 import importlib
 import importlib.util
 import math
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -34,7 +37,8 @@ from typing import Any
 from hal.config import config_from_mapping, load_toml
 from hal.errors import ConfigError
 from hal.registry import BACKENDS, load_backend
-from robot.controllers import ScriptedControllerConfig
+from logs.recorder import RecorderConfig
+from robot.controllers import ExploreControllerConfig, ScriptedControllerConfig
 from robot.loop import LoopConfig
 from robot.safety import SafetyConfig
 from robot.telemetry import TelemetryConfig
@@ -55,13 +59,26 @@ class RunConfig:
         clock: ``"sim"`` (lock-step with the pybullet world) or ``"wall"``.
         trials: trials to run in the simulator (each until goal, ball out or time-out).
         duration_s: stop after this long (0 = until a signal or the trials are done).
-        record: MCAP file to record to ("" = no recording).
+        record: where to record ("" = no recording): a folder or a name template
+            (``run-{start:%Y%m%dT%H%M%S}.mcap``) for a new file per run, or a file name,
+            refused when it exists unless ``overwrite`` (:func:`logs.files.resolve_target`).
+        overwrite: let ``record`` replace an existing file.
+        keep_files: keep at most this many log files of a folder/template target, deleting
+            the oldest at start-up and at each new file (0 = no limit).
+        keep_gib: keep at most this many GiB of them (0 = no limit).
+        floor_s: on the wall clock, run an empty loop at the loop's rate this long before
+            the loop starts, to print the loop's period jitter beside this machine's floor
+            (0 = do not measure).
     """
 
     clock: str = "sim"
     trials: int = 1
     duration_s: float = 0.0
     record: str = ""
+    overwrite: bool = False
+    keep_files: int = 0
+    keep_gib: float = 0.0
+    floor_s: float = 2.0
 
     def __post_init__(self) -> None:
         if self.clock not in ("sim", "wall"):
@@ -70,23 +87,36 @@ class RunConfig:
             raise ValueError(f"trials must be >= 1, got {self.trials}")
         if not (math.isfinite(self.duration_s) and self.duration_s >= 0):
             raise ValueError(f"duration_s must be >= 0, got {self.duration_s}")
+        if not (math.isfinite(self.floor_s) and 0 <= self.floor_s <= 600):
+            raise ValueError(f"floor_s must be in [0, 600] s, got {self.floor_s}")
+        if self.keep_files < 0 or not (math.isfinite(self.keep_gib) and self.keep_gib >= 0):
+            raise ValueError(f"keep_files and keep_gib must be >= 0 (0 = no limit), got "
+                             f"{self.keep_files} and {self.keep_gib}")
+
+
+CONTROLLER_KINDS = ("scripted", "learned", "explore")
 
 
 @dataclass(frozen=True, slots=True)
 class ControllerConfig:
     """Attributes:
-        kind: ``"scripted"`` (robot.controllers.ScriptedController) or ``"learned"``.
+        kind: ``"scripted"`` (robot.controllers.ScriptedController), ``"learned"``, or
+            ``"explore"`` (robot.controllers.ExploreController: random actions held for
+            random durations, to record data for identification).
         policy: policy file for ``"learned"`` (learning.controller.LearnedController.load).
         scripted: gains of the scripted controller.
+        explore: settings of the exploring controller.
     """
 
     kind: str = "scripted"
     policy: str = ""
     scripted: ScriptedControllerConfig = field(default_factory=ScriptedControllerConfig)
+    explore: ExploreControllerConfig = field(default_factory=ExploreControllerConfig)
 
     def __post_init__(self) -> None:
-        if self.kind not in ("scripted", "learned"):
-            raise ValueError(f"kind must be 'scripted' or 'learned', got {self.kind!r}")
+        if self.kind not in CONTROLLER_KINDS:
+            raise ValueError(f"kind must be one of {', '.join(map(repr, CONTROLLER_KINDS))}, "
+                             f"got {self.kind!r}")
         if self.kind == "learned" and not self.policy:
             raise ValueError("kind = 'learned' needs policy = PATH of a trained policy")
 
@@ -131,6 +161,8 @@ class RobotConfig:
     #: ``[sim] process``: the world in a child process (robot.sim_process.SimProcess)
     sim_process: bool = False
     perception: PerceptionConfig = field(default_factory=PerceptionConfig)
+    #: ``[recorder]``: the recorder's settings (logs.RecorderConfig)
+    recorder: RecorderConfig = field(default_factory=RecorderConfig)
 
     @property
     def needs_world(self) -> bool:
@@ -139,7 +171,7 @@ class RobotConfig:
 
 
 TABLES = ("run", "loop", "safety", "drive", "camera", "controller", "telemetry", "sim",
-          "perception")
+          "perception", "recorder")
 
 
 def _backend_target(kind: str, name: str) -> str:
@@ -212,7 +244,11 @@ def config_from_dict(data: dict, base_dir: str | Path = ".", source: str = "") -
                           f"valid tables: {', '.join('[' + t + ']' for t in TABLES)}")
     base = Path(base_dir)
     run = config_from_mapping(RunConfig, data.get("run", {}), where="run")
-    run = dataclasses.replace(run, record=_resolve(run.record, base))
+    # A trailing separator says "a folder": keep it (Path() would drop it).
+    record = _resolve(run.record, base)
+    if run.record.endswith(("/", os.sep)) and not record.endswith(os.sep):
+        record += os.sep
+    run = dataclasses.replace(run, record=record)
     loop = config_from_mapping(LoopConfig, data.get("loop", {}), where="loop")
     safety = config_from_mapping(SafetyConfig, data.get("safety", {}), where="safety")
     controller = config_from_mapping(ControllerConfig, data.get("controller", {}),
@@ -224,8 +260,10 @@ def config_from_dict(data: dict, base_dir: str | Path = ".", source: str = "") -
     drive = _device("drive", data.get("drive", {}))
     camera = _device("camera", data.get("camera", {}))
     sim = None
+    recorder = config_from_mapping(RecorderConfig, data.get("recorder", {}), where="recorder")
     cfg = RobotConfig(run, loop, safety, drive, camera, controller, telemetry, None, source, data,
-                      perception=_perception(data.get("perception", {}), base))
+                      perception=_perception(data.get("perception", {}), base),
+                      recorder=recorder)
     if cfg.needs_world or "sim" in data:
         try:
             from sim.world import WorldConfig

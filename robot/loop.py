@@ -39,9 +39,10 @@ import numpy as np
 from hal.errors import HalError
 from hal.types import DriveCommand, Frame
 from robot import safety as S
-from robot.timing import Clock, LoopStats, is_lockstep
+from robot.scheduling import apply_helper_priority, apply_realtime  # noqa: F401 - re-export
+from robot.timing import Clock, IdleWindow, LoopStats, is_lockstep
 from sim.field import CONTROL_PERIOD_S
-from sim.kinematics import ACTIONS, NUM_ACTIONS, twist_of_action, twist_to_modules
+from sim.kinematics import NUM_ACTIONS, twist_of_action, twist_to_modules
 
 SECTIONS = ("capture", "drive_read", "perceive", "decide", "act", "publish")
 CAPTURE_MODES = ("auto", "thread", "triggered", "inline")
@@ -70,6 +71,15 @@ class LoopConfig:
         rt_priority: SCHED_FIFO priority for the loop thread (0 = leave the scheduler alone).
         cpu: CPU to pin the loop thread to (-1 = no pinning).
         record_images_every: record every n-th camera frame (0 = no images).
+        record_can_frames: record the CAN frames the drive sends and receives
+            (``/can/frames``; CAN drives only).
+        pace_helpers: on the wall clock, the recorder's writer and the CAN drive's receive
+            thread run only while the loop sleeps (:class:`robot.timing.IdleWindow`).
+        perception_threads: OpenCV's worker threads (``cv2.setNumThreads``, set by
+            :meth:`ControlLoop.start`). 1: perception runs on the loop's thread alone, so its
+            cost is the loop thread's CPU time and the other cores stay free for capture, CAN
+            and recording; OpenCV's default (one per core) makes each call wait for a worker
+            that the other threads of a 2-core robot keep busy. 0 = leave OpenCV's setting.
     """
 
     rate_hz: float = 30.0
@@ -78,6 +88,9 @@ class LoopConfig:
     rt_priority: int = 0
     cpu: int = -1
     record_images_every: int = 3
+    record_can_frames: bool = False
+    perception_threads: int = 1
+    pace_helpers: bool = True
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.rate_hz) and 0 < self.rate_hz <= 1000):
@@ -94,6 +107,8 @@ class LoopConfig:
             raise ValueError(f"rt_priority must be in 0..99, got {self.rt_priority}")
         if self.cpu < -1:
             raise ValueError(f"cpu must be -1 (no pinning) or a CPU index, got {self.cpu}")
+        if self.perception_threads < 0:
+            raise ValueError(f"perception_threads must be >= 0, got {self.perception_threads}")
         if self.record_images_every < 0:
             raise ValueError(f"record_images_every must be >= 0, got {self.record_images_every}")
 
@@ -124,6 +139,10 @@ class CaptureThread:
     def start(self) -> CaptureThread:
         self._thread.start()
         return self
+
+    @property
+    def thread(self) -> threading.Thread:
+        return self._thread
 
     def latest(self) -> Frame | None:
         with self._lock:
@@ -186,23 +205,37 @@ class ControlLoop:
         perceive: image (H, W, 3) uint8 -> features with ``.vector()`` (20,); default
             ``perception.extract_features``.
         recorder: anything with ``write(topic, message, stamp_ns)`` that does not block
-            (``logs.Recorder``), or None.
+            (``logs.Recorder``), or None; what is recorded: :mod:`robot.record`.
         link: the telemetry link (``robot.telemetry.MavlinkLink``) or None: ``publish(dict)``,
             ``statustext(text, severity)``, ``gcs_heartbeat_ns()``.
         events: optional callable returning the simulator's events since the last call
             (``["goal", ...]``); a trial ends on ``goal``, ``timeout`` or ``ball_out``.
+        truth: optional callable returning the simulator's true poses (recorded).
+        can_tap: a :class:`robot.record.CanFrameTap` on the drive (its frames are recorded).
     """
 
     def __init__(self, drive, camera, controller: Controller, clock: Clock,
                  config: LoopConfig | None = None, safety: S.SafetyMonitor | None = None,
                  perceive: Callable[[np.ndarray], Any] | None = None, recorder=None,
-                 link=None, events: Callable[[], list[str]] | None = None) -> None:
+                 link=None, events: Callable[[], list[str]] | None = None,
+                 truth: Callable[[], dict] | None = None, can_tap=None) -> None:
         self.drive, self.camera, self.controller, self.clock = drive, camera, controller, clock
         self.config = config or LoopConfig()
         self.safety = safety or S.SafetyMonitor()
         self.perceive = perceive or _default_perceive
         self.recorder, self.link, self.events = recorder, link, events
-        self.stats = LoopStats(SECTIONS)
+        self._log = None
+        if recorder is not None:
+            from robot.record import LoopRecorder
+
+            self._log = LoopRecorder(recorder, self.config.record_images_every, truth, can_tap)
+        self._explain = getattr(controller, "explain", None)
+        #: trials run (calls of :meth:`run`; the controller is reset at each)
+        self.runs = 0
+        self.stats = LoopStats(SECTIONS, lockstep=is_lockstep(clock))
+        #: on the wall clock, the loop's sleep: when its helper threads may run (see
+        #: :class:`robot.timing.IdleWindow`; ``run`` opens and closes it)
+        self.idle = IdleWindow()
         mode = self.config.capture
         if mode == "auto":
             mode = "inline" if is_lockstep(clock) else "thread"
@@ -221,16 +254,10 @@ class ControlLoop:
         self._prev_end_ns: int | None = None
         self._prev_start_ns: int | None = None
         self._drive_state = None
-        self._recorded_seq = -1
         self.drive_errors = 0
         self.last_drive_error = ""
         #: added to every recorded stamp (the simulator's clock restarts at 0 every trial)
         self.stamp_offset_ns = 0
-        #: set between cycles, and the deadline of the next one (on ``clock``): the telemetry
-        #: link handles its datagrams in between, so that a flood does not slow a cycle
-        self.idle = threading.Event()
-        self.idle.set()
-        self.next_deadline_ns: int | None = None
 
     # ---- control from outside -------------------------------------------------------------
     def request_stop(self, why: str = "stop requested") -> None:
@@ -251,6 +278,11 @@ class ControlLoop:
     def applied(self) -> DriveCommand:
         return self._applied
 
+    @property
+    def capture_thread(self) -> threading.Thread | None:
+        """The capture thread (``"thread"``/``"triggered"`` capture, once started)."""
+        return self._capture.thread if self._capture is not None else None
+
     def drops(self) -> dict[str, int]:
         out = {}
         for name, obj in (("recorder", self.recorder), ("telemetry", self.link)):
@@ -266,7 +298,15 @@ class ControlLoop:
 
     # ---- running ----------------------------------------------------------------------------
     def start(self) -> None:
-        """Start the capture thread (if any); called by :meth:`run` when needed."""
+        """Start the capture thread (if any) and set OpenCV's threads; called by :meth:`run`
+        when needed."""
+        if self.config.perception_threads:
+            try:
+                import cv2
+            except ImportError:
+                pass
+            else:
+                cv2.setNumThreads(self.config.perception_threads)
         if self.capture_mode in ("thread", "triggered") and self._capture is None:
             self._capture = CaptureThread(self.camera, triggered=self.capture_mode == "triggered")
             self._capture.start()
@@ -282,13 +322,24 @@ class ControlLoop:
         """
         self.start()
         self.controller.reset()
+        self.runs += 1
         period = self.config.period_ns
         t0 = self.clock.now_ns()
         end_ns = t0 + int(duration_s * 1e9) if duration_s is not None else None
         self._next_decision_ns = None
         self._prev_end_ns = self._prev_start_ns = None
         seen: list[str] = []
+        pace = not self.stats.lockstep
+        try:
+            why = self._run(t0, period, end_ns, max_cycles, end_events, pace, seen)
+        finally:
+            self.idle.release()
+        return {"events": seen, "cycles": self._cycles_run, "why": why}
+
+    def _run(self, t0: int, period: int, end_ns: int | None, max_cycles: int | None,
+             end_events: tuple[str, ...], pace: bool, seen: list[str]) -> str:
         k, cycles, why = 0, 0, ""
+        self._cycles_run = 0
         while True:
             if self._stop_requested:
                 why = self._stop_why
@@ -300,16 +351,16 @@ class ControlLoop:
             if end_ns is not None and deadline > end_ns:
                 why = "duration"
                 break
-            self.next_deadline_ns = deadline
+            if pace:  # helper threads may run until shortly before the deadline
+                self.idle.open(deadline)
             self.clock.sleep_until(deadline)
+            if pace:
+                self.idle.close()
             events = list(self.events()) if self.events is not None else []
             seen.extend(events)
-            self.idle.clear()
-            try:
-                self.cycle(deadline, events)
-            finally:
-                self.idle.set()
+            self.cycle(deadline, events)
             cycles += 1
+            self._cycles_run = cycles
             done = [e for e in events if e in end_events]
             if done:
                 why = done[0]
@@ -321,12 +372,12 @@ class ControlLoop:
                 missed = (now - (t0 + k * period)) // period + 1
                 self.stats.skipped_deadlines += int(missed)
                 k += int(missed)
-        return {"events": seen, "cycles": cycles, "why": why}
+        return why
 
     def cycle(self, deadline_ns: int, events: list[str] | None = None) -> None:
         """One cycle, for the deadline ``deadline_ns`` (called by :meth:`run`)."""
         cfg, clock, st = self.config, self.clock, self.stats
-        pc = time.perf_counter_ns
+        pc, tt = time.perf_counter_ns, time.thread_time_ns
         now = clock.now_ns()
         st.cycles += 1
         if self._prev_start_ns is not None:
@@ -334,12 +385,13 @@ class ControlLoop:
         st.lateness.add(max(0, now - deadline_ns))
         self._prev_start_ns = now
 
-        t_a = pc()
+        t_a, c_a = pc(), tt()
         frame = self._grab()
-        t_b = pc()
+        t_b, c_b = pc(), tt()
         faults = self._read_drive()
-        t_c = pc()
-        if frame is not None and frame.seq != self._frame_seq:
+        t_c, c_c = pc(), tt()
+        perceived = frame is not None and frame.seq != self._frame_seq
+        if perceived:
             self._frame_seq = frame.seq
             try:
                 self._features = self.perceive(frame.image)
@@ -348,7 +400,7 @@ class ControlLoop:
                 self._features, self._vector = None, None
                 self.last_drive_error = f"perception failed: {err}"
         finite = self._vector is not None and bool(np.all(np.isfinite(self._vector)))
-        t_d = pc()
+        t_d, c_d = pc(), tt()
         decided = False
         if finite and (self._next_decision_ns is None or now >= self._next_decision_ns):
             self._action = int(self.controller.act(self._vector, now))
@@ -359,7 +411,7 @@ class ControlLoop:
                                       else max(self._next_decision_ns + step, now))
             st.decisions += 1
             decided = True
-        t_e = pc()
+        t_e, c_e = pc(), tt()
         gcs = self.link.gcs_heartbeat_ns() if self.link is not None else None
         reasons = self.safety.check(
             now_ns=now, frame_stamp_ns=frame.stamp_ns if frame is not None else None,
@@ -367,17 +419,22 @@ class ControlLoop:
         if self._stop_requested:
             reasons = reasons + (S.SHUTDOWN,)
         self._apply(reasons)
-        t_f = pc()
-        self._publish(now, frame, decided, reasons, faults, events or [])
+        t_f, c_f = pc(), tt()
+        self._publish(now, frame if perceived else None, decided, reasons, events or [])
         if self.capture_mode == "triggered" and self._capture is not None:
             self._capture.trigger()
-        t_g = pc()
+        t_g, c_g = pc(), tt()
         sections = (t_b - t_a, t_c - t_b, t_d - t_c, t_e - t_d, t_f - t_e, t_g - t_f)
-        for name, dt in zip(SECTIONS, sections):
+        cpu = (c_b - c_a, c_c - c_b, c_d - c_c, c_e - c_d, c_f - c_e, c_g - c_f)
+        for name, dt, dc in zip(SECTIONS, sections, cpu):
+            if name == "perceive" and not perceived:
+                continue  # the perception figures are per frame
             st.sections[name].add(dt)
+            st.cpu_sections[name].add(dc)
         st.compute.add(t_g - t_a)
-        inline = (t_b - t_a) if self.capture_mode == "inline" else 0
-        st.compute_excl_capture.add(t_g - t_a - inline)
+        inline = self.capture_mode == "inline"  # then capture is the renderer, on this thread
+        st.compute_excl_capture.add(t_g - t_a - (t_b - t_a if inline else 0))
+        st.cpu.add(c_g - c_a - (c_b - c_a if inline else 0))
         # An overrun: this cycle ended after the next deadline. The safety check of the
         # next cycle sees the count (so a pile-up stops the motors one cycle later).
         end = clock.now_ns()
@@ -385,7 +442,7 @@ class ControlLoop:
         if overran:
             st.overruns += 1
         self.safety.note_cycle(overran)
-        self._publish_timing(now, sections, t_g - t_a, overran, reasons)
+        self._publish_timing(now, sections, cpu, t_g - t_a, overran, reasons)
         self._prev_end_ns = end
 
     # ---- the sections ---------------------------------------------------------------------
@@ -462,34 +519,24 @@ class ControlLoop:
         severity = 4 if (set(reasons) - {S.NOT_ARMED}) else 6  # WARNING / INFO
         self.link.statustext(text, severity)
 
-    def _publish(self, now: int, frame: Frame | None, decided: bool, reasons, faults,
+    def _publish(self, now: int, frame: Frame | None, decided: bool, reasons,
                  events: list[str]) -> None:
-        rec, off = self.recorder, self.stamp_offset_ns
-        if rec is not None:
-            every = self.config.record_images_every
-            if (frame is not None and every and frame.seq % every == 0
-                    and frame.seq != self._recorded_seq):
-                self._recorded_seq = frame.seq
-                if hasattr(rec, "write_image"):
-                    rec.write_image("/camera/image", frame.image, frame.stamp_ns + off,
-                                    seq=frame.seq)
-                else:
-                    rec.write("/camera/image", frame, frame.stamp_ns + off)
-            if decided and self._features is not None:
-                rec.write("/perception/features", self._features, now + off)
-                a = ACTIONS[self._action]
-                rec.write("/policy/action", {"action": a.index, "v": a.v, "phi": a.phi,
-                                             "name": a.name}, now + off)
-            rec.write("/drive/command", self._applied, now + off)
-            if self._drive_state is not None:
-                rec.write("/drive/state", self._drive_state, now + off)
-            for e in events:
-                rec.write("/trial/event", {"event": e}, now + off)
+        log, off = self._log, self.stamp_offset_ns
+        if log is not None:
+            step = self.stats.cycles - 1
+            if frame is not None:
+                log.frame(frame, self._features, step, off)
+            if decided:
+                info = self._explain() if self._explain is not None else {}
+                log.decision(now + off, step, self.runs - 1, self._frame_seq, self._action,
+                             info)
+            log.cycle(now + off, step, self._applied, self._drive_state, self.safety, reasons,
+                      events, off)
         if self.link is not None and decided:
             self.link.publish({"action": self._action, "stopped": bool(reasons),
                                "cycles": self.stats.cycles, "overruns": self.stats.overruns})
 
-    def _publish_timing(self, now: int, sections_ns, total_ns: int, overran: bool,
+    def _publish_timing(self, now: int, sections_ns, cpu_ns, total_ns: int, overran: bool,
                         reasons) -> None:
         if self.recorder is None:
             return
@@ -497,6 +544,7 @@ class ControlLoop:
             "cycle": self.stats.cycles, "period_s": self.config.period_ns / 1e9,
             "total_s": total_ns / 1e9, "overrun": overran,
             "sections_s": {k: v / 1e9 for k, v in zip(SECTIONS, sections_ns)},
+            "cpu_sections_s": {k: v / 1e9 for k, v in zip(SECTIONS, cpu_ns)},
             "stop_reasons": list(reasons), "armed": self.safety.armed,
             "estop": self.safety.estop_latched}, now + self.stamp_offset_ns)
 
@@ -514,28 +562,3 @@ class ControlLoop:
             if self._capture is not None:
                 self._capture.stop()
                 self._capture = None
-
-
-def apply_realtime(priority: int, cpu: int) -> list[str]:
-    """Give the calling thread SCHED_FIFO ``priority`` and pin it to ``cpu``, when permitted.
-
-    Returns:
-        One line per request saying what was done or why not (never raises for permissions).
-    """
-    import os
-
-    notes = []
-    if cpu >= 0:
-        try:
-            os.sched_setaffinity(0, {cpu})
-            notes.append(f"loop thread pinned to CPU {cpu}")
-        except (OSError, AttributeError) as err:
-            notes.append(f"CPU pinning to {cpu} not applied: {err}")
-    if priority > 0:
-        try:
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
-            notes.append(f"loop thread runs SCHED_FIFO priority {priority}")
-        except (OSError, AttributeError) as err:
-            notes.append(f"real-time priority {priority} not applied ({err}); needs "
-                         "CAP_SYS_NICE or LimitRTPRIO (see deploy/soccerbot.service)")
-    return notes

@@ -72,9 +72,6 @@ RECEIVE_BATCH = 64
 RECEIVE_BUFFER_BYTES = 1 << 20
 #: the longest the link waits for the loop to finish a cycle before it goes on anyway, s
 MAX_DEFER_S = 0.01
-#: the link starts no work this close to the loop's next deadline, ns (its longest piece of
-#: work that holds the GIL, an ARM with its ACK, STATUSTEXT and heartbeat, takes ~0.15 ms)
-LOOP_GUARD_NS = 1_500_000
 REJECTION_LOG_INTERVAL_S = 10.0
 
 __all__ = ["COUNTER_NAMES", "MavlinkLink", "TelemetryConfig", "load_key", "parse_url",
@@ -156,12 +153,12 @@ class MavlinkLink:
         queue_size: bound of the status and STATUSTEXT queues.
         log: where faults and refusals are reported (the run's log; default: nowhere).
         wall: the wall clock, s since 1970 (signing timestamps follow it).
-        loop: the :class:`robot.loop.ControlLoop` whose cycles the link keeps clear of
-            (its ``idle`` event and ``next_deadline_ns`` on ``clock_ns``'s clock): the link
-            works only between cycles and not within ``LOOP_GUARD_NS`` of the next deadline,
-            so that a flood of datagrams does not take the GIL or a CPU from a cycle. It
-            waits at most ``MAX_DEFER_S`` at a time: a loop that hangs does not silence it.
-            None: no waiting.
+        loop: the :class:`robot.loop.ControlLoop` whose cycles the link keeps clear of (its
+            ``idle`` window, :class:`robot.timing.IdleWindow`): the link works only while the
+            loop sleeps and not in the window's margin before the next deadline, so that a
+            flood of datagrams does not take the GIL or a CPU from a cycle. It waits at most
+            ``MAX_DEFER_S`` at a time: a loop that hangs does not silence it. None: no
+            waiting.
 
     Raises:
         ConfigError: a bad key file or signing state file (see :func:`load_key`).
@@ -371,31 +368,15 @@ class MavlinkLink:
             self._handle(msg, addr, stored)
 
     def _until_guard_s(self) -> float:
-        """Seconds until the loop's guard window before its next deadline (inf: no loop)."""
-        loop = self._loop
-        nxt = loop.next_deadline_ns if loop is not None else None
-        if nxt is None:
-            return math.inf
-        gap = nxt - self._clock_ns()
-        return max(0.0, (gap - LOOP_GUARD_NS) / 1e9) if gap > -LOOP_GUARD_NS else math.inf
+        """Seconds the link may work before the loop's next cycle (inf: no loop, or a loop
+        that does not pace its helpers)."""
+        return math.inf if self._loop is None else self._loop.idle.left()
 
     def _defer_to_loop(self, deadline: float) -> None:
         """Wait while the control loop computes or is about to, not past ``deadline``."""
-        loop = self._loop
-        if loop is None:
-            return
-        while True:
-            left = deadline - time.monotonic()
-            if left <= 0:
-                return
-            if not loop.idle.is_set():
-                loop.idle.wait(left)  # a cycle runs: it has the GIL and the CPU to itself
-                continue
-            nxt = loop.next_deadline_ns
-            gap = nxt - self._clock_ns() if nxt is not None else -math.inf
-            if not -LOOP_GUARD_NS < gap <= LOOP_GUARD_NS:
-                return  # clear of the next cycle (or the loop is not running)
-            time.sleep(min(left, max(gap, 0) / 1e9 + 2e-4))  # let the cycle start
+        left = deadline - time.monotonic()
+        if self._loop is not None and left > 0:
+            self._loop.idle.wait(left)
 
     def _accept(self, data: bytes, addr: tuple[str, int]) -> list:
         """The frames of one datagram that may act, ``[(msg, addr)]``; the rest counted."""

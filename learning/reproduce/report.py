@@ -138,7 +138,8 @@ def render_report(out) -> str:
     lines += ["## Verdicts", "", "| claim | verdict |", "|---|---|"]
     lines += [f"| {c.cid}: {c.text} | **{c.verdict}** |" for c in claims]
     lines += [""] + premise_section(summary["premise"]) + deployment_section(
-        summary["deployment"]) + evaluation_section(summary["evaluation"], out)
+        summary["deployment"]) + sizing_section(summary["schedule_sizing"]) + evaluation_section(
+        summary["evaluation"], out)
     lines += ["## Curves (per variant)", "",
               "| variant | seeds | trials | best success | final success | final collision "
               "| top speed (vmax) | final dim | wall s/run |", "|---" * 9 + "|"]
@@ -211,6 +212,31 @@ def deployment_section(d: dict) -> list[str]:
             f"at every evaluated speed: **{d.get('verdict')}** (success at speed 0: "
             f"{_pct(d.get('success_at_0'))}; above always-forward at "
             f"{sum(bool(v) for v in above.values())} of {len(above)} speeds).", ""]
+
+
+def sizing_section(z: dict) -> list[str]:
+    per = ", ".join(f"{int(v):,}" if v is not None and math.isfinite(v) else "n/a"
+                    for v in (z.get("plateau_trials_per_seed") or {}).values())
+    med, rule = z.get("plateau_trials_median"), z.get("patience_by_rule")
+    fr = z.get("fixed_raises") or {}
+    fb = z.get("fixed_best_2000")
+    return ["## The scheduler's patience, sized to the learner", "",
+            "Measured on the speed0-only runs (the same learner at keeper speed 0 all run "
+            f"long): trials from the end of the easy missions to plateau, per seed: {per or 'n/a'}"
+            f" (median {_int(med)}). Rule: {z.get('rule')}: {_int(rule)}. The profile's "
+            f"patience: {_int(z.get('patience'))} trials, window {_int(z.get('window'))} trials.",
+            "", f"The fixed mode's criterion is {_pct(z.get('criterion_fixed'))}; the best "
+            f"2,000-trial success of any fixed-k run is {_pct(fb)}. Its speed raises: "
+            f"{fr.get('criterion', 0)} on the criterion, {fr.get('stuck', 0)} when stuck."
+            + (" The criterion lies above what the learner reaches, so every fixed-mode raise "
+               "comes from the patience clock: the fixed-k curves climb the speeds at the pace "
+               "of the patience, not of their success." if fr.get("stuck") and not
+               fr.get("criterion") and fb is not None and math.isfinite(fb)
+               and fb < (z.get("criterion_fixed") or 1) else ""), ""]
+
+
+def _int(x) -> str:
+    return "n/a" if x is None or not math.isfinite(float(x)) else f"{int(x):,}"
 
 
 def evaluation_section(rows: list[dict], out: Path) -> list[str]:

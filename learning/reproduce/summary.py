@@ -176,6 +176,47 @@ def deployment(runs: list[Run], baselines: list[dict]) -> dict:
             "verdict": "meets" if ok else ("no data" if not above else "falls short")}
 
 
+PLATEAU_WINDOW_BINS = 20  #: the running mean of the plateau measurement: 2,000 trials
+PLATEAU_FRACTION = 0.9  #: "plateaued" = at this fraction of the run's best running mean
+
+
+def plateau_trials(run: Run) -> float:
+    """Trials from the end of the easy missions until the 2,000-trial running mean of success
+    at keeper speed 0 first reaches :data:`PLATEAU_FRACTION` of its best (NaN: too short)."""
+    idx = np.flatnonzero(run.full & (np.abs(run.speed) < 1e-9))
+    if len(idx) < PLATEAU_WINDOW_BINS:
+        return float("nan")
+    k = PLATEAU_WINDOW_BINS
+    mean = np.convolve(run.success[idx], np.ones(k) / k, mode="valid")
+    first = int(np.flatnonzero(mean >= PLATEAU_FRACTION * mean.max())[0]) + k
+    return float(first * 100)
+
+
+def schedule_sizing(runs: list[Run], plan: dict) -> dict:
+    """How long the learner needs to plateau at one setting, measured on the speed0-only runs
+    (the learner at speed 0 all run long), beside the profile's scheduler settings, and what
+    the fixed mode's criterion did: the rule is patience = half the median plateau time."""
+    g = by_variant(trained(runs))
+    per_seed = {r.seed: plateau_trials(r) for r in g.get("speed0-only", [])}
+    vals = [v for v in per_seed.values() if math.isfinite(v)]
+    sched = ((plan.get("profile") or {}).get("schedule") or {})
+    fixed = [r for v, rs in g.items() if v.startswith("fixed-") for r in rs]
+    reasons = [c.get("reason") for r in fixed for c in r.changes if c.get("reason") != "start"]
+    best = [float(np.max(np.convolve(r.success[r.full], np.ones(PLATEAU_WINDOW_BINS)
+                                     / PLATEAU_WINDOW_BINS, mode="valid")))
+            for r in fixed if r.full.sum() >= PLATEAU_WINDOW_BINS]
+    median = float(np.median(vals)) if vals else float("nan")
+    return {"plateau_trials_per_seed": per_seed, "plateau_trials_median": median,
+            "rule": f"patience = half the median trials from the end of the easy missions to "
+                    f"{PLATEAU_FRACTION:.0%} of the best 2,000-trial success at speed 0",
+            "patience_by_rule": round(median / 2, -3) if vals else float("nan"),
+            "patience": sched.get("patience"), "window": sched.get("window"),
+            "criterion_fixed": sched.get("criterion_fixed"),
+            "fixed_raises": {"criterion": reasons.count("criterion"),
+                             "stuck": reasons.count("stuck")},
+            "fixed_best_2000": float(np.max(best)) if best else float("nan")}
+
+
 def build_summary(out) -> dict:
     """The summary of the sweep folder ``out`` (reads only its result files)."""
     from learning.reproduce.claims import all_claims
@@ -197,7 +238,8 @@ def build_summary(out) -> dict:
             "verdicts": {c.cid: c.verdict for c in all_claims(runs)},
             "evaluation": evaluation_rows(runs, baselines),
             "premise": premise(runs),
-            "deployment": deployment(runs, baselines)}
+            "deployment": deployment(runs, baselines),
+            "schedule_sizing": schedule_sizing(runs, plan)}
 
 
 def write_summary(out) -> Path:

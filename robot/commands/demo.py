@@ -49,6 +49,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--config", default=str(CONFIG),
                    help="robot config of the closed-loop run (default configs/sim-can.toml)")
+    p.add_argument("--explore-in", choices=("fastsim", "pybullet"), default="fastsim",
+                   help="where the exploration data come from: the fast simulator (default, "
+                        "seconds) or the pybullet loop of --config, recorded and identified "
+                        "as on the robot (minutes)")
+    p.add_argument("--explore-trials", type=int, default=20,
+                   help="exploration trials with --explore-in pybullet (20 s each)")
     add_profile_options(p)
     p.set_defaults(func=run)
 
@@ -78,7 +84,14 @@ def run(args: argparse.Namespace) -> int:
     _say(f"1-2/4 collecting exploration data at keeper speed 1.0 and identifying the models "
          f"(profile {profile.name})")
     t0 = time.perf_counter()
-    models, quantiser = build_model(seed=args.seed, **profile.identify_kwargs())
+    if args.explore_in == "pybullet":
+        from robot.commands.identify import explore_and_identify
+
+        models, quantiser = explore_and_identify(args.config, out / "explore",
+                                                 args.explore_trials,
+                                                 log=lambda line: _say("    " + line))
+    else:
+        models, quantiser = build_model(seed=args.seed, **profile.identify_kwargs())
     model_dir = save_model(out / "model", models, quantiser)
     plots = _identification_report(models, model_dir)
     times["identify_s"] = time.perf_counter() - t0
@@ -113,7 +126,7 @@ def run(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     mcap = out / "demo.mcap"
     robot_cfg = apply_overrides(robot_cfg, record=str(mcap), trials=args.loop_trials,
-                                controller=str(policy_path))
+                                controller=str(policy_path), overwrite=True)
     robot_cfg = dataclasses.replace(
         robot_cfg, loop=dataclasses.replace(robot_cfg.loop, rate_hz=args.loop_rate),
         sim=dataclasses.replace(robot_cfg.sim, difficulty=1.0, keeper_speed=0.0,

@@ -1,8 +1,13 @@
 """``soccerbot run``: the control loop on the configured drive, camera and controller.
 
     soccerbot run --config configs/sim.toml [--record FILE] [--trials N]
-                  [--controller scripted|PATH] [--duration S]
+                  [--controller scripted|explore|PATH] [--duration S]
                   [--telemetry udpout:HOST:PORT|udpin:HOST:PORT] [--key-file FILE]
+
+``--controller explore`` drives the paper's exploration for identification (random actions
+held for random durations, :class:`robot.controllers.ExploreController`); in the simulator it
+also puts the keeper at full speed, as identification wants. Record it and hand the log to
+``soccerbot identify``.
 
 With ``[run] clock = "sim"`` it runs trials in lock-step with the pybullet world and prints
 the success and collision rates; with ``clock = "wall"`` it runs on the wall clock until
@@ -33,15 +38,27 @@ from hal.errors import ConfigError
 
 #: CPython's GIL switch interval while the loop runs on the wall clock, s.
 GIL_SWITCH_INTERVAL_S = 0.0005
+#: name of the policy file attached to a log of a learned controller's run
+POLICY_ATTACHMENT = "policy.npz"
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("run", help="run the control loop from a config file")
     p.add_argument("--config", required=True, help="robot config (TOML), e.g. configs/sim.toml")
-    p.add_argument("--record", default=None, help="record an MCAP log to this file")
+    p.add_argument("--record", default=None,
+                   help="record an MCAP log: a folder or a name template such as "
+                        "'logs/run-{start:%%Y%%m%%dT%%H%%M%%S}.mcap' (a new file per run), or "
+                        "a file name (refused if it exists)")
+    p.add_argument("--overwrite", action="store_true",
+                   help="let --record FILE replace an existing file")
+    p.add_argument("--keep-files", type=int, default=None, metavar="N",
+                   help="keep the newest N logs of the --record folder/template")
+    p.add_argument("--keep-gib", type=float, default=None, metavar="G",
+                   help="keep the newest G GiB of logs of the --record folder/template")
     p.add_argument("--trials", type=int, default=None, help="trials to run (simulator)")
     p.add_argument("--controller", default=None,
-                   help="'scripted', or the path of a trained policy file")
+                   help="'scripted', 'explore' (random actions for identification; keeper at "
+                        "full speed in the simulator), or the path of a trained policy file")
     p.add_argument("--duration", type=float, default=None,
                    help="stop after this many seconds of loop time (0 = no limit)")
     p.add_argument("--telemetry", default=None, metavar="URL",
@@ -76,15 +93,14 @@ class RunResult:
 
 
 def apply_overrides(cfg, record=None, trials=None, controller=None, duration=None,
-                    telemetry=None, key_file=None):
+                    telemetry=None, key_file=None, overwrite=None, keep_files=None,
+                    keep_gib=None):
     """The config with the command-line overrides applied (validated again)."""
-    from robot.config import ControllerConfig, RunConfig
-
-    run, tel = cfg.run, cfg.telemetry
+    given = {"trials": trials, "duration_s": duration, "record": record,
+             "overwrite": overwrite, "keep_files": keep_files, "keep_gib": keep_gib}
+    tel = cfg.telemetry
     try:
-        run = RunConfig(run.clock, trials if trials is not None else run.trials,
-                        duration if duration is not None else run.duration_s,
-                        record if record is not None else run.record)
+        run = dataclasses.replace(cfg.run, **{k: v for k, v in given.items() if v is not None})
         if telemetry is not None or key_file is not None:
             tel = dataclasses.replace(
                 tel, enabled=tel.enabled or telemetry is not None,
@@ -94,19 +110,25 @@ def apply_overrides(cfg, record=None, trials=None, controller=None, duration=Non
     except ValueError as err:
         raise ConfigError(f"command line: {err}") from err
     ctl = cfg.controller
-    if controller is not None:
-        ctl = (ControllerConfig("scripted", "", ctl.scripted) if controller == "scripted"
-               else ControllerConfig("learned", controller, ctl.scripted))
-    return dataclasses.replace(cfg, run=run, controller=ctl, telemetry=tel)
+    if controller in ("scripted", "explore"):
+        ctl = dataclasses.replace(ctl, kind=controller, policy="")
+    elif controller is not None:
+        ctl = dataclasses.replace(ctl, kind="learned", policy=controller)
+    sim = cfg.sim
+    if ctl.kind == "explore" and sim is not None:
+        sim = dataclasses.replace(sim, keeper_speed=1.0)  # identification: keeper at full speed
+    return dataclasses.replace(cfg, run=run, controller=ctl, sim=sim, telemetry=tel)
 
 
 def build_controller(cfg):
     """The configured controller; a missing policy file is a :class:`ConfigError`."""
-    from robot.controllers import ScriptedController
+    from robot.controllers import ExploreController, ScriptedController
 
     c = cfg.controller
     if c.kind == "scripted":
         return ScriptedController(c.scripted)
+    if c.kind == "explore":
+        return ExploreController(c.explore)
     path = Path(c.policy)
     if not path.is_file():
         raise ConfigError(f"controller policy file {path} does not exist; train one "
@@ -199,8 +221,9 @@ def run_config(cfg, log=None, on_loop=None) -> RunResult:
         on_loop: called with the :class:`robot.loop.ControlLoop` before it runs (tests).
     """
     from hal.errors import HalError
-    from robot.loop import ControlLoop, apply_realtime
+    from robot.loop import ControlLoop
     from robot.safety import SafetyMonitor
+    from robot.scheduling import apply_helper_priority, apply_realtime
     from robot.timing import RealTimeSimClock, RestampedCamera, WallClock
 
     if log is None:
@@ -237,6 +260,7 @@ def run_config(cfg, log=None, on_loop=None) -> RunResult:
                 clock = WallClock()
             if drive is None:
                 drive = _create(cfg.drive, "drive", world)
+        floor = _measure_floor(cfg, clock, log)
         drive = _open(drive, f"drive ({cfg.drive.backend})")
         if camera is None:
             if world is not None and cfg.run.clock == "wall" and cfg.camera.backend == "pybullet":
@@ -251,14 +275,29 @@ def run_config(cfg, log=None, on_loop=None) -> RunResult:
                 camera = RestampedCamera(camera, clock.now_ns)
         else:
             camera = _open(camera, f"camera ({cfg.camera.backend})")
+        truth = can_tap = None
         if cfg.run.record:
-            from logs import Recorder
+            recorder = _open_recorder(cfg, log)
+            result.record = str(recorder.path)
+            _attach_policy(recorder, cfg)
+            if world is not None and sim is None:
+                truth = world.poses
+            if cfg.loop.record_can_frames and hasattr(drive, "tap"):
+                from robot.record import CanFrameTap
 
-            recorder = Recorder(cfg.run.record, run_config=cfg.raw,
-                                seed=getattr(cfg.sim, "seed", None))
+                can_tap = CanFrameTap(clock.now_ns)
+                drive.tap(can_tap)
         safety = SafetyMonitor(cfg.safety)
         loop = ControlLoop(drive, camera, controller, clock, cfg.loop, safety,
-                           perceive=perceiver(cfg), recorder=recorder, events=_events_of(clock))
+                           perceive=perceiver(cfg), recorder=recorder, events=_events_of(clock),
+                           truth=truth, can_tap=can_tap)
+        loop.stats.floor = floor
+        if can_tap is not None:  # CAN frames on the recorded time base (trial offsets)
+            can_tap.clock = lambda: clock.now_ns() + loop.stamp_offset_ns
+        if cfg.loop.pace_helpers and not loop.stats.lockstep:
+            for helper in (recorder, drive):
+                if hasattr(helper, "pace_with"):
+                    helper.pace_with(loop.idle)
         if sim is not None:
             sim.on_exit(lambda why, loop=loop: (log(f"FAULT: {why}; stopping the motors"),
                                                 loop.request_stop(why)))
@@ -277,6 +316,9 @@ def run_config(cfg, log=None, on_loop=None) -> RunResult:
         previous = _install_signals(loop, safety, log)
         loop.start()  # the capture thread first: threads inherit the policy set below
         result.notes = apply_realtime(cfg.loop.rt_priority, cfg.loop.cpu)
+        result.notes += apply_helper_priority(
+            (getattr(recorder, "thread", None), getattr(drive, "rx_thread", None),
+             loop.capture_thread), cfg.loop.rt_priority)
         if cfg.run.clock == "wall":
             # A thread holding the GIL (recorder, CAN receive, simulator) hands it to the
             # waking loop thread after at most this long (CPython's default: 5 ms).
@@ -318,7 +360,7 @@ def run_config(cfg, log=None, on_loop=None) -> RunResult:
             link.close()
         if recorder is not None:
             stats = recorder.finish()
-            log(f"recording finished: {cfg.run.record} ({stats.written} messages, "
+            log(f"recording finished: {recorder.path} ({stats.written} messages, "
                 f"{stats.dropped} dropped)")
         if sim is not None:
             _log_sim_stats(sim, log)
@@ -331,6 +373,71 @@ def run_config(cfg, log=None, on_loop=None) -> RunResult:
     if loop is not None:
         result.summary = loop.summary()
     return result
+
+
+def _measure_floor(cfg, clock, log) -> dict | None:
+    """On the wall clock: the jitter of an empty loop at the loop's rate, before the devices
+    are opened (their threads are not running yet; a simulator child already is), with the
+    loop thread's real-time priority and pinning when they are permitted (then restored, so
+    that the threads started next do not inherit them)."""
+    import os
+
+    from robot.scheduling import apply_realtime
+    from robot.timing import is_lockstep, measure_floor
+
+    if is_lockstep(clock) or cfg.run.floor_s <= 0:
+        return None
+    affinity = os.sched_getaffinity(0) if hasattr(os, "sched_getaffinity") else None
+    notes = apply_realtime(cfg.loop.rt_priority, cfg.loop.cpu)
+    try:
+        floor = measure_floor(cfg.loop.rate_hz, cfg.run.floor_s)
+    finally:
+        if cfg.loop.rt_priority > 0 and hasattr(os, "sched_setscheduler"):
+            try:
+                os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+            except OSError:
+                pass
+        if affinity is not None and cfg.loop.cpu >= 0:
+            os.sched_setaffinity(0, affinity)
+    how = "; ".join(n for n in notes if "not applied" not in n) or "normal priority"
+    log(f"machine floor (an empty {cfg.loop.rate_hz:g} Hz loop, {cfg.run.floor_s:g} s, {how}): "
+        f"period jitter median {floor['median']:.3f} / p99 {floor['p99']:.3f} ms")
+    floor["scheduling"] = how
+    return floor
+
+
+def _open_recorder(cfg, log):
+    """The run's recorder on a new file of ``[run] record`` (never an existing one), after
+    recovering what killed runs left there; the retention rule runs on every new file."""
+    from logs import Recorder
+    from logs.files import apply_retention, recover_unfinished, resolve_target
+
+    target = resolve_target(cfg.run.record, overwrite=cfg.run.overwrite)
+    folder = target.path.parent
+    for line in recover_unfinished(folder, target.pattern):
+        log(line)
+    recorder = None
+
+    def retain(path) -> None:
+        protect = tuple(recorder.stats.files) if recorder is not None else ()
+        for gone in apply_retention(folder, target.pattern, cfg.run.keep_files,
+                                    cfg.run.keep_gib, protect=(*protect, path)):
+            log(f"retention (newest {cfg.run.keep_files or 'any number of'} files, "
+                f"{cfg.run.keep_gib or 'any'} GiB): deleted {gone}")
+
+    recorder = Recorder(target.path, cfg.recorder, run_config=cfg.raw,
+                        seed=getattr(cfg.sim, "seed", None), overwrite=cfg.run.overwrite,
+                        metadata={"controller": dataclasses.asdict(cfg.controller)},
+                        on_file=retain if target.templated else None)
+    log(f"recording to {target.path}")
+    return recorder
+
+
+def _attach_policy(recorder, cfg) -> None:
+    """The learned controller's policy file goes into the log: a replay needs no other file."""
+    if cfg.controller.kind == "learned":
+        recorder.attach(POLICY_ATTACHMENT, Path(cfg.controller.policy).read_bytes(),
+                        "application/x-npz")
 
 
 def _sim_process(cfg, log):
@@ -486,12 +593,18 @@ def _restore_signals(previous: dict) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from logs.errors import LogError
     from robot.config import load_config
     from robot.timing import format_summary
 
     cfg = apply_overrides(load_config(args.config), args.record, args.trials, args.controller,
-                          args.duration, args.telemetry, args.key_file)
-    result = run_config(cfg)
+                          args.duration, args.telemetry, args.key_file, args.overwrite or None,
+                          args.keep_files, args.keep_gib)
+    try:
+        result = run_config(cfg)
+    except LogError as err:  # the --record target (exists, bad template, cannot be created)
+        print(f"soccerbot run: error: {err}", file=sys.stderr)
+        return 2
     if result.trials:
         n = result.trials
         print(f"trials {n}: goals {result.goals} ({100 * result.goals / n:.0f} %), "

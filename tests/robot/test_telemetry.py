@@ -18,6 +18,7 @@ from hal.errors import ConfigError
 from robot.cli import main
 from robot.safety import SafetyMonitor
 from robot.telemetry import COUNTER_NAMES, MavlinkLink, TelemetryConfig, load_key, parse_url
+from robot.timing import IdleWindow
 from tests.robot.gcs_peer import (
     ACCEPTED,
     DENIED,
@@ -295,12 +296,10 @@ def test_run_flag_errors_are_one_line(tmp_path, capfd):
 
 
 class Cycles:
-    """The two things the link reads of a ``ControlLoop``: ``idle`` and ``next_deadline_ns``."""
+    """What the link reads of a ``ControlLoop``: its ``idle`` window."""
 
     def __init__(self) -> None:
-        self.idle = threading.Event()
-        self.idle.set()
-        self.next_deadline_ns = None
+        self.idle = IdleWindow()
 
 
 def test_link_handles_datagrams_between_loop_cycles_and_despite_a_hung_loop(key):
@@ -310,13 +309,13 @@ def test_link_handles_datagrams_between_loop_cycles_and_despite_a_hung_loop(key)
     try:
         g.arm(True)
         assert g.ack().result == ACCEPTED
-        cycles.idle.clear()  # a cycle starts
+        cycles.idle.close()  # a cycle starts
         g.arm(False)
         time.sleep(0.003)
         assert ln.safety.armed  # not handled while the cycle runs
-        cycles.idle.set()
+        cycles.idle.open(time.monotonic_ns() + 10**9)  # the loop sleeps for a second
         assert g.ack().result == ACCEPTED and not ln.safety.armed
-        cycles.idle.clear()  # and now the loop hangs in a cycle
+        cycles.idle.close()  # and now the loop hangs in a cycle
         t0 = time.monotonic()
         g.arm(True)
         assert g.ack().result == ACCEPTED and ln.safety.armed
