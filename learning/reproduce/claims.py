@@ -42,6 +42,9 @@ C6_PAPER_TRIALS = 80_000  #: length of the paper's Figure 7 axis, for the scalin
 C7_PERF_GAP = 0.10  #: C7 "almost the same performance": best success within this
 C7_LEVEL_CAP = 0.5  #: the proposed schedule leaves a speed at 50 %, so the level is capped
 SPEED_TOL = 0.05  #: C5: an axis added "at 0.2 vmax" = within this of it
+#: C3/C4: the schedule's bins at a speed count from this many runs that reached it on (one
+#: or two runs cannot carry a claim about every run)
+MIN_SPEED_RUNS = 3
 
 NO_DATA = "no data"
 VERDICTS = ("reproduced", "partly", "not", NO_DATA)
@@ -176,16 +179,18 @@ def _grid_by_speed(runs: list[Run], mode: str = "epsilon") -> dict[float, tuple[
             for s, vs in sorted(acc.items())}
 
 
-def _combine(cid: str, text: str, rule: str, nums, parts: dict[str, str | None]) -> Claim:
-    """A verdict from two measurements, each "ok", "partly", "not" or None (no data):
-    reproduced if every measured part is ok, partly if one is ok or partly, no data if
-    neither was measured."""
+def _combine(cid: str, text: str, rule: str, nums, parts: dict[str, str | None],
+             sufficient: str | None = None) -> Claim:
+    """A verdict from several measurements, each "ok", "partly", "not" or None (no data):
+    reproduced if every measured part is ok and every part was measured (or the
+    ``sufficient`` one was), partly if one is ok or partly, no data if none was measured."""
     measured = {k: v for k, v in parts.items() if v is not None}
     if not measured:
         return Claim(cid, text, NO_DATA, rule, nums,
                      "; ".join(f"{k}: no data" for k in parts))
     note = "; ".join(f"{k}: no data" for k, v in parts.items() if v is None)
-    if all(v == "ok" for v in measured.values()) and len(measured) == len(parts):
+    enough = len(measured) == len(parts) or (sufficient is not None and sufficient in measured)
+    if all(v == "ok" for v in measured.values()) and enough:
         return Claim(cid, text, "reproduced", rule, nums, note)
     if any(v in ("ok", "partly") for v in measured.values()):
         return Claim(cid, text, "partly", rule, nums, note)
@@ -213,7 +218,7 @@ def c3(groups) -> Claim:
     nums = [("(bins) fixed-k runs that reached a speed above 0.2 vmax",
              f"{len(lows)} of {len(_fixed_runs(groups))}")]
     bins = None
-    if lows:
+    if len(lows) >= MIN_SPEED_RUNS:
         drop = np.array(lows) - np.array(highs)
         nums += [("(bins) settled success at <= 0.2 vmax (mean [95 % CI])", _ci(lows)),
                  ("(bins) settled success at > 0.2 vmax", _ci(highs)),
@@ -233,7 +238,7 @@ def c3(groups) -> Claim:
                   f"{_pct(a)} / {_pct(c)}") for sp, (a, c, n) in table.items()]
         nums.append(("(direct) mean success at 0-0.2 minus at 0.3-0.5 vmax", _pct(d)))
         direct = "ok" if d >= C3_DROP else ("partly" if d > 0 else "not")
-    return _combine("C3", text, rule, nums, {"bins": bins, "direct": direct})
+    return _combine("C3", text, rule, nums, {"bins": bins, "direct": direct}, "direct")
 
 
 def speed_table(runs: list[Run]) -> dict[float, tuple[float, float, int]]:
@@ -252,13 +257,15 @@ def c4(groups) -> Claim:
             "success at every speed reached above 0.4 vmax and collision < success at every "
             "speed up to 0.3 vmax, partly if collision > success at some speed above 0.4 "
             "vmax; (direct) the same test on the fixed-k final policies evaluated at every "
-            "speed (with exploration); reproduced if both are ok, partly if one is partly")
+            f"speed (with exploration); the bins count where {MIN_SPEED_RUNS} runs reached a "
+            "speed above 0.4 vmax; reproduced if the direct test is ok and the bins, where they "
+            "count, are too; partly if one is partly")
     table = speed_table(_fixed_runs(groups))
     nums = [(f"(bins) {s:.1f} vmax: success / collision ({n} runs)", f"{_pct(a)} / {_pct(c)}")
             for s, (a, c, n) in table.items()]
 
     def test(t):
-        high = {s: v for s, v in t.items() if s > 0.4 + 1e-9}
+        high = {s: v for s, v in t.items() if s > 0.4 + 1e-9 and v[2] >= MIN_SPEED_RUNS}
         low = {s: v for s, v in t.items() if s <= 0.3 + 1e-9}
         if not high:
             return None
@@ -269,7 +276,8 @@ def c4(groups) -> Claim:
     grid = _grid_by_speed(_fixed_runs(groups))
     nums += [(f"(direct) {s:.1f} vmax: success / collision ({n} runs)", f"{_pct(a)} / {_pct(c)}")
              for s, (a, c, n) in grid.items()]
-    return _combine("C4", text, rule, nums, {"bins": test(table), "direct": test(grid)})
+    return _combine("C4", text, rule, nums, {"bins": test(table), "direct": test(grid)},
+                    "direct")
 
 
 def c5(groups) -> Claim:
