@@ -1,9 +1,15 @@
 """Complexity control (the paper's Section 3 algorithm) and Learning from Easy Missions.
 
-:class:`ComplexityScheduler` is fed every finished trial's outcome, in finishing order, and
-decides when to raise the goalkeeper's speed (from 0 in steps of 0.1 vmax) or, in the
-proposed mode, to add a state axis instead. It records every change ``(trial, speed, dim,
-reason)``.
+:class:`ComplexityScheduler` is fed every finished trial's outcome, in start order (the
+trainer's :class:`learning.train.StartOrder`), and decides when to raise the goalkeeper's
+speed (from 0 in steps of 0.1 vmax) or, in the proposed mode, to add a state axis instead.
+It records every change ``(trial, speed, dim, reason)``, ``trial`` on the run's own count
+of trials (the count of its bins, easy missions included).
+
+The settings come from the learner's profile (``[schedule]`` of ``configs/profiles/*.toml``:
+window, patience, one criterion per mode). The patience is sized to the learner: the trials
+it needs to plateau at one setting from the full starts, measured on the reproduction's
+speed0-only runs (:func:`learning.reproduce.summary.schedule_sizing`).
 
 Decisions (the paper gives the criteria, not the test; this is the documented test):
     * Success rate = goals over the last ``window`` trials finished at the current setting
