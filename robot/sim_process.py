@@ -232,6 +232,9 @@ def _command(msg, view, stats: dict):
 # ---------------------------------------------------------------------------------------------
 # The parent's side
 # ---------------------------------------------------------------------------------------------
+LINK_HANDSHAKE_S = 5.0  # least configure/activate wait through the hub, s
+
+
 class SimProcess:
     """The pybullet world, its simulated CAN nodes and its camera in a child process.
 
@@ -370,10 +373,18 @@ class SimProcess:
 
     # --- what the loop's process uses ----------------------------------------------------
     def drive_config(self) -> SimLinkDriveConfig:
-        """The parent's CanDrive config: the hub's ``remote`` bus, receive thread on."""
+        """The parent's CanDrive config: the hub's ``remote`` bus, receive thread on.
+
+        Configure and activate wait at least :data:`LINK_HANDSHAKE_S` each: the nodes answer
+        from another process through a websocket hub, which on a busy machine takes longer
+        than a CAN bus's milliseconds (a robot's bus keeps the drive config's own timeouts).
+        """
         self._require_started()
-        base = dataclasses.replace(self.drive_config_base, interface="remote",
-                                   channel=self.url, receive_thread=True)
+        c = self.drive_config_base
+        base = dataclasses.replace(
+            c, interface="remote", channel=self.url, receive_thread=True,
+            configure_timeout_s=max(c.configure_timeout_s, LINK_HANDSHAKE_S),
+            activate_timeout_s=max(c.activate_timeout_s, LINK_HANDSHAKE_S))
         return SimLinkDriveConfig(**{f.name: getattr(base, f.name)
                                      for f in dataclasses.fields(base)})
 
