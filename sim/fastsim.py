@@ -234,6 +234,7 @@ class FastSim:
         self.keeper_speed = np.zeros(self.n)
         self._feats: np.ndarray | None = None  #: last features of every trial
         self._cam_params: np.ndarray | None = None  #: the camera as the kernel's vector
+        self._vis: np.ndarray | None = None  #: scratch: the kernel's visibility flags
         self.set_keeper_speed(keeper_speed)
         self.reset()
 
@@ -380,8 +381,23 @@ class FastSim:
         goal, out, timeout, collision = (np.empty(self.n, dtype=bool) for _ in range(4))
         step_events(live, touch, self.in_contact, self.steps, self.bx, self.by, self.bvx,
                     self.bvy, self.done, TIMEOUT_STEPS, goal, out, timeout, collision)
-        return StepResult(self.features(), goal, out, timeout, collision, self.done.copy(),
-                          self.steps.copy())
+        return StepResult(self._step_features(live), goal, out, timeout, collision,
+                          self.done.copy(), self.steps.copy())
+
+    def _step_features(self, live) -> np.ndarray:
+        """:meth:`features` after a step: only the trials that ran (``live``) are projected
+        anew; a finished trial's poses are frozen, so its cached features still hold (equal
+        to projecting it again). Measured: an evaluation's last trials run with most of the
+        batch finished, and projecting those rows was a third of its time."""
+        if self._feats is None:
+            return self.features()
+        from sim.projection import features_into
+
+        p = (self.lx, self.ly, self.lyaw, self.bx, self.by, self.kx, self.ky, self.kyaw)
+        if self._vis is None:
+            self._vis = np.empty((self.n, 3), dtype=bool)
+        features_into(self._cam_params, *p, self._feats, self._vis, live)
+        return self._feats.copy()
 
     # --- physics ---------------------------------------------------------------------------
     def _physics(self, a, live) -> np.ndarray:

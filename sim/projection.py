@@ -391,8 +391,11 @@ def _area_centroid(buf, ru, rv, k):
 
 
 @_jit
-def _features_kernel(lx, ly, lyaw, bx, by, kx, ky, kyaw, p, feat, vis):
-    # feat: (N, 20) rows ball 0:4, goal 4:15, robot 15:20 (the fast simulator's layout)
+def _features_kernel(lx, ly, lyaw, bx, by, kx, ky, kyaw, p, feat, vis, only):
+    # feat: (N, 20) rows ball 0:4, goal 4:15, robot 15:20 (the fast simulator's layout);
+    # only: (N,) bool, the scenes to project (the others' rows are left as they are), or
+    # (0,): all of them
+    every = only.shape[0] == 0
     cx, cy, fx, fy, w, h, mx, my, mz, cp, sp, near, thr, radius = (
         p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8], p[9], p[10], p[11], p[12], p[13])
     hw, hh, img_area = w / 2, h / 2, w * h
@@ -403,6 +406,8 @@ def _features_kernel(lx, ly, lyaw, bx, by, kx, ky, kyaw, p, feat, vis):
     nt, nb = np.sqrt(fy * fy + cy * cy), np.sqrt(fy * fy + (cy - h) * (cy - h))
     rk, rg = _BOX_RADIUS + _CULL_MARGIN_M, _GOAL_RADIUS + _CULL_MARGIN_M
     for n in range(lx.shape[0]):
+        if not every and not only[n]:
+            continue
         c, s = np.cos(lyaw[n]), np.sin(lyaw[n])
         camx = lx[n] + c * mx - s * my
         camy = ly[n] + s * mx + c * my
@@ -661,13 +666,19 @@ def camera_params(camera: CameraModel) -> np.ndarray:
     return _camera_params(camera)
 
 
+_EVERY = np.zeros(0, dtype=np.bool_)  #: the kernel's ``only`` for "every scene"
+
+
 def features_into(params: np.ndarray, lx, ly, lyaw, bx, by, kx, ky, kyaw, out: np.ndarray,
-                  vis: np.ndarray) -> None:
+                  vis: np.ndarray, only: np.ndarray | None = None) -> None:
     """:func:`project_features` without its argument handling, for callers that hold the
     poses as C-contiguous float64 ``(N,)`` arrays (the fast simulator): ``params`` from
     :func:`camera_params`, features into ``out`` ``(N, 20)`` float64 and visibility into
-    ``vis`` ``(N, 3)`` bool (both C-contiguous)."""
-    _features_kernel(lx, ly, lyaw, bx, by, kx, ky, kyaw, params, out, vis)
+    ``vis`` ``(N, 3)`` bool (both C-contiguous). ``only``: ``(N,)`` bool, project just those
+    scenes and leave the other rows of ``out`` and ``vis`` as they are (the fast simulator's
+    finished trials, whose poses are frozen)."""
+    _features_kernel(lx, ly, lyaw, bx, by, kx, ky, kyaw, params, out, vis,
+                     _EVERY if only is None else only)
 
 
 def project_features(camera: CameraModel, learner_x, learner_y, learner_yaw, ball_x, ball_y,
@@ -711,7 +722,7 @@ def project_features(camera: CameraModel, learner_x, learner_y, learner_yaw, bal
             f"{type(out).__name__} {getattr(out, 'shape', '')} {getattr(out, 'dtype', '')}; "
             "allocate it with np.empty((n, 20)) or leave it out")
     vis = np.empty((n, 3), dtype=np.bool_)
-    _features_kernel(*args, _camera_params(camera), out, vis)
+    _features_kernel(*args, _camera_params(camera), out, vis, _EVERY)
     ball, goal, robot = out[:, 0:4], out[:, 4:15], out[:, 15:20]
     if return_visible:
         return ball, goal, robot, vis

@@ -95,15 +95,15 @@ def sample_starts(rng: np.random.Generator, n: int, difficulty: float = 1.0,
     """
     if not 0.0 <= difficulty <= 1.0:
         raise ValueError(f"difficulty must be in [0, 1], got {difficulty}")
-    s = _draw_starts(rng, int(n), float(difficulty))
-    bad = np.flatnonzero(~start_is_clear(s, pocket))
+    s = _draw_starts_compiled(rng, int(n), float(difficulty))
+    bad = np.flatnonzero(~_clear_compiled(s, pocket))
     for _ in range(_MAX_REDRAWS):
         if not len(bad):
             return s
-        r = _draw_starts(rng, len(bad), float(difficulty))
+        r = _draw_starts_compiled(rng, len(bad), float(difficulty))
         for f in Starts.__dataclass_fields__:
             getattr(s, f)[bad] = getattr(r, f)
-        bad = bad[~start_is_clear(r, pocket)]
+        bad = bad[~_clear_compiled(r, pocket)]
     raise RuntimeError(f"no clear start found for {len(bad)} rows after {_MAX_REDRAWS} "
                        f"redraws (difficulty {difficulty}); the start region is blocked")
 
@@ -131,7 +131,8 @@ def start_is_clear(s: Starts, pocket: bool = False) -> np.ndarray:
 
 
 def _draw_starts(rng: np.random.Generator, n: int, d: float) -> Starts:
-    """One unchecked draw of :func:`sample_starts`."""
+    """One unchecked draw of :func:`sample_starts` (the numpy reference of
+    :func:`_draw_starts_compiled`)."""
     # Ball: x from near the goal (easy) to the whole central region (hard).
     ball_x = rng.uniform(GOAL_LINE_X_M - 1.0 - 3.0 * d, GOAL_LINE_X_M - 0.9, n)
     ball_y = rng.uniform(-1.0, 1.0, n) * (0.3 + 1.2 * d)
@@ -149,6 +150,43 @@ def _draw_starts(rng: np.random.Generator, n: int, d: float) -> Starts:
     keeper_yaw = np.full(n, KEEPER_YAW_RAD)
     return Starts(learner_x, learner_y, np.angle(np.exp(1j * learner_yaw)), ball_x, ball_y,
                   keeper_x, keeper_y, keeper_yaw)
+
+
+#: the learner's rectangles without and with the pocket guides (chassis first), (R, 4)
+_LEARNER_RECTS = np.array((CHASSIS_RECT, *POCKET_GUIDES), dtype=float)
+
+
+def _draw_starts_compiled(rng: np.random.Generator, n: int, d: float) -> Starts:
+    """:func:`_draw_starts` with the same draws (the same generator calls in the same order)
+    and the geometry in :func:`sim.starts_kernel.start_geometry`: equal bit for bit, ~10
+    times cheaper for the few rows a training step restarts (measured: 18 -> 2 us)."""
+    from sim.starts_kernel import start_geometry
+
+    ball_x = rng.uniform(GOAL_LINE_X_M - 1.0 - 3.0 * d, GOAL_LINE_X_M - 0.9, n)
+    u_y = rng.uniform(-1.0, 1.0, n)
+    spread = START_BEARING_SPREAD_RAD * d
+    u_back = rng.uniform(-spread, spread, n)
+    dist = rng.uniform(0.35, 0.45 + 1.05 * d, n)
+    u_yaw = rng.uniform(-1.0, 1.0, n)
+    keeper_y = rng.uniform(-GOAL_HALF_WIDTH_M, GOAL_HALF_WIDTH_M, n)
+    lx, ly, lyaw, ball_y = (np.empty(n) for _ in range(4))
+    start_geometry(ball_x, u_y, u_back, dist, u_yaw, 0.3 + 1.2 * d,
+                   0.15 + (np.pi / 3 - 0.15) * d, GOAL_LINE_X_M, -HALF_LENGTH_M + 0.35,
+                   HALF_LENGTH_M - 0.35, -HALF_WIDTH_M + 0.35, HALF_WIDTH_M - 0.35, lx, ly,
+                   lyaw, ball_y)
+    return Starts(lx, ly, lyaw, ball_x, ball_y, np.full(n, GUARD_X_MAX_M), keeper_y,
+                  np.full(n, KEEPER_YAW_RAD))
+
+
+def _clear_compiled(s: Starts, pocket: bool) -> np.ndarray:
+    """:func:`start_is_clear` by :func:`sim.starts_kernel.starts_clear` (equal bit for bit)."""
+    from sim.starts_kernel import starts_clear
+
+    clear = np.empty(len(s), dtype=bool)
+    starts_clear(s.learner_x, s.learner_y, s.learner_yaw, s.ball_x, s.ball_y, s.keeper_x,
+                 s.keeper_y, s.keeper_yaw, _LEARNER_RECTS, 3 if pocket else 1,
+                 CONTACT_MARGIN_M, BALL_RADIUS_M, clear)
+    return clear
 
 
 def ball_event(ball_x, ball_y):
