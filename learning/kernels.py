@@ -131,7 +131,7 @@ def estimator_predict(x, u, cy, dy, yoff, out):
 
 @jit
 def object_step(buf, i, l, wt, c, cy, dy, yoff, acc, x, u, feats, f0, last_right, th, kdim,
-                code, lost):
+                code, lost, only):
     """One object's whole state pipeline for every stream
     (:meth:`learning.policy.StateCoder.codes`).
 
@@ -139,11 +139,25 @@ def object_step(buf, i, l, wt, c, cy, dy, yoff, acc, x, u, feats, f0, last_right
     else the model's prediction from the previous state (zero innovation). Then the ring
     write, the new state ``x[b]``, the lost flag (last seen side: centroid x, ``f0 + 1``)
     and the quantiser code of the first ``kdim`` components.
+
+    ``only``: ``(B,)`` bool, the streams that need their codes (a trial loop's running
+    trials), or ``(0,)``: all. Streams left out may be left stale (ring, state, code), so
+    they must not be continued. With fewer than a third of the streams wanted they go one
+    by one (:func:`_object_rows`: the same sums per stream); else all at once.
     """
     m, q, nb = u.shape[1], cy.shape[0], buf.shape[2]
     base = 1
     for _ in range(kdim):
         base *= 3
+    if only.shape[0]:
+        n_only = 0
+        for b in range(nb):
+            if only[b]:
+                n_only += 1
+        if 3 * n_only < nb:
+            _object_rows(buf, i, l, wt, c, cy, dy, yoff, x, u, feats, f0, last_right, th,
+                         kdim, base, code, lost, only)
+            return
     for e in range(m):  # entry-major: the slot's rows are B * 8 bytes apart
         for b in range(nb):
             buf[i, e, b] = u[b, e]
@@ -186,21 +200,74 @@ def object_step(buf, i, l, wt, c, cy, dy, yoff, acc, x, u, feats, f0, last_right
             lost[b], code[b] = LOST_LEFT, base
 
 
+@jit
+def _object_rows(buf, i, l, wt, c, cy, dy, yoff, x, u, feats, f0, last_right, th, kdim, base,
+                 code, lost, only):
+    """:func:`object_step` for the streams ``only``, one at a time (the same sample, the same
+    state sums in the same order, :func:`_state_one`, the same code)."""
+    m, q = u.shape[1], cy.shape[0]
+    nxt = i + 1 if i + 1 < l else 0
+    for b in range(buf.shape[2]):
+        if not only[b]:
+            continue
+        for e in range(m):
+            buf[i, e, b] = u[b, e]
+        seen = feats[b, f0] > 0
+        for e in range(q):
+            if seen:
+                buf[i, m + e, b] = feats[b, f0 + e]
+            else:  # the prediction from the state before this step (object_step's)
+                s1 = 0.0
+                for jj in range(cy.shape[1]):
+                    s1 += x[b, jj] * cy[e, jj]
+                s2 = 0.0
+                for jj in range(m):
+                    s2 += u[b, jj] * dy[e, jj]
+                buf[i, m + e, b] = (s1 + s2) + yoff[e]
+        _state_one(buf, b, nxt, l, wt, c, x)
+        if seen:
+            last_right[b] = feats[b, f0 + 1] > 0
+            lost[b] = VISIBLE
+            cd = 0
+            for j in range(kdim):
+                cd = cd * 3 + (1 if x[b, j] >= th[j, 0] else 0) + (
+                    1 if x[b, j] >= th[j, 1] else 0)
+            code[b] = cd
+        elif last_right[b]:
+            lost[b], code[b] = LOST_RIGHT, base + 1
+        else:
+            lost[b], code[b] = LOST_LEFT, base
+
+
 # --- decisions ----------------------------------------------------------------------------
+@numba.njit(inline="always")
+def _leading(code, base, low, div):
+    """:func:`learning.quantiser.leading_code` of one code (``base = 3**k``, ``low =
+    3**keep``, ``div = 3**(k - keep)``)."""
+    return code - base + low if code >= base else code // div
+
+
 @jit
 def decision_rows(bc, gc, kc, n_goal, n_keeper, active, has_prev, held, hold, hold_cap,
-                  shoot, comb, rows, upd, hc, use_hc):
+                  shoot, comb, rows, upd, hc, hp):
     """Shooting and combined states of every row; the rows that decide now (held action
     over: first decision, discrete state changed, or the hold cap) into ``rows`` and those of
-    them that close a previous decision into ``upd``. Returns the two counts. With
-    ``use_hc`` the state whose change ends a hold is the row's hold code ``hc`` (the
-    ``hold_on`` departure, :func:`learning.policy.hold_codes`), else the combined state."""
+    them that close a previous decision into ``upd``. Returns the two counts. With ``hp``
+    (:func:`learning.policy.hold_params`; ``(0,)``: none) the state whose change ends a hold
+    is the row's hold code (the ``hold_on`` departure, :func:`learning.policy.hold_codes`,
+    the same integer arithmetic), written to ``hc``; else the combined state."""
     nd, nu = 0, 0
+    use_hc = hp.shape[0] > 0
     for b in range(bc.shape[0]):
         s = bc[b] * n_goal + gc[b]
         cb = s * n_keeper + kc[b]
         shoot[b], comb[b] = s, cb
-        key = hc[b] if use_hc else cb
+        key = cb
+        if use_hc:
+            key = ((_leading(bc[b], hp[0], hp[1], hp[2]) * hp[9]
+                    + _leading(gc[b], hp[3], hp[4], hp[5])) * hp[10]
+                   + _leading(kc[b], hp[6], hp[7], hp[8]))
+            hc[b] = key
         if active[b] and ((not has_prev[b]) or key != held[b] or hold[b] >= hold_cap):
             rows[nd] = b
             nd += 1
@@ -301,6 +368,25 @@ def after_step(active, goal, ball_out, timeout, collision, hold, r_goal, r_coll,
         if e:
             ne += 1
     return steps, ne
+
+
+@jit
+def restart_rows(rows, started, serial, trial_speed, speed, trial_diff, difficulty, u_prev, act,
+                 has_prev, collided, hold, mask):
+    """The trial loop's bookkeeping of the trials ``rows`` started anew (serials from
+    ``started`` on, their keeper speed and start difficulty, no action or decision yet);
+    ``mask`` ``(B,)`` becomes the bool mask of ``rows``."""
+    for b in range(mask.shape[0]):
+        mask[b] = False
+    for j in range(rows.shape[0]):
+        b = rows[j]
+        mask[b] = True
+        serial[b] = started + j
+        trial_speed[b], trial_diff[b] = speed, difficulty
+        u_prev[b, 0] = u_prev[b, 1] = 0.0
+        act[b] = 0
+        has_prev[b] = collided[b] = False
+        hold[b] = 0
 
 
 # --- batched Q update ----------------------------------------------------------------------

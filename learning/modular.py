@@ -188,7 +188,9 @@ class ModularQ:
         cached per alpha and grown as needed."""
         cache = getattr(self, "_decay_cache", None)
         if cache is None or cache[0] != alpha or len(cache[1]) <= m:
-            cache = (alpha, (1.0 - alpha) ** np.arange(max(m, 1024) + 1))
+            # only as many powers as needed: a falling learning rate changes alpha after
+            # every finished trial (each power is the same whatever the array's length)
+            cache = (alpha, (1.0 - alpha) ** np.arange(max(m, 64) + 1))
             self._decay_cache = cache
         return cache[1]
 

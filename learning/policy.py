@@ -62,6 +62,9 @@ def model_fingerprint(models: dict) -> str:
     return h.hexdigest()[:16]
 
 
+_ALL = np.zeros(0, dtype=bool)  #: :func:`learning.kernels.object_step`'s "every stream"
+
+
 class StateCoder:
     """features -> codes for ``batch`` trials (see the module docstring).
 
@@ -96,9 +99,10 @@ class StateCoder:
             self.est[obj].reset(mask=mask)
             self.lost[obj].reset(mask)
 
-    def _step(self, u_prev_codes, features) -> None:
+    def _step(self, u_prev_codes, features, only=None) -> None:
         """One step of every object's pipeline (:func:`learning.kernels.object_step`):
-        states in ``self.est[obj].state``, codes in ``self._code``, flags in ``self._lost``."""
+        states in ``self.est[obj].state``, codes in ``self._code``, flags in ``self._lost``
+        (with ``only``, of those streams; the others' are left stale)."""
         f = np.ascontiguousarray(features, dtype=float)
         if f.shape != (self.batch, 20):
             raise ValueError(f"features must be shape ({self.batch}, 20), got {f.shape}")
@@ -116,7 +120,7 @@ class StateCoder:
             kernels.object_step(est._buf, i, est.l, est._wt, est._c, est._cy, est._dy,
                                 est._yoff, est._acc, est._x, u, f, self._f0[obj],
                                 self.lost[obj].last_right, th, kdim, self._code[obj],
-                                self._lost[obj])
+                                self._lost[obj], _ALL if only is None else only)
             est._i = i + 1 if i + 1 < est.l else 0
 
     def states(self, u_prev_codes, features) -> tuple[dict, dict]:
@@ -125,9 +129,17 @@ class StateCoder:
         return ({obj: self.est[obj].state.copy() for obj in OBJECTS},
                 {obj: self._lost[obj].copy() for obj in OBJECTS})
 
-    def codes(self, u_prev_codes, features) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(ball_code, goal_code, keeper_code)``, each ``(B,)`` int64."""
-        self._step(u_prev_codes, features)
+    def codes(self, u_prev_codes, features, only=None) -> tuple[np.ndarray, np.ndarray,
+                                                                  np.ndarray]:
+        """``(ball_code, goal_code, keeper_code)``, each ``(B,)`` int64.
+
+        ``only``: ``(B,)`` bool, the streams whose codes are wanted (a trial loop's running
+        trials); the others' codes and estimator states are then left stale, so those
+        streams must be reset before they are used again. Measured: an evaluation's last
+        trials run with most of the batch finished, and coding those streams was a sixth of
+        its time.
+        """
+        self._step(u_prev_codes, features, only)
         return tuple(self._code[obj].copy() for obj in OBJECTS)
 
 
@@ -193,12 +205,31 @@ def hold_codes(q: ModularQ, ball_code, goal_code, keeper_code, hold_on: dict) ->
     ``hold_on`` is checked once by the caller (:func:`check_hold_on`), not per step here;
     each count is capped at the object's current dimension (the keeper's grows).
     """
-    keep = {"ball": q.ball_dim, "goal": q.goal_dim, "keeper": q.keeper_dim}
-    keep = {obj: min(int(hold_on.get(obj, dim)), dim) for obj, dim in keep.items()}
+    keep = _hold_keep(q, hold_on)
     lb = leading_code(ball_code, q.ball_dim, keep["ball"])
     lg = leading_code(goal_code, q.goal_dim, keep["goal"])
     lk = leading_code(keeper_code, q.keeper_dim, keep["keeper"])
     return (lb * n_codes(keep["goal"]) + lg) * n_codes(keep["keeper"]) + lk
+
+
+def _hold_keep(q: ModularQ, hold_on: dict) -> dict[str, int]:
+    dims = {"ball": q.ball_dim, "goal": q.goal_dim, "keeper": q.keeper_dim}
+    return {obj: min(int(hold_on.get(obj, dim)), dim) for obj, dim in dims.items()}
+
+
+def hold_params(q: ModularQ, hold_on: dict | None) -> np.ndarray:
+    """:func:`hold_codes` as the parameters of :func:`learning.kernels.decision_rows`
+    (``(11,)`` int64: per object ``3**dim``, ``3**keep``, ``3**(dim - keep)``, then the goal's
+    and the keeper's ``n_codes(keep)``), or ``(0,)`` without ``hold_on``. Made again when the
+    keeper's axis grows."""
+    if hold_on is None:
+        return np.zeros(0, np.int64)
+    keep = _hold_keep(q, hold_on)
+    dims = (q.ball_dim, q.goal_dim, q.keeper_dim)
+    out = []
+    for obj, k in zip(OBJECTS, dims):
+        out += [3**k, 3 ** keep[obj], 3 ** (k - keep[obj])]
+    return np.array(out + [n_codes(keep["goal"]), n_codes(keep["keeper"])], np.int64)
 
 
 @dataclass

@@ -78,7 +78,7 @@ from learning.policy import (
     action_codes,
     check_dim,
     check_hold_on,
-    hold_codes,
+    hold_params,
 )
 from learning.qlearning import (
     ALPHA,
@@ -435,20 +435,19 @@ def run_trials(policy: LearnedPolicy, sim: FastSim, coder: StateCoder, n_trials:
     hist = _Histories(n, TIMEOUT_STEPS + 2) if (learn and cfg.lam is not None) else None
     shoot, comb = np.zeros(n, np.int64), np.zeros(n, np.int64)
     rows_d, rows_u = np.zeros(n, np.int64), np.zeros(n, np.int64)
-    ended = np.zeros(n, bool)
+    ended, mask = np.zeros(n, bool), np.zeros(n, bool)
     if not 0.0 <= cfg.epsilon <= 1.0:
         raise ValueError(f"epsilon must be in [0, 1], got {cfg.epsilon}")
     marking = learn and not q.plain
     hold_on = policy.meta.get("hold_on")
     check_hold_on(hold_on, q)  # once: a bad value in a loaded policy's meta fails here
-    hc = comb  # the hold codes (used only with hold_on)
+    hc = np.zeros(n, np.int64)  # the hold codes (used only with hold_on)
+    hp = hold_params(q, hold_on)
     while finished < n_trials:
-        bc, gc, k = coder.codes(u_prev, feats)
-        if hold_on is not None:
-            hc = hold_codes(q, bc, gc, k, hold_on)
+        bc, gc, k = coder.codes(u_prev, feats, active)
         nd, nu = kernels.decision_rows(bc, gc, k, q.n_goal, q.n_keeper, active, has_prev,
                                        held, hold, cfg.hold_cap, shoot, comb, rows_d, rows_u,
-                                       hc, hold_on is not None)
+                                       hc, hp)
         if learn and nu:
             upd = rows_u[:nu]
             if hist is not None:
@@ -469,7 +468,7 @@ def run_trials(policy: LearnedPolicy, sim: FastSim, coder: StateCoder, n_trials:
                                    q.relearn, bool(cfg.escape), act, has_prev, held, r_ties,
                                    r_eps, r_act, float(cfg.epsilon), prev_s, prev_k, hold,
                                    r_goal, r_coll, hc, hold_on is not None)
-        res = sim.step(act)
+        res = sim.step(act, copy=False)  # its features are read before the next step
         n_active, n_ended = kernels.after_step(
             active, res.goal, res.ball_out, res.timeout, res.collision, hold, r_goal, r_coll,
             collided, act, ACTION_V, ACTION_PHI, u_prev, ended, REWARD_GOAL,
@@ -496,30 +495,23 @@ def run_trials(policy: LearnedPolicy, sim: FastSim, coder: StateCoder, n_trials:
                     grow = True
         more = max(0, min(len(e), n_trials - started))
         restart, stop = e[:more], e[more:]
-        serial[restart] = started + np.arange(more)
-        started += more
         active[stop] = False
         if grow:
             if hist is not None:
                 hist.flush(q, cfg, force=True)
                 hist.drop()  # running trials' histories hold the old keeper codes
             q.grow_keeper()
+            hp = hold_params(q, hold_on)
             coder.keeper_dim = q.keeper_dim
             has_prev[:] = False
         if len(restart):
-            mask = np.zeros(n, bool)
-            mask[restart] = True
-            sim.set_keeper_speed(speed(), mask=mask)
-            trial_speed[restart] = speed()
-            d_now = difficulty()
-            trial_diff[restart] = d_now
-            feats = sim.reset(mask=mask, difficulty=d_now)
+            sp, d_now = speed(), difficulty()
+            kernels.restart_rows(restart, started, serial, trial_speed, float(sp), trial_diff,
+                                 float(d_now), u_prev, act, has_prev, collided, hold, mask)
+            started += more
+            sim.set_keeper_speed(sp, mask=mask)
+            feats = sim.reset(mask=mask, difficulty=d_now, copy=False)
             coder.reset(mask)
-            u_prev[restart] = 0.0
-            act[restart] = 0
-            has_prev[restart] = False
-            collided[restart] = False
-            hold[restart] = 0
     if hist is not None:
         hist.flush(q, cfg, force=True)
     return steps

@@ -261,7 +261,7 @@ class FastSim:
             self.keeper_speed[np.asarray(mask, bool)] = s if s.ndim == 0 else s[mask]
 
     def reset(self, starts: Starts | None = None, *, seed: int | None = None, mask=None,
-              difficulty: float | None = None) -> np.ndarray:
+              difficulty: float | None = None, copy: bool = True) -> np.ndarray:
         """Start new trials.
 
         Args:
@@ -273,6 +273,10 @@ class FastSim:
                 :meth:`step` / :meth:`features` call (poses must change only through this
                 class's methods).
             difficulty: start difficulty for sampled starts (default: the constructor's).
+            copy: False returns the simulator's own feature buffer instead of a copy (with
+                ``mask``): valid until the next :meth:`step` or :meth:`reset`, which update
+                it in place (for a loop that reads it before stepping again; it saves a
+                160 kB copy per call at batch 1024).
 
         Returns:
             The features of all trials after the reset, ``(n, 20)``.
@@ -296,7 +300,7 @@ class FastSim:
                            self.bvx, self.bvy, self.kx, self.ky, self.kyaw, self.steer,
                            self.keeper_steer, self._keeper_target, self.steps, self.done,
                            self.in_contact)
-                return self._reset_features(mask, idx)
+                return self._reset_features(mask, idx, copy)
             self.lx[idx], self.ly[idx] = starts.learner_x, starts.learner_y
             self.lyaw[idx] = starts.learner_yaw
             self.bx[idx], self.by[idx] = starts.ball_x, starts.ball_y
@@ -311,15 +315,21 @@ class FastSim:
             self.in_contact[idx] = False
         elif mask is not None and len(np.asarray(mask)) != self.n:
             raise ValueError(f"mask must have shape ({self.n},), got {np.shape(mask)}")
-        return self._reset_features(mask, idx)
+        return self._reset_features(mask, idx, copy)
 
-    def _reset_features(self, mask, idx) -> np.ndarray:
+    def _reset_features(self, mask, idx, copy: bool = True) -> np.ndarray:
         """:meth:`reset`'s result: all features, the reset trials' projected anew."""
         if mask is None or self._feats is None:
             return self.features()
-        if len(idx):  # only the reset trials moved: project just those
-            self._feats[idx] = self.features(idx)
-        return self._feats.copy()
+        if len(idx):  # only the reset trials moved: project just those, in place
+            from sim.projection import features_into
+
+            if self._vis is None:
+                self._vis = np.empty((self.n, 3), dtype=bool)
+            features_into(self._cam_params, self.lx, self.ly, self.lyaw, self.bx, self.by,
+                          self.kx, self.ky, self.kyaw, self._feats, self._vis,
+                          np.asarray(mask, dtype=bool))
+        return self._feats.copy() if copy else self._feats
 
     def place(self, i: int, learner=None, ball=None, keeper=None) -> None:
         """Teleport trial ``i``'s objects (``(x, y, yaw)``, ``(x, y)``, ``(x, y, yaw)``);
@@ -360,8 +370,11 @@ class FastSim:
             self._feats = out.copy()
         return out
 
-    def step(self, actions) -> StepResult:
-        """Advance every running trial by one control period with its action (0..6)."""
+    def step(self, actions, copy: bool = True) -> StepResult:
+        """Advance every running trial by one control period with its action (0..6).
+
+        ``copy``: False puts the simulator's own feature buffer in the result, not a copy
+        (as :meth:`reset`'s ``copy``)."""
         a = np.asarray(actions)
         if a.shape != (self.n,):
             raise ValueError(f"actions must have shape ({self.n},), got {a.shape}")
@@ -381,7 +394,8 @@ class FastSim:
         goal, out, timeout, collision = (np.empty(self.n, dtype=bool) for _ in range(4))
         step_events(live, touch, self.in_contact, self.steps, self.bx, self.by, self.bvx,
                     self.bvy, self.done, TIMEOUT_STEPS, goal, out, timeout, collision)
-        return StepResult(self._step_features(live), goal, out, timeout, collision,
+        feats = self._step_features(live)
+        return StepResult(feats.copy() if copy else feats, goal, out, timeout, collision,
                           self.done.copy(), self.steps.copy())
 
     def _step_features(self, live) -> np.ndarray:
@@ -390,14 +404,15 @@ class FastSim:
         to projecting it again). Measured: an evaluation's last trials run with most of the
         batch finished, and projecting those rows was a third of its time."""
         if self._feats is None:
-            return self.features()
+            self.features()
+            return self._feats
         from sim.projection import features_into
 
         p = (self.lx, self.ly, self.lyaw, self.bx, self.by, self.kx, self.ky, self.kyaw)
         if self._vis is None:
             self._vis = np.empty((self.n, 3), dtype=bool)
         features_into(self._cam_params, *p, self._feats, self._vis, live)
-        return self._feats.copy()
+        return self._feats
 
     # --- physics ---------------------------------------------------------------------------
     def _physics(self, a, live) -> np.ndarray:

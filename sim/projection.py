@@ -405,6 +405,7 @@ def _features_kernel(lx, ly, lyaw, bx, by, kx, ky, kyaw, p, feat, vis, only):
     nl, nr = np.sqrt(fx * fx + cx * cx), np.sqrt(fx * fx + (cx - w) * (cx - w))
     nt, nb = np.sqrt(fy * fy + cy * cy), np.sqrt(fy * fy + (cy - h) * (cy - h))
     rk, rg = _BOX_RADIUS + _CULL_MARGIN_M, _GOAL_RADIUS + _CULL_MARGIN_M
+    k_yaw, k_cos, k_sin = np.nan, 1.0, 0.0
     for n in range(lx.shape[0]):
         if not every and not only[n]:
             continue
@@ -440,7 +441,9 @@ def _features_kernel(lx, ly, lyaw, bx, by, kx, ky, kyaw, p, feat, vis, only):
         k0, k1, k2 = _cam_frame(kx[n], ky[n], _BOX_MID_Z, camx, camy, mz, c, s, cp, sp)
         culled = _beyond_view(k0, k1, k2, rk, near, cx, cy, fx, fy, w, h, nl, nr, nt, nb)
         if not culled:
-            ck, sk = np.cos(kyaw[n]), np.sin(kyaw[n])
+            if kyaw[n] != k_yaw:  # the keeper's heading rarely changes: reuse cos, sin
+                k_yaw, k_cos, k_sin = kyaw[n], np.cos(kyaw[n]), np.sin(kyaw[n])
+            ck, sk = k_cos, k_sin
             for j in range(8):
                 v0, v1, v2 = _cam_frame(
                     kx[n] + ck * _BOX_CORNERS[j, 0] - sk * _BOX_CORNERS[j, 1],
