@@ -157,25 +157,25 @@ _LEARNER_RECTS = np.array((CHASSIS_RECT, *POCKET_GUIDES), dtype=float)
 
 
 def _draw_starts_compiled(rng: np.random.Generator, n: int, d: float) -> Starts:
-    """:func:`_draw_starts` with the same draws (the same generator calls in the same order)
-    and the geometry in :func:`sim.starts_kernel.start_geometry`: equal bit for bit, ~10
-    times cheaper for the few rows a training step restarts (measured: 18 -> 2 us)."""
+    """:func:`_draw_starts` with the same random numbers and the geometry in
+    :func:`sim.starts_kernel.start_geometry`: equal bit for bit, several times cheaper for
+    the few rows a training step restarts (measured: 38 -> 12 us for 3 rows). Its six
+    ``rng.uniform(low, high, n)`` calls are one ``rng.random(6 n)``: numpy's uniform is
+    ``low + (high - low) * random()``, one double of the stream per value, so the stream and
+    the values are the same."""
     from sim.starts_kernel import start_geometry
 
-    ball_x = rng.uniform(GOAL_LINE_X_M - 1.0 - 3.0 * d, GOAL_LINE_X_M - 0.9, n)
-    u_y = rng.uniform(-1.0, 1.0, n)
     spread = START_BEARING_SPREAD_RAD * d
-    u_back = rng.uniform(-spread, spread, n)
-    dist = rng.uniform(0.35, 0.45 + 1.05 * d, n)
-    u_yaw = rng.uniform(-1.0, 1.0, n)
-    keeper_y = rng.uniform(-GOAL_HALF_WIDTH_M, GOAL_HALF_WIDTH_M, n)
-    lx, ly, lyaw, ball_y = (np.empty(n) for _ in range(4))
-    start_geometry(ball_x, u_y, u_back, dist, u_yaw, 0.3 + 1.2 * d,
+    lows = np.array([GOAL_LINE_X_M - 1.0 - 3.0 * d, -1.0, -spread, 0.35, -1.0,
+                     -GOAL_HALF_WIDTH_M])
+    highs = (GOAL_LINE_X_M - 0.9, 1.0, spread, 0.45 + 1.05 * d, 1.0, GOAL_HALF_WIDTH_M)
+    spans = np.array([hi - lo for hi, lo in zip(highs, lows.tolist())])
+    out = np.empty((8, n))
+    out[5], out[7] = GUARD_X_MAX_M, KEEPER_YAW_RAD
+    start_geometry(rng.random(6 * n), lows, spans, 0.3 + 1.2 * d,
                    0.15 + (np.pi / 3 - 0.15) * d, GOAL_LINE_X_M, -HALF_LENGTH_M + 0.35,
-                   HALF_LENGTH_M - 0.35, -HALF_WIDTH_M + 0.35, HALF_WIDTH_M - 0.35, lx, ly,
-                   lyaw, ball_y)
-    return Starts(lx, ly, lyaw, ball_x, ball_y, np.full(n, GUARD_X_MAX_M), keeper_y,
-                  np.full(n, KEEPER_YAW_RAD))
+                   HALF_LENGTH_M - 0.35, -HALF_WIDTH_M + 0.35, HALF_WIDTH_M - 0.35, out)
+    return Starts(*out)
 
 
 def _clear_compiled(s: Starts, pocket: bool) -> np.ndarray:

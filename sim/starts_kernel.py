@@ -25,21 +25,27 @@ from sim.numba_jit import jit
 
 
 @jit
-def start_geometry(ball_x, u_y, u_back, dist, u_yaw, y_scale, yaw_scale, goal_x, x_lo, x_hi,
-                   y_lo, y_hi, learner_x, learner_y, learner_yaw, ball_y):
-    """The learner's start pose and the ball's y from the draws of
-    :func:`sim.rules._draw_starts` (``ball_x``, ``u_back``, ``dist`` as drawn; ``u_y``,
-    ``u_yaw`` uniform in [-1, 1) before their scales ``y_scale``, ``yaw_scale``), into the
-    last four arrays; ``goal_x`` and the learner's clip limits (m) as the numpy function has
-    them."""
-    for i in range(ball_x.shape[0]):
-        bx, by = ball_x[i], u_y[i] * y_scale
-        back = math.atan2(0.0 - by, goal_x - bx) + math.pi + u_back[i]
-        lx = min(max(bx + dist[i] * math.cos(back), x_lo), x_hi)
-        ly = min(max(by + dist[i] * math.sin(back), y_lo), y_hi)
-        yaw = math.atan2(by - ly, bx - lx) + u_yaw[i] * yaw_scale
-        learner_x[i], learner_y[i], ball_y[i] = lx, ly, by
-        learner_yaw[i] = math.atan2(math.sin(yaw), math.cos(yaw))
+def start_geometry(u, lows, spans, y_scale, yaw_scale, goal_x, x_lo, x_hi, y_lo, y_hi, out):
+    """:func:`sim.rules._draw_starts` from its random numbers: ``u`` ``(6 n,)`` uniform in
+    [0, 1), the six draws in order (ball x, ball y, the learner's bearing, its distance, its
+    heading, the keeper's y), each mapped as numpy's ``Generator.uniform`` maps them,
+    ``lows[k] + spans[k] * u`` (``spans = high - low``), then the geometry. ``out``
+    ``(8, n)``: the :class:`sim.rules.Starts` fields in their order but ``keeper_x`` and
+    ``keeper_yaw`` (rows 5 and 7, left as they are); ``goal_x`` and the learner's clip
+    limits (m) as the numpy function has them."""
+    n = out.shape[1]
+    for i in range(n):
+        bx = lows[0] + spans[0] * u[i]
+        by = (lows[1] + spans[1] * u[n + i]) * y_scale
+        back = math.atan2(0.0 - by, goal_x - bx) + math.pi + (lows[2] + spans[2] * u[2 * n + i])
+        dist = lows[3] + spans[3] * u[3 * n + i]
+        lx = min(max(bx + dist * math.cos(back), x_lo), x_hi)
+        ly = min(max(by + dist * math.sin(back), y_lo), y_hi)
+        yaw = math.atan2(by - ly, bx - lx) + (lows[4] + spans[4] * u[4 * n + i]) * yaw_scale
+        out[0, i], out[1, i] = lx, ly
+        out[2, i] = math.atan2(math.sin(yaw), math.cos(yaw))
+        out[3, i], out[4, i] = bx, by
+        out[6, i] = lows[5] + spans[5] * u[5 * n + i]
 
 
 @numba.njit(inline="always")
