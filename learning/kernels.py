@@ -31,6 +31,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from learning.loop_kernels import object_rows
 from learning.quantiser import LOST_LEFT, LOST_RIGHT, VISIBLE
 from sim.numba_jit import jit
 
@@ -143,7 +144,8 @@ def object_step(buf, i, l, wt, c, cy, dy, yoff, acc, x, u, feats, f0, last_right
     ``only``: ``(B,)`` bool, the streams that need their codes (a trial loop's running
     trials), or ``(0,)``: all. Streams left out may be left stale (ring, state, code), so
     they must not be continued. With fewer than a third of the streams wanted they go one
-    by one (:func:`_object_rows`: the same sums per stream); else all at once.
+    by one (:func:`learning.loop_kernels.object_rows`: the same sums per stream); else all
+    at once.
     """
     m, q, nb = u.shape[1], cy.shape[0], buf.shape[2]
     base = 1
@@ -155,8 +157,8 @@ def object_step(buf, i, l, wt, c, cy, dy, yoff, acc, x, u, feats, f0, last_right
             if only[b]:
                 n_only += 1
         if 3 * n_only < nb:
-            _object_rows(buf, i, l, wt, c, cy, dy, yoff, x, u, feats, f0, last_right, th,
-                         kdim, base, code, lost, only)
+            object_rows(buf, i, l, wt, c, cy, dy, yoff, x, u, feats, f0, last_right, th,
+                        kdim, base, code, lost, only)
             return
     for e in range(m):  # entry-major: the slot's rows are B * 8 bytes apart
         for b in range(nb):
@@ -187,45 +189,6 @@ def object_step(buf, i, l, wt, c, cy, dy, yoff, acc, x, u, feats, f0, last_right
     _state_all(buf, i + 1 if i + 1 < l else 0, l, wt, c, acc, x)
     for b in range(nb):
         if feats[b, f0] > 0:
-            last_right[b] = feats[b, f0 + 1] > 0
-            lost[b] = VISIBLE
-            cd = 0
-            for j in range(kdim):
-                cd = cd * 3 + (1 if x[b, j] >= th[j, 0] else 0) + (
-                    1 if x[b, j] >= th[j, 1] else 0)
-            code[b] = cd
-        elif last_right[b]:
-            lost[b], code[b] = LOST_RIGHT, base + 1
-        else:
-            lost[b], code[b] = LOST_LEFT, base
-
-
-@jit
-def _object_rows(buf, i, l, wt, c, cy, dy, yoff, x, u, feats, f0, last_right, th, kdim, base,
-                 code, lost, only):
-    """:func:`object_step` for the streams ``only``, one at a time (the same sample, the same
-    state sums in the same order, :func:`_state_one`, the same code)."""
-    m, q = u.shape[1], cy.shape[0]
-    nxt = i + 1 if i + 1 < l else 0
-    for b in range(buf.shape[2]):
-        if not only[b]:
-            continue
-        for e in range(m):
-            buf[i, e, b] = u[b, e]
-        seen = feats[b, f0] > 0
-        for e in range(q):
-            if seen:
-                buf[i, m + e, b] = feats[b, f0 + e]
-            else:  # the prediction from the state before this step (object_step's)
-                s1 = 0.0
-                for jj in range(cy.shape[1]):
-                    s1 += x[b, jj] * cy[e, jj]
-                s2 = 0.0
-                for jj in range(m):
-                    s2 += u[b, jj] * dy[e, jj]
-                buf[i, m + e, b] = (s1 + s2) + yoff[e]
-        _state_one(buf, b, nxt, l, wt, c, x)
-        if seen:
             last_right[b] = feats[b, f0 + 1] > 0
             lost[b] = VISIBLE
             cd = 0
@@ -368,25 +331,6 @@ def after_step(active, goal, ball_out, timeout, collision, hold, r_goal, r_coll,
         if e:
             ne += 1
     return steps, ne
-
-
-@jit
-def restart_rows(rows, started, serial, trial_speed, speed, trial_diff, difficulty, u_prev, act,
-                 has_prev, collided, hold, mask):
-    """The trial loop's bookkeeping of the trials ``rows`` started anew (serials from
-    ``started`` on, their keeper speed and start difficulty, no action or decision yet);
-    ``mask`` ``(B,)`` becomes the bool mask of ``rows``."""
-    for b in range(mask.shape[0]):
-        mask[b] = False
-    for j in range(rows.shape[0]):
-        b = rows[j]
-        mask[b] = True
-        serial[b] = started + j
-        trial_speed[b], trial_diff[b] = speed, difficulty
-        u_prev[b, 0] = u_prev[b, 1] = 0.0
-        act[b] = 0
-        has_prev[b] = collided[b] = False
-        hold[b] = 0
 
 
 # --- batched Q update ----------------------------------------------------------------------

@@ -68,7 +68,7 @@ from pathlib import Path
 
 import numpy as np
 
-from learning import kernels
+from learning import kernels, loop_kernels
 from learning.curriculum import ComplexityScheduler, EasyMissions
 from learning.modular import CONFLICT_MARGIN, ModularQ
 from learning.policy import (
@@ -125,7 +125,7 @@ def collect_exploration(n_trials: int, steps: int, seed: int, keeper_speed: floa
             switch = rng.random(n) < 1.0 / mean_hold
             a = np.where(switch, rng.integers(0, NUM_ACTIONS, n), a)
             A[:, t], F[:, t], V[:, t] = a, f, alive
-            res = sim.step(a)
+            res = sim.step(a, copy=False)  # F[:, t] copied its features before
             alive &= ~res.done
             f = res.features
         acts.append(A)
@@ -506,7 +506,7 @@ def run_trials(policy: LearnedPolicy, sim: FastSim, coder: StateCoder, n_trials:
             has_prev[:] = False
         if len(restart):
             sp, d_now = speed(), difficulty()
-            kernels.restart_rows(restart, started, serial, trial_speed, float(sp), trial_diff,
+            loop_kernels.restart_rows(restart, started, serial, trial_speed, float(sp), trial_diff,
                                  float(d_now), u_prev, act, has_prev, collided, hold, mask)
             started += more
             sim.set_keeper_speed(sp, mask=mask)
