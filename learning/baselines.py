@@ -92,7 +92,8 @@ def _rollout(sim: FastSim, name: str, rng: np.random.Generator, epsilon: float):
             a = feature_expert(f, ball_right, goal_right)
         if epsilon > 0:
             a = np.where(rng.random(n) < epsilon, rng.integers(0, NUM_ACTIONS, n), a)
-        res = sim.step(a, copy=False)  # its features are read before the next step
+        # only the expert looks; its features are read before the next step
+        res = sim.step(a, copy=False, features=name == "expert")
         goal |= res.goal & ~done
         collided |= res.collision & ~done
         done, f = res.done, res.features

@@ -77,6 +77,16 @@ added, against ~10 M for the kernel; with the camera features, the events
 (:func:`sim.fastsim_kernel.step_events`) and the resets the step runs at 2.7-3.5 M
 trial-steps/s at batch 8192, one core with the other busy, benchmarks/bench_fastsim.py). The
 numpy version stays as the oracle: a test checks that the two agree to 1e-9.
+
+What a step costs besides the physics, and what was done about it (each change leaves every
+bit as it was; ``tests/sim/test_compiled_paths.py`` and ``tests/learning/test_seeded_runs.py``):
+a step projects the features of the trials that ran only (a finished trial's poses are
+frozen, so its cached features are what projecting it again gives; an evaluation's last
+steps have most of the batch finished); a masked reset projects its trials in place; the
+start sampler draws in numpy and computes in :mod:`sim.starts_kernel` (the numpy sampler was
+~15 % of a training run: a few trials start at almost every step); and ``copy=False`` hands a
+loop the feature buffer itself. The projection is the larger part of the step: ~225 ns a
+scene against ~130 ns of physics at keeper speed 0 (one core, CPU time).
 """
 
 from __future__ import annotations
@@ -138,7 +148,8 @@ class StepResult:
 
     Attributes:
         features: the learner's camera features after the step, perception's layout
-            (ball 0:4, goal 4:15, robot 15:20), from :func:`sim.projection.project_features`.
+            (ball 0:4, goal 4:15, robot 15:20), from :func:`sim.projection.project_features`
+            (None from ``step(..., features=False)``).
         goal, ball_out, timeout: the trial ended this step with that event.
         collision: the robots entered contact this step (once per contact).
         done: the trial has ended (this step or before); it stays frozen until reset.
@@ -370,11 +381,13 @@ class FastSim:
             self._feats = out.copy()
         return out
 
-    def step(self, actions, copy: bool = True) -> StepResult:
+    def step(self, actions, copy: bool = True, features: bool = True) -> StepResult:
         """Advance every running trial by one control period with its action (0..6).
 
         ``copy``: False puts the simulator's own feature buffer in the result, not a copy
-        (as :meth:`reset`'s ``copy``)."""
+        (as :meth:`reset`'s ``copy``). ``features``: False skips the camera projection (the
+        result's ``features`` is None; the next call that needs them projects every trial),
+        for a controller that does not look (measured: 40-50 % of a step at batch 1024)."""
         a = np.asarray(actions)
         if a.shape != (self.n,):
             raise ValueError(f"actions must have shape ({self.n},), got {a.shape}")
@@ -394,9 +407,13 @@ class FastSim:
         goal, out, timeout, collision = (np.empty(self.n, dtype=bool) for _ in range(4))
         step_events(live, touch, self.in_contact, self.steps, self.bx, self.by, self.bvx,
                     self.bvy, self.done, TIMEOUT_STEPS, goal, out, timeout, collision)
-        feats = self._step_features(live)
-        return StepResult(feats.copy() if copy else feats, goal, out, timeout, collision,
-                          self.done.copy(), self.steps.copy())
+        if features:
+            feats = self._step_features(live)
+            feats = feats.copy() if copy else feats
+        else:
+            feats = self._feats = None  # the trials moved: the cache no longer holds
+        return StepResult(feats, goal, out, timeout, collision, self.done.copy(),
+                          self.steps.copy())
 
     def _step_features(self, live) -> np.ndarray:
         """:meth:`features` after a step: only the trials that ran (``live``) are projected

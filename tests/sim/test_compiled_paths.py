@@ -80,3 +80,20 @@ def test_step_features_of_finished_trials_equal_a_fresh_projection():
         if t % 50 == 0:  # some trials wait finished for a while, others restart
             sim.reset(mask=res.done)
     assert finished > 100
+
+
+def test_steps_without_features_leave_the_trials_and_later_features_as_with_them():
+    rng = np.random.default_rng(8)
+    acts = rng.integers(0, 7, (120, 200))
+    a, b = (FastSim(200, keeper_speed=0.5, seed=6, pocket=True, keeper="guard")
+            for _ in range(2))
+    for t, act in enumerate(acts):
+        look = t % 3 == 0
+        ra, rb = a.step(act), b.step(act, features=look)
+        assert (rb.features is None) == (not look)
+        for f in ("goal", "ball_out", "timeout", "collision", "done", "steps"):
+            assert same_bits(getattr(ra, f), getattr(rb, f)), f
+        if look:
+            assert same_bits(ra.features, rb.features)
+        if t % 40 == 39:
+            assert same_bits(a.reset(mask=ra.done), b.reset(mask=rb.done))
