@@ -23,7 +23,8 @@ trial-steps/s; the 80,000-trial ``benchmarks/bench_learning.py`` run from 54 s t
 22-24 s with lambda 0.8, on one core with the other busy).
 Lessons: small jitted helpers called per entry are not inlined (a call costs more than the
 work), so hot loops are written out; slot rows 8 kB apart alias in the L1 cache, so writes go
-entry-major; fastmath stays off so that sums keep their order.
+entry-major; fastmath stays off so that sums keep their order. Summing the window in blocks
+of 128 streams (to keep the sums in L1) made ``_state_all`` 1.8 times slower: not done.
 """
 
 from __future__ import annotations

@@ -410,6 +410,14 @@ def run_trials(policy: LearnedPolicy, sim: FastSim, coder: StateCoder, n_trials:
     trial (``serial`` = its start order; ``speed`` and ``difficulty`` = its keeper speed and
     start difficulty) and may return ``"grow"`` to add a keeper axis.
     Returns the control steps simulated.
+
+    Speed (the main set-up's 80,000-trial run, 17.8 M trial-steps, one core of this shared
+    machine): 23-28 s, of which the camera projection is ~30 %, the physics ~17 %, the
+    estimators ~11 %, the Python of this loop and the schedules most of the rest. Finished
+    trials that are not restarted (the end of a run, an evaluation's last steps) are skipped
+    by the projection and the estimators (``StateCoder.codes(only=...)``); the features are
+    read from the simulator's buffer (``copy=False``), which is safe because they are coded
+    before the next step.
     """
     q = policy.q
     n = sim.n

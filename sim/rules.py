@@ -92,6 +92,8 @@ def sample_starts(rng: np.random.Generator, n: int, difficulty: float = 1.0,
     (about 1 % of draws); such rows fail :func:`start_is_clear` and are drawn again from the
     same generator, so the result stays a function of the generator's state. ``pocket``: the
     learner carries its pocket guides (they must be clear too; see :func:`start_is_clear`).
+    The random numbers are numpy's; the arithmetic is compiled (:mod:`sim.starts_kernel`),
+    equal bit for bit to :func:`_draw_starts` and :func:`start_is_clear`, its references.
     """
     if not 0.0 <= difficulty <= 1.0:
         raise ValueError(f"difficulty must be in [0, 1], got {difficulty}")
