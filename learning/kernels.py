@@ -32,7 +32,6 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from learning.loop_kernels import object_rows
 from learning.quantiser import LOST_LEFT, LOST_RIGHT, VISIBLE
 from sim.numba_jit import jit
 
@@ -143,36 +142,36 @@ def object_step(buf, i, l, wt, c, cy, dy, yoff, acc, x, u, feats, f0, last_right
     and the quantiser code of the first ``kdim`` components.
 
     ``only``: ``(B,)`` bool, the streams that need their codes (a trial loop's running
-    trials), or ``(0,)``: all. Streams left out may be left stale (ring, state, code), so
-    they must not be continued. With fewer than a third of the streams wanted they go one
-    by one (:func:`learning.loop_kernels.object_rows`: the same sums per stream); else all
-    at once.
+    trials), or ``(0,)``: all. With fewer than a third of the streams wanted, only those are
+    stepped, their states one by one (:func:`_state_one`: the same sums per stream); the
+    others are left stale (ring, state, code), so they must not be continued. Else every
+    stream is stepped, the states all at once.
     """
     m, q, nb = u.shape[1], cy.shape[0], buf.shape[2]
     base = 1
     for _ in range(kdim):
         base *= 3
+    sparse = False
     if only.shape[0]:
         n_only = 0
         for b in range(nb):
             if only[b]:
                 n_only += 1
-        if 3 * n_only < nb:
-            object_rows(buf, i, l, wt, c, cy, dy, yoff, x, u, feats, f0, last_right, th,
-                        kdim, base, code, lost, only)
-            return
+        sparse = 3 * n_only < nb
     for e in range(m):  # entry-major: the slot's rows are B * 8 bytes apart
         for b in range(nb):
-            buf[i, e, b] = u[b, e]
+            if not (sparse and not only[b]):
+                buf[i, e, b] = u[b, e]
     gone = np.empty(nb, np.int64)
     n_gone = 0
     for b in range(nb):
-        if not feats[b, f0] > 0:
+        if not feats[b, f0] > 0 and not (sparse and not only[b]):
             gone[n_gone] = b
             n_gone += 1
     for e in range(q):
         for b in range(nb):
-            buf[i, m + e, b] = feats[b, f0 + e]
+            if not (sparse and not only[b]):
+                buf[i, m + e, b] = feats[b, f0 + e]
     pred = np.empty((n_gone, q))  # out of view: from x[b] before it is overwritten below
     for j in range(n_gone):  # _predict_one written out (a call per entry costs more)
         b = gone[j]
@@ -187,8 +186,16 @@ def object_step(buf, i, l, wt, c, cy, dy, yoff, acc, x, u, feats, f0, last_right
     for e in range(q):  # entry-major again (slot rows 8 kB apart alias in the L1 cache)
         for j in range(n_gone):
             buf[i, m + e, gone[j]] = pred[j, e]
-    _state_all(buf, i + 1 if i + 1 < l else 0, l, wt, c, acc, x)
+    nxt = i + 1 if i + 1 < l else 0
+    if sparse:
+        for b in range(nb):
+            if only[b]:
+                _state_one(buf, b, nxt, l, wt, c, x)
+    else:
+        _state_all(buf, nxt, l, wt, c, acc, x)
     for b in range(nb):
+        if sparse and not only[b]:
+            continue
         if feats[b, f0] > 0:
             last_right[b] = feats[b, f0 + 1] > 0
             lost[b] = VISIBLE

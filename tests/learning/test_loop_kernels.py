@@ -7,36 +7,23 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from learning import cva, kernels, loop_kernels
-from learning import cva_synth as cs
+from learning import kernels, loop_kernels
 from learning.modular import ModularQ
 from learning.policy import FEATURE_SLICES, OBJECTS, StateCoder, hold_codes, hold_params
 from learning.quantiser import Quantiser
+from tests.learning.test_kernels import models  # noqa: F401 (the fixture: synthetic models)
 
 B = 96
-ORDERS = {"ball": 4, "goal": 2, "keeper": 4}
 
 
-@pytest.fixture(scope="module")
-def models():
-    rng = np.random.default_rng(5)
-    out = {}
-    for obj in OBJECTS:
-        q = FEATURE_SLICES[obj].stop - FEATURE_SLICES[obj].start
-        sys = cs.random_system(ORDERS[obj], 2, q, rng)
-        us, ys = cs.make_trials(sys, 2, 400, rng)
-        out[obj] = cva.identify(us, ys, lag=3, order=ORDERS[obj])
-    return out
-
-
-def quantiser(models):
+def quantiser(models):  # noqa: F811
     rng = np.random.default_rng(1)
     return Quantiser({o: np.sort(rng.normal(0, 1, (models[o].order, 2)), axis=1)
                       for o in OBJECTS})
 
 
 @pytest.mark.parametrize("share", [0.1, 0.6])
-def test_codes_of_the_running_streams_equal_a_full_step_bit_for_bit(models, share):
+def test_codes_of_the_running_streams_equal_a_full_step_bit_for_bit(models, share):  # noqa: F811
     """Few running streams take the one-by-one path, many the full one; both must give the
     running streams' codes and states of a coder that steps every stream."""
     q = quantiser(models)
