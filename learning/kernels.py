@@ -23,7 +23,8 @@ trial-steps/s; the 80,000-trial ``benchmarks/bench_learning.py`` run from 54 s t
 22-24 s with lambda 0.8, on one core with the other busy).
 Lessons: small jitted helpers called per entry are not inlined (a call costs more than the
 work), so hot loops are written out; slot rows 8 kB apart alias in the L1 cache, so writes go
-entry-major; fastmath stays off so that sums keep their order.
+entry-major; fastmath stays off so that sums keep their order. Summing the window in blocks
+of 128 streams (to keep the sums in L1) made ``_state_all`` 1.8 times slower: not done.
 """
 
 from __future__ import annotations
@@ -131,7 +132,7 @@ def estimator_predict(x, u, cy, dy, yoff, out):
 
 @jit
 def object_step(buf, i, l, wt, c, cy, dy, yoff, acc, x, u, feats, f0, last_right, th, kdim,
-                code, lost):
+                code, lost, only):
     """One object's whole state pipeline for every stream
     (:meth:`learning.policy.StateCoder.codes`).
 
@@ -139,23 +140,38 @@ def object_step(buf, i, l, wt, c, cy, dy, yoff, acc, x, u, feats, f0, last_right
     else the model's prediction from the previous state (zero innovation). Then the ring
     write, the new state ``x[b]``, the lost flag (last seen side: centroid x, ``f0 + 1``)
     and the quantiser code of the first ``kdim`` components.
+
+    ``only``: ``(B,)`` bool, the streams that need their codes (a trial loop's running
+    trials), or ``(0,)``: all. With fewer than a third of the streams wanted, only those are
+    stepped, their states one by one (:func:`_state_one`: the same sums per stream); the
+    others are left stale (ring, state, code), so they must not be continued. Else every
+    stream is stepped, the states all at once.
     """
     m, q, nb = u.shape[1], cy.shape[0], buf.shape[2]
     base = 1
     for _ in range(kdim):
         base *= 3
+    sparse = False
+    if only.shape[0]:
+        n_only = 0
+        for b in range(nb):
+            if only[b]:
+                n_only += 1
+        sparse = 3 * n_only < nb
     for e in range(m):  # entry-major: the slot's rows are B * 8 bytes apart
         for b in range(nb):
-            buf[i, e, b] = u[b, e]
+            if not (sparse and not only[b]):
+                buf[i, e, b] = u[b, e]
     gone = np.empty(nb, np.int64)
     n_gone = 0
     for b in range(nb):
-        if not feats[b, f0] > 0:
+        if not feats[b, f0] > 0 and not (sparse and not only[b]):
             gone[n_gone] = b
             n_gone += 1
     for e in range(q):
         for b in range(nb):
-            buf[i, m + e, b] = feats[b, f0 + e]
+            if not (sparse and not only[b]):
+                buf[i, m + e, b] = feats[b, f0 + e]
     pred = np.empty((n_gone, q))  # out of view: from x[b] before it is overwritten below
     for j in range(n_gone):  # _predict_one written out (a call per entry costs more)
         b = gone[j]
@@ -170,8 +186,16 @@ def object_step(buf, i, l, wt, c, cy, dy, yoff, acc, x, u, feats, f0, last_right
     for e in range(q):  # entry-major again (slot rows 8 kB apart alias in the L1 cache)
         for j in range(n_gone):
             buf[i, m + e, gone[j]] = pred[j, e]
-    _state_all(buf, i + 1 if i + 1 < l else 0, l, wt, c, acc, x)
+    nxt = i + 1 if i + 1 < l else 0
+    if sparse:
+        for b in range(nb):
+            if only[b]:
+                _state_one(buf, b, nxt, l, wt, c, x)
+    else:
+        _state_all(buf, nxt, l, wt, c, acc, x)
     for b in range(nb):
+        if sparse and not only[b]:
+            continue
         if feats[b, f0] > 0:
             last_right[b] = feats[b, f0 + 1] > 0
             lost[b] = VISIBLE
@@ -187,20 +211,34 @@ def object_step(buf, i, l, wt, c, cy, dy, yoff, acc, x, u, feats, f0, last_right
 
 
 # --- decisions ----------------------------------------------------------------------------
+@numba.njit(inline="always")
+def _leading(code, base, low, div):
+    """:func:`learning.quantiser.leading_code` of one code (``base = 3**k``, ``low =
+    3**keep``, ``div = 3**(k - keep)``)."""
+    return code - base + low if code >= base else code // div
+
+
 @jit
 def decision_rows(bc, gc, kc, n_goal, n_keeper, active, has_prev, held, hold, hold_cap,
-                  shoot, comb, rows, upd, hc, use_hc):
+                  shoot, comb, rows, upd, hc, hp):
     """Shooting and combined states of every row; the rows that decide now (held action
     over: first decision, discrete state changed, or the hold cap) into ``rows`` and those of
-    them that close a previous decision into ``upd``. Returns the two counts. With
-    ``use_hc`` the state whose change ends a hold is the row's hold code ``hc`` (the
-    ``hold_on`` departure, :func:`learning.policy.hold_codes`), else the combined state."""
+    them that close a previous decision into ``upd``. Returns the two counts. With ``hp``
+    (:func:`learning.policy.hold_params`; ``(0,)``: none) the state whose change ends a hold
+    is the row's hold code (the ``hold_on`` departure, :func:`learning.policy.hold_codes`,
+    the same integer arithmetic), written to ``hc``; else the combined state."""
     nd, nu = 0, 0
+    use_hc = hp.shape[0] > 0
     for b in range(bc.shape[0]):
         s = bc[b] * n_goal + gc[b]
         cb = s * n_keeper + kc[b]
         shoot[b], comb[b] = s, cb
-        key = hc[b] if use_hc else cb
+        key = cb
+        if use_hc:
+            key = ((_leading(bc[b], hp[0], hp[1], hp[2]) * hp[9]
+                    + _leading(gc[b], hp[3], hp[4], hp[5])) * hp[10]
+                   + _leading(kc[b], hp[6], hp[7], hp[8]))
+            hc[b] = key
         if active[b] and ((not has_prev[b]) or key != held[b] or hold[b] >= hold_cap):
             rows[nd] = b
             nd += 1

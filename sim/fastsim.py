@@ -77,6 +77,16 @@ added, against ~10 M for the kernel; with the camera features, the events
 (:func:`sim.fastsim_kernel.step_events`) and the resets the step runs at 2.7-3.5 M
 trial-steps/s at batch 8192, one core with the other busy, benchmarks/bench_fastsim.py). The
 numpy version stays as the oracle: a test checks that the two agree to 1e-9.
+
+What a step costs besides the physics, and what was done about it (each change leaves every
+bit as it was; ``tests/sim/test_compiled_paths.py`` and ``tests/learning/test_seeded_runs.py``):
+a step projects the features of the trials that ran only (a finished trial's poses are
+frozen, so its cached features are what projecting it again gives; an evaluation's last
+steps have most of the batch finished); a masked reset projects its trials in place; the
+start sampler draws in numpy and computes in :mod:`sim.starts_kernel` (the numpy sampler was
+~15 % of a training run: a few trials start at almost every step); and ``copy=False`` hands a
+loop the feature buffer itself. The projection is the larger part of the step: ~225 ns a
+scene against ~130 ns of physics at keeper speed 0 (one core, CPU time).
 """
 
 from __future__ import annotations
@@ -138,7 +148,8 @@ class StepResult:
 
     Attributes:
         features: the learner's camera features after the step, perception's layout
-            (ball 0:4, goal 4:15, robot 15:20), from :func:`sim.projection.project_features`.
+            (ball 0:4, goal 4:15, robot 15:20), from :func:`sim.projection.project_features`
+            (None from ``step(..., features=False)``).
         goal, ball_out, timeout: the trial ended this step with that event.
         collision: the robots entered contact this step (once per contact).
         done: the trial has ended (this step or before); it stays frozen until reset.
@@ -234,6 +245,7 @@ class FastSim:
         self.keeper_speed = np.zeros(self.n)
         self._feats: np.ndarray | None = None  #: last features of every trial
         self._cam_params: np.ndarray | None = None  #: the camera as the kernel's vector
+        self._vis: np.ndarray | None = None  #: scratch: the kernel's visibility flags
         self.set_keeper_speed(keeper_speed)
         self.reset()
 
@@ -260,7 +272,7 @@ class FastSim:
             self.keeper_speed[np.asarray(mask, bool)] = s if s.ndim == 0 else s[mask]
 
     def reset(self, starts: Starts | None = None, *, seed: int | None = None, mask=None,
-              difficulty: float | None = None) -> np.ndarray:
+              difficulty: float | None = None, copy: bool = True) -> np.ndarray:
         """Start new trials.
 
         Args:
@@ -272,6 +284,10 @@ class FastSim:
                 :meth:`step` / :meth:`features` call (poses must change only through this
                 class's methods).
             difficulty: start difficulty for sampled starts (default: the constructor's).
+            copy: False returns the simulator's own feature buffer instead of a copy (with
+                ``mask``): valid until the next :meth:`step` or :meth:`reset`, which update
+                it in place (for a loop that reads it before stepping again; it saves a
+                160 kB copy per call at batch 1024).
 
         Returns:
             The features of all trials after the reset, ``(n, 20)``.
@@ -295,7 +311,7 @@ class FastSim:
                            self.bvx, self.bvy, self.kx, self.ky, self.kyaw, self.steer,
                            self.keeper_steer, self._keeper_target, self.steps, self.done,
                            self.in_contact)
-                return self._reset_features(mask, idx)
+                return self._reset_features(mask, idx, copy)
             self.lx[idx], self.ly[idx] = starts.learner_x, starts.learner_y
             self.lyaw[idx] = starts.learner_yaw
             self.bx[idx], self.by[idx] = starts.ball_x, starts.ball_y
@@ -310,15 +326,21 @@ class FastSim:
             self.in_contact[idx] = False
         elif mask is not None and len(np.asarray(mask)) != self.n:
             raise ValueError(f"mask must have shape ({self.n},), got {np.shape(mask)}")
-        return self._reset_features(mask, idx)
+        return self._reset_features(mask, idx, copy)
 
-    def _reset_features(self, mask, idx) -> np.ndarray:
+    def _reset_features(self, mask, idx, copy: bool = True) -> np.ndarray:
         """:meth:`reset`'s result: all features, the reset trials' projected anew."""
         if mask is None or self._feats is None:
             return self.features()
-        if len(idx):  # only the reset trials moved: project just those
-            self._feats[idx] = self.features(idx)
-        return self._feats.copy()
+        if len(idx):  # only the reset trials moved: project just those, in place
+            from sim.projection import features_into
+
+            if self._vis is None:
+                self._vis = np.empty((self.n, 3), dtype=bool)
+            features_into(self._cam_params, self.lx, self.ly, self.lyaw, self.bx, self.by,
+                          self.kx, self.ky, self.kyaw, self._feats, self._vis,
+                          np.asarray(mask, dtype=bool))
+        return self._feats.copy() if copy else self._feats
 
     def place(self, i: int, learner=None, ball=None, keeper=None) -> None:
         """Teleport trial ``i``'s objects (``(x, y, yaw)``, ``(x, y)``, ``(x, y, yaw)``);
@@ -359,8 +381,13 @@ class FastSim:
             self._feats = out.copy()
         return out
 
-    def step(self, actions) -> StepResult:
-        """Advance every running trial by one control period with its action (0..6)."""
+    def step(self, actions, copy: bool = True, features: bool = True) -> StepResult:
+        """Advance every running trial by one control period with its action (0..6).
+
+        ``copy``: False puts the simulator's own feature buffer in the result, not a copy
+        (as :meth:`reset`'s ``copy``). ``features``: False skips the camera projection (the
+        result's ``features`` is None; the next call that needs them projects every trial),
+        for a controller that does not look (measured: 40-50 % of a step at batch 1024)."""
         a = np.asarray(actions)
         if a.shape != (self.n,):
             raise ValueError(f"actions must have shape ({self.n},), got {a.shape}")
@@ -380,8 +407,29 @@ class FastSim:
         goal, out, timeout, collision = (np.empty(self.n, dtype=bool) for _ in range(4))
         step_events(live, touch, self.in_contact, self.steps, self.bx, self.by, self.bvx,
                     self.bvy, self.done, TIMEOUT_STEPS, goal, out, timeout, collision)
-        return StepResult(self.features(), goal, out, timeout, collision, self.done.copy(),
+        if features:
+            feats = self._step_features(live)
+            feats = feats.copy() if copy else feats
+        else:
+            feats = self._feats = None  # the trials moved: the cache no longer holds
+        return StepResult(feats, goal, out, timeout, collision, self.done.copy(),
                           self.steps.copy())
+
+    def _step_features(self, live) -> np.ndarray:
+        """:meth:`features` after a step: only the trials that ran (``live``) are projected
+        anew; a finished trial's poses are frozen, so its cached features still hold (equal
+        to projecting it again). Measured: an evaluation's last trials run with most of the
+        batch finished, and projecting those rows was a third of its time."""
+        if self._feats is None:
+            self.features()
+            return self._feats
+        from sim.projection import features_into
+
+        p = (self.lx, self.ly, self.lyaw, self.bx, self.by, self.kx, self.ky, self.kyaw)
+        if self._vis is None:
+            self._vis = np.empty((self.n, 3), dtype=bool)
+        features_into(self._cam_params, *p, self._feats, self._vis, live)
+        return self._feats
 
     # --- physics ---------------------------------------------------------------------------
     def _physics(self, a, live) -> np.ndarray:
