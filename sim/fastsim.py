@@ -46,10 +46,28 @@ pybullet world has to agree with them):
 * Robots are clamped inside the walls (their footprint's extent along x and y); the goal
   mouth is a wall for robots (their chassis is taller than the goal's opening is wide open to
   them only in pybullet if it fits; here it never does).
-* Robot-robot: when a sub-step would make the chassis boxes overlap, both robots keep their
-  previous poses (they block each other). The contact flag is "overlapped during the step or
-  touching within ``CONTACT_MARGIN_M`` at its end"; the collision *event* is raised on entering
-  contact only (once per contact).
+* Robot-robot: the robots' bodies are their chassis boxes (and the learner's guides). When a
+  sub-step's new poses overlap, they push each other apart as pybullet's contact impulses
+  do in its world, where the drive resets both robots' twists every physics step: for
+  each of the learner's rectangles in turn that overlaps the keeper's box, an impulse
+  along the axis of least overlap, at the contact point (the incident face clipped to the
+  reference face, its ends weighted by depth), separates them. The masses are equal, so a
+  centred push moves both by half the overlap (the learner pushes a standing keeper at half
+  its speed, as in pybullet, to the millimetre); the keeper keeps its heading (it crabs),
+  and the learner turns by its yaw inertia (:func:`sim.urdf.yaw_inertia_kgm2`), so a
+  glancing push turns it away as in pybullet (a corner push: 0.22 rad here against
+  0.29 rad there after 0.6 s). Where a wall then holds one of them and they overlap again,
+  both keep their previous poses (they block each other). Before, robots that met always
+  blocked each other, and stayed locked while the learner pushed: in a closed loop of the
+  hand-written controller the robots stayed in contact twice as long as in pybullet
+  (34.6 against 17.5 control periods a trial) and it scored 30 % against pybullet's 71 %.
+  The robots are in contact from the sub-step where their bodies met until they are more
+  than ``CONTACT_MARGIN_M`` apart at the end of a control period; the collision *event* is
+  raised on entering a contact only (once per contact), as in pybullet. A pass within
+  ``CONTACT_MARGIN_M`` that does not touch is no collision: counting it (as the contact
+  test at the end of each period did before) inflated a learned policy's collision rate
+  by about 45 % against the bodies' touches (8.25 % against 5.6-5.75 % of its trials at
+  keeper speed 0.2; 24 physics sub-steps instead of 2 give the same 5.6 %).
 * Ball-robot: the ball (a disc of ``BALL_RADIUS_M``) against each robot rectangle (the
   learner's chassis, then its guides, then the keeper's chassis). The ball is
   pushed out along the contact normal, and its velocity relative to the contact point loses its
@@ -95,12 +113,14 @@ from sim.field import (
     HALF_WIDTH_M,
     POCKET_GUIDE_LENGTH_M,
     ROBOT_LENGTH_M,
+    ROBOT_MASS_KG,
     ROBOT_WIDTH_M,
     STEER_RATE_RPS,
     TRIAL_TIMEOUT_S,
 )
 from sim.keeper import keeper_rule_edges, keeper_velocity
 from sim.kinematics import ACTION_PHI, ACTION_V, NUM_ACTIONS, action_to_modules, modules_to_twist
+from sim.robot_contact import BOX_REACH_M, POCKET_REACH_M, clamp_box, push_apart
 from sim.rules import (
     CHASSIS_RECT,
     CONTACT_MARGIN_M,
@@ -108,10 +128,9 @@ from sim.rules import (
     EVENT_TIMEOUT,
     POCKET_GUIDES,
     Starts,
-    boxes_touch,
-    rects_touch,
     sample_starts,
 )
+from sim.urdf import yaw_inertia_kgm2
 
 SUBSTEPS = 2  #: physics sub-steps per control period
 BALL_ROLL_DECEL_MPS2 = 0.2  #: rolling deceleration of the ball, m/s^2
@@ -121,14 +140,8 @@ BUMPER_GRIP = 0.0  #: fraction of the tangential slip the bumper removes per con
 KEEPER_RESTITUTION = 0.3
 TIMEOUT_STEPS = int(round(TRIAL_TIMEOUT_S / CONTROL_PERIOD_S))
 FEATURE_DIM = 20
-
 _HL, _HW = ROBOT_LENGTH_M / 2, ROBOT_WIDTH_M / 2
 _R = BALL_RADIUS_M
-#: centre distance beyond which two chassis boxes cannot touch
-_BOX_REACH_M = 2 * np.hypot(_HL, _HW) + CONTACT_MARGIN_M
-#: learner-keeper centre distance beyond which a pocket guide cannot touch the keeper's box
-_POCKET_REACH_M = (np.hypot(_HL + POCKET_GUIDE_LENGTH_M, _HW) + np.hypot(_HL, _HW)
-                   + CONTACT_MARGIN_M)
 
 
 @dataclass(frozen=True, slots=True)
@@ -212,6 +225,8 @@ class FastSim:
         self._learner_rects = (CHASSIS_RECT, *POCKET_GUIDES) if self.pocket else (CHASSIS_RECT,)
         self._touch_rects = np.array(self._learner_rects, dtype=float)
         self._fwd = POCKET_GUIDE_LENGTH_M if self.pocket else 0.0
+        #: the learner's yaw inertia per mass (m^2): how a push at an arm turns it
+        self._gyr2 = yaw_inertia_kgm2(self.pocket) / ROBOT_MASS_KG
         self.camera = camera
         self.substeps = int(substeps)
         self.difficulty = float(difficulty)
@@ -219,7 +234,8 @@ class FastSim:
         self._dt = CONTROL_PERIOD_S / self.substeps
         self._params = np.array([self._dt, STEER_RATE_RPS * self._dt, BALL_ROLL_DECEL_MPS2,
                                  WALL_RESTITUTION, BUMPER_RESTITUTION, BUMPER_GRIP,
-                                 KEEPER_RESTITUTION, float(self.pocket), *self._keeper_rule])
+                                 KEEPER_RESTITUTION, float(self.pocket), *self._keeper_rule,
+                                 self._gyr2])
         self._arcs: np.ndarray | None = None  #: numba kernel's settled-steering arcs
         z = np.zeros(self.n)
         self.steer = np.zeros((self.n, 4))  #: learner's module steering angles, rad
@@ -369,13 +385,15 @@ class FastSim:
         if a.dtype.kind not in "iu" or not all_in_range(a, NUM_ACTIONS):
             raise ValueError(f"actions must be integers in 0..{NUM_ACTIONS - 1}")
         live = ~self.done
+        # The robots touch where their bodies met in a sub-step (sim.rules: the collision);
+        # a contact lasts while they stay within CONTACT_MARGIN_M (compiled).
         touch = self._physics(a, live)
         from sim.fastsim_kernel import keeper_touch, step_events
 
-        # The collision test (sim.rules.learner_touches_keeper, compiled) on near trials.
         keeper_touch(self.lx, self.ly, self.lyaw, self.kx, self.ky, self.kyaw,
-                     _POCKET_REACH_M if self.pocket else _BOX_REACH_M, CONTACT_MARGIN_M,
-                     self._touch_rects, touch)
+                     POCKET_REACH_M if self.pocket else BOX_REACH_M, CONTACT_MARGIN_M,
+                     self._touch_rects, touch, self.in_contact)
+
         # Contact, step count, the events of sim.rules.ball_event and the time-out (compiled).
         goal, out, timeout, collision = (np.empty(self.n, dtype=bool) for _ in range(4))
         step_events(live, touch, self.in_contact, self.steps, self.bx, self.by, self.bvx,
@@ -385,8 +403,8 @@ class FastSim:
 
     # --- physics ---------------------------------------------------------------------------
     def _physics(self, a, live) -> np.ndarray:
-        """All sub-steps of one control period; returns where the robots would have
-        overlapped (bool ``(n,)``, a new array)."""
+        """All sub-steps of one control period; returns where the robots' bodies met
+        (bool ``(n,)``, a new array)."""
         if self.physics == "numpy":
             overlap = np.zeros(self.n, dtype=bool)
             for _ in range(self.substeps):
@@ -404,7 +422,7 @@ class FastSim:
         return overlap
 
     def _substep(self, a, live) -> np.ndarray:
-        """One physics sub-step; returns where the robots would have overlapped."""
+        """One physics sub-step; returns where the robots' bodies met."""
         dt = self._dt
         # Steering slews toward the action's angles; twist from the sub-step's mean steering.
         rdt = STEER_RATE_RPS * dt
@@ -427,30 +445,15 @@ class FastSim:
         nlyaw = self.lyaw + dth
         nlyaw = np.where(nlyaw > np.pi, nlyaw - 2 * np.pi,
                          np.where(nlyaw <= -np.pi, nlyaw + 2 * np.pi, nlyaw))
-        nlx, nly = _clamp_box(nlx, nly, nlyaw, self._fwd)
+        nlx, nly = clamp_box(nlx, nly, nlyaw, self._fwd)
         kvx, kvy = self._keeper_motion(live, rdt)
-        nkx, nky = _clamp_box(self.kx + kvx * dt, self.ky + kvy * dt, self.kyaw)
-        overlap = np.zeros(self.n, dtype=bool)
-        dist = np.hypot(nkx - nlx, nky - nly)
-        near = np.flatnonzero(dist < _BOX_REACH_M)
-        if len(near):
-            hit = boxes_touch(nlx[near], nly[near], nlyaw[near], nkx[near], nky[near],
-                              self.kyaw[near], margin=0.0)
-            overlap[near[hit]] = True
-        near = np.flatnonzero((dist < _POCKET_REACH_M) & ~overlap) if self.pocket else []
-        for rect in self._learner_rects[1:]:  # the guides block (and make contact) too
-            if len(near):
-                overlap[near] |= rects_touch(nlx[near], nly[near], nlyaw[near], rect,
-                                             nkx[near], nky[near], self.kyaw[near],
-                                             CHASSIS_RECT)
-        if overlap.any():
-            blk = np.flatnonzero(overlap)
-            nlx[blk], nly[blk], nlyaw[blk] = self.lx[blk], self.ly[blk], self.lyaw[blk]
-            nkx[blk], nky[blk] = self.kx[blk], self.ky[blk]
-            kvx[blk] = kvy[blk] = 0.0
-        # Learner's actual velocity over the sub-step (after clamping and blocking).
+        nkx, nky = clamp_box(self.kx + kvx * dt, self.ky + kvy * dt, self.kyaw)
+        overlap, kvx, kvy, lom = push_apart(
+            live, (self.lx, self.ly, self.lyaw, self.kx, self.ky, self.kyaw),
+            (nlx, nly, nlyaw, nkx, nky), kvx, kvy, om, self._learner_rects, self._fwd,
+            self._gyr2, dt)
+        # Learner's actual velocity over the sub-step (after clamping and pushing).
         lvx, lvy = (nlx - self.lx) / dt, (nly - self.ly) / dt
-        lom = np.where(overlap, 0.0, om)
         self.lx, self.ly, self.lyaw = nlx, nly, nlyaw
         self.kx, self.ky = nkx, nky
         self._ball_motion(live, dt)
@@ -594,18 +597,6 @@ class FastSim:
                 dv = np.where(vn < 0, -(1 + e) * vn, 0.0)
                 self.bvx[m] += dv * nx
                 self.bvy[m] += dv * ny
-
-
-def _clamp_box(x, y, yaw, fwd: float = 0.0):
-    """Keep a robot's centre so that its footprint stays inside the field walls: the chassis
-    box, reaching ``fwd`` (m) further forward (the learner's pocket guides)."""
-    c, s = np.cos(yaw), np.sin(yaw)
-    ac, as_ = np.abs(c), np.abs(s)
-    hl = _HL + fwd / 2
-    ex, ey = hl * ac + _HW * as_, hl * as_ + _HW * ac
-    ox, oy = c * (fwd / 2), s * (fwd / 2)  # footprint centre from the robot centre
-    return (np.clip(x, -HALF_LENGTH_M + ex - ox, HALF_LENGTH_M - ex - ox),
-            np.clip(y, -HALF_WIDTH_M + ey - oy, HALF_WIDTH_M - ey - oy))
 
 
 __all__ = ["FastSim", "StepResult", "SUBSTEPS", "TIMEOUT_STEPS", "FEATURE_DIM",

@@ -53,13 +53,16 @@ _GL = POCKET_GUIDE_LENGTH_M
 _GUIDES = np.asarray(POCKET_GUIDES, dtype=float)  #: (2, 4): centre x, y, half length, width
 #: learner-keeper centre distance beyond which a guide cannot touch the keeper's box
 _POCKET_REACH_M = math.hypot(_HL + _GL, _HW) + math.hypot(_HL, _HW) + CONTACT_MARGIN_M
+#: robots pushed apart end this far apart (m): then they no longer overlap whatever the
+#: rounding (which differs between this kernel and the numpy oracle)
+_PUSH_GAP_M = 1e-6
 _POS = np.asarray(MODULE_POSITIONS_M, dtype=float)
 _POS_NORM = float(_POS[:, 0] @ _POS[:, 0] + _POS[:, 1] @ _POS[:, 1])
 
 #: Layout of the ``params`` vector of :func:`physics_step`.
 PARAM_NAMES = ("dt", "steer_step", "roll_decel", "wall_restitution", "bumper_restitution",
                "bumper_grip", "keeper_restitution", "pocket_guides", "guard_front_x",
-               "guard_wait_x")
+               "guard_wait_x", "learner_gyration_sq")
 
 
 _jit = jit
@@ -119,6 +122,83 @@ def _rect_overlaps_box(ax, ay, ca, sa, ox, oy, hl, hw, bx, by, cb, sb, bhl=_HL, 
                                      + _sat_radius(cb, sb, ux, uy, bhl, bhw)):
             return False
     return True
+
+
+@numba.njit(inline="always")
+def _learner_rect(r):
+    """The learner's rectangle ``r`` (0: chassis, 1, 2: the guides) as ``(ox, oy, hl, hw)``."""
+    if r == 0:
+        return 0.0, 0.0, _HL, _HW
+    return _GUIDES[r - 1, 0], _GUIDES[r - 1, 1], _GUIDES[r - 1, 2], _GUIDES[r - 1, 3]
+
+
+@numba.njit(inline="always")
+def _rect_box_depth(ax, ay, ca, sa, ox, oy, hl, hw, bx, by, cb, sb):
+    """How deep a rectangle fixed to robot A (as :func:`_rect_overlaps_box`) reaches into
+    robot B's chassis box, along the separating axis of least overlap: ``(depth, nx, ny,
+    axis)``, ``(nx, ny)`` that axis as a unit vector from the rectangle towards B, ``axis``
+    its index (0, 1: A's rectangle's x and y axes, 2, 3: B's). ``depth >= 0`` exactly where
+    :func:`_rect_overlaps_box` is true (then moving A by ``-depth * n`` or B by
+    ``+depth * n`` makes them touch); negative: apart."""
+    dx, dy = bx - (ax + ca * ox - sa * oy), by - (ay + sa * ox + ca * oy)
+    best, nx, ny, axis = math.inf, 0.0, 0.0, 0
+    for k in range(4):
+        if k == 0:
+            ux, uy = ca, sa
+        elif k == 1:
+            ux, uy = -sa, ca
+        elif k == 2:
+            ux, uy = cb, sb
+        else:
+            ux, uy = -sb, cb
+        proj = dx * ux + dy * uy
+        depth = (_sat_radius(ca, sa, ux, uy, hl, hw) + _sat_radius(cb, sb, ux, uy, _HL, _HW)
+                 - abs(proj))
+        if depth < best:
+            best, axis = depth, k
+            nx, ny = (ux, uy) if proj >= 0 else (-ux, -uy)
+    return best, nx, ny, axis
+
+
+@numba.njit(inline="always")
+def _face(px, py, c, s, hl, hw, mx, my):
+    """The face of a rectangle (centre ``(px, py)``, heading cosine, sine ``c, s``, half
+    extents ``hl, hw``) whose outward normal is nearest the direction ``(mx, my)``:
+    ``(centre x, centre y, tangent x, tangent y, half length)``, the tangent a unit vector
+    along the face."""
+    along_x, along_y = c * mx + s * my, -s * mx + c * my
+    if abs(along_x) >= abs(along_y):
+        sg = 1.0 if along_x >= 0 else -1.0
+        return px + sg * hl * c, py + sg * hl * s, -s, c, hw
+    sg = 1.0 if along_y >= 0 else -1.0
+    return px - sg * hw * s, py + sg * hw * c, c, s, hl
+
+
+@numba.njit(inline="always")
+def _contact_point(rx, ry, rc, rs, rhl, rhw, ix, iy, ic, is_, ihl, ihw, nx, ny):
+    """Where a rectangle ("incident", centre ``(ix, iy)``) presses into another
+    ("reference", centre ``(rx, ry)``; headings by cosine and sine, half extents) whose
+    face normal ``(nx, ny)`` (pointing from the reference towards the incident one) is the
+    axis of least overlap: the incident face nearest ``-n``, clipped to the reference
+    face's extent, its two ends weighted by how deep they reach past the reference face
+    (the deeper end alone when neither does). Returns the world point ``(x, y)``."""
+    fx, fy, tx, ty, fe = _face(rx, ry, rc, rs, rhl, rhw, nx, ny)
+    gx, gy, ux, uy, ge = _face(ix, iy, ic, is_, ihl, ihw, -nx, -ny)
+    ax, ay, bx, by = gx - ge * ux, gy - ge * uy, gx + ge * ux, gy + ge * uy
+    ta, tb = (ax - fx) * tx + (ay - fy) * ty, (bx - fx) * tx + (by - fy) * ty
+    lo, hi = 0.0, 1.0
+    if ta != tb:
+        sa_, sb_ = (-fe - ta) / (tb - ta), (fe - ta) / (tb - ta)
+        lo, hi = max(lo, min(sa_, sb_)), min(hi, max(sa_, sb_))
+        if lo > hi:  # the faces do not overlap along the tangent: the nearer end
+            lo = hi = 0.0 if abs(ta) <= abs(tb) else 1.0
+    px, py = ax + lo * (bx - ax), ay + lo * (by - ay)
+    qx, qy = ax + hi * (bx - ax), ay + hi * (by - ay)
+    dp = -((px - fx) * nx + (py - fy) * ny)  # depth past the reference face
+    dq = -((qx - fx) * nx + (qy - fy) * ny)
+    if dp > 0 and dq > 0:
+        return (dp * px + dq * qx) / (dp + dq), (dp * py + dq * qy) / (dp + dq)
+    return (px, py) if dp >= dq else (qx, qy)
 
 
 @numba.njit(inline="always")
@@ -230,7 +310,7 @@ def physics_step(actions, live, substeps, params, mod_speed, mod_steer, arc, kee
 
     Args:
         actions: ``(n,)`` int action indices; live: ``(n,)`` bool.
-        substeps: sub-steps per call; params: ``(8,)`` float, :data:`PARAM_NAMES` order
+        substeps: sub-steps per call; params: ``(11,)`` float, :data:`PARAM_NAMES` order
             (``pocket_guides``: 1 gives the learner its pocket guides, 0 a flat bumper only).
         mod_speed, mod_steer: ``(NUM_ACTIONS, 4)`` module targets per action (m/s, rad).
         arc: ``(NUM_ACTIONS, 3)``: body displacement x, y (m) and heading change (rad) over
@@ -239,13 +319,15 @@ def physics_step(actions, live, substeps, params, mod_speed, mod_steer, arc, kee
         keeper_speed: ``(n,)`` keeper speed fraction.
         lx, ly, lyaw, steer (n, 4), kx, ky, kyaw, ksteer, ktarget, bx, by, bvx, bvy: the
             state, ``(n,)`` float64 each but ``steer``; updated in place.
-        overlap: ``(n,)`` bool out: the robots' boxes would have overlapped in a sub-step.
+        overlap: ``(n,)`` bool out: the robots' bodies met (overlapped, and were pushed
+            apart or blocked) in a sub-step.
     """
     dt, rdt, decel, wall_e, bump_e, grip, keep_e = (params[0], params[1], params[2],
                                                     params[3], params[4], params[5],
                                                     params[6])
     pocket = params[7] != 0
     front_x, wait_x = params[8], params[9]  # the keeper's rule (sim.keeper.KEEPER_RULES)
+    gyr2 = params[10]  # the learner's yaw inertia per mass (m^2), for a push's turn
     fwd = _GL if pocket else 0.0  # the learner's footprint reaches this far past the bumper
     nrect = 3 if pocket else 1  # the learner's rectangles: chassis, then the guides
     # Contact reaches (centre distance within which a rectangle can touch the ball), once.
@@ -314,26 +396,61 @@ def physics_step(actions, live, substeps, params, mod_speed, mod_steer, arc, kee
             else:  # standing: the wheels still turn to the last commanded angle
                 ksteer[i] = _slew(ksteer[i], ktarget[i], rdt)[0]
             nkx, nky = _clamp_box(kx[i] + kvx * dt, ky[i] + kvy * dt, kc, ks, 0.0)
-            # Robots block each other (the learner's chassis box or one of its guides).
+            # Robots push each other apart (the learner's chassis box or one of its guides).
             lom = om
             ddx, ddy = nkx - nlx, nky - nly
             # hypot(ddx, ddy) >= max(|ddx|, |ddy|): far pairs skip it (same decisions)
             far = abs(ddx) >= _POCKET_REACH_M or abs(ddy) >= _POCKET_REACH_M
             dist = _POCKET_REACH_M if far else math.hypot(ddx, ddy)
-            block = False
-            if dist < _BOX_REACH_M and _rect_overlaps_box(nlx, nly, nc, ns, 0.0, 0.0, _HL, _HW,
-                                                           nkx, nky, kc, ks):
-                block = True
-            elif pocket and dist < _POCKET_REACH_M:
-                for g in range(2):
-                    if _rect_overlaps_box(nlx, nly, nc, ns, _GUIDES[g, 0], _GUIDES[g, 1],
-                                          _GUIDES[g, 2], _GUIDES[g, 3], nkx, nky, kc, ks):
-                        block = True
-            if block:
+            hit = False
+            if dist < (_POCKET_REACH_M if pocket else _BOX_REACH_M):
+                for r in range(nrect):
+                    if r == 0 and not dist < _BOX_REACH_M:
+                        continue
+                    ox, oy, hl, hw = _learner_rect(r)
+                    depth, nx, ny, axis = _rect_box_depth(nlx, nly, nc, ns, ox, oy, hl, hw, nkx,
+                                                          nky, kc, ks)
+                    if depth < 0:
+                        continue
+                    # Overlap (or touch): an impulse at the contact point, equal masses; the
+                    # keeper keeps its heading, the learner turns about its centre.
+                    hit = True
+                    rcx, rcy = nlx + nc * ox - ns * oy, nly + ns * ox + nc * oy
+                    if axis < 2:  # a face of the learner's rectangle is the reference
+                        px, py = _contact_point(rcx, rcy, nc, ns, hl, hw, nkx, nky, kc, ks, _HL,
+                                                _HW, nx, ny)
+                    else:
+                        px, py = _contact_point(nkx, nky, kc, ks, _HL, _HW, rcx, rcy, nc, ns,
+                                                hl, hw, -nx, -ny)
+                    arm = (px - nlx) * ny - (py - nly) * nx
+                    h = (depth + _PUSH_GAP_M) / (2.0 + arm * arm / gyr2)
+                    nlx, nly, nkx, nky = nlx - h * nx, nly - h * ny, nkx + h * nx, nky + h * ny
+                    turn = -h * arm / gyr2
+                    nyaw += turn
+                    if nyaw > math.pi:
+                        nyaw -= 2 * math.pi
+                    elif nyaw <= -math.pi:
+                        nyaw += 2 * math.pi
+                    nc, ns = math.cos(nyaw), math.sin(nyaw)
+                    lom += turn / dt
+            if hit:
                 overlap[i] = True
-                nlx, nly, nyaw, nc, ns = lx[i], ly[i], lyaw[i], c, s
-                nkx, nky = kx[i], ky[i]
-                kvx = kvy = lom = 0.0
+                clx, cly = _clamp_box(nlx, nly, nc, ns, fwd)
+                ckx, cky = _clamp_box(nkx, nky, kc, ks, 0.0)
+                stuck = False
+                if clx != nlx or cly != nly or ckx != nkx or cky != nky:  # a wall in the way
+                    nlx, nly, nkx, nky = clx, cly, ckx, cky
+                    for r in range(nrect):
+                        ox, oy, hl, hw = _learner_rect(r)
+                        if _rect_overlaps_box(nlx, nly, nc, ns, ox, oy, hl, hw, nkx, nky, kc,
+                                              ks):
+                            stuck = True
+                if stuck:  # a wall holds one of them: they block each other
+                    nlx, nly, nyaw, nc, ns = lx[i], ly[i], lyaw[i], c, s
+                    nkx, nky = kx[i], ky[i]
+                    kvx = kvy = lom = 0.0
+                else:  # the keeper's velocity as pushed (its ball contact moves with it)
+                    kvx, kvy = (nkx - kx[i]) / dt, (nky - ky[i]) / dt
             lvx, lvy = (nlx - lx[i]) / dt, (nly - ly[i]) / dt
             lx[i], ly[i], lyaw[i], kx[i], ky[i] = nlx, nly, nyaw, nkx, nky
             # Ball: roll, then the learner's chassis and guides, the keeper, walls and posts.
@@ -433,22 +550,23 @@ def step_events(live, touch, in_contact, steps, bx, by, bvx, bvy, done, timeout_
 
 
 @_jit
-def keeper_touch(lx, ly, lyaw, kx, ky, kyaw, reach, margin, rects, touch):
-    """The collision test of :func:`sim.rules.learner_touches_keeper`, per trial, in place.
-
-    ``touch[i] |=`` (one of the learner's ``rects`` touches the keeper's chassis box within
-    ``margin``) for the trials whose centres are nearer than ``reach`` (m; farther pairs
-    cannot touch). ``rects``: ``(R, 4)`` body-frame rectangles ``(centre x, centre y, half
+def keeper_touch(lx, ly, lyaw, kx, ky, kyaw, reach, margin, rects, touch, held):
+    """A contact lasts while the bodies stay near: per trial, in place, for the trials
+    ``held`` (in contact before) that did not touch in this step, ``touch[i] |=`` (one of
+    the learner's ``rects`` is within ``margin`` of the keeper's chassis box,
+    :func:`sim.rules.learner_touches_keeper`); centres farther apart than ``reach`` (m)
+    cannot be. ``rects``: ``(R, 4)`` body-frame rectangles ``(centre x, centre y, half
     length, half width)``, :data:`sim.rules.CHASSIS_RECT` first, then the pocket guides if
     the learner has them. The separating-axis arithmetic is :func:`sim.rules.rects_touch`'s,
-    operation by operation, so the two agree exactly (``tests/sim/test_fastsim.py``); one
-    compiled loop instead of a dozen numpy calls on the near trials of every step.
+    operation by operation, so the two agree exactly (``tests/sim/test_fastsim.py``).
     """
     bhl, bhw = _HL + margin / 2, _HW + margin / 2
     for i in range(lx.shape[0]):
+        if touch[i] or not held[i]:
+            continue
         dx, dy = kx[i] - lx[i], ky[i] - ly[i]
         # hypot(dx, dy) >= max(|dx|, |dy|): far pairs skip it (same decisions)
-        if touch[i] or abs(dx) >= reach or abs(dy) >= reach or not math.hypot(dx, dy) < reach:
+        if abs(dx) >= reach or abs(dy) >= reach or not math.hypot(dx, dy) < reach:
             continue
         ca, sa, cb, sb = math.cos(lyaw[i]), math.sin(lyaw[i]), math.cos(kyaw[i]), math.sin(kyaw[i])
         for r in range(rects.shape[0]):

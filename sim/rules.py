@@ -8,11 +8,14 @@ Events (checked after every control period, in this order of precedence):
       the mouth.
     * ``ball_out``: the ball's centre left the field elsewhere (only by tunnelling; the walls
       keep it in).
-    * ``collision``: the learner's chassis box or one of its pocket guides touches the
-      keeper's chassis box (within :data:`CONTACT_MARGIN_M`; :func:`learner_touches_keeper`).
-      The guides count: head-on they meet the keeper first, so a chassis-only test would
-      never see a head-on collision. Counted once per contact (on entering it); it does not
-      end the trial.
+    * ``collision``: the robots' bodies touch: the learner's chassis box or one of its
+      pocket guides meets the keeper's chassis box (the robots' bodies are these boxes; the
+      wheels sit inside them). The guides count: head-on they meet the keeper first, so a
+      chassis-only test would never see a head-on collision. Counted once per contact, on
+      entering it; a contact lasts while the bodies stay within :data:`CONTACT_MARGIN_M`
+      of each other (:func:`learner_touches_keeper`), so that robots resting against each
+      other, or pushing and sliding, make one contact, but a pass that does not touch is
+      none. It does not end the trial.
     * ``timeout``: :data:`~sim.field.TRIAL_TIMEOUT_S` elapsed.
 """
 
@@ -35,6 +38,8 @@ from sim.field import (
 )
 from sim.keeper import GUARD_X_MAX_M, KEEPER_YAW_RAD
 
+#: A contact, once the bodies touched, lasts while they are within this distance (m); also
+#: the clearance of the starts (:func:`start_is_clear`).
 CONTACT_MARGIN_M = 0.01
 #: At full difficulty the learner starts anywhere in the half-plane behind the ball (seen
 #: from the goal): its bearing from the ball is within +-90 degrees of "straight behind".
@@ -213,9 +218,10 @@ def rects_touch(ax, ay, ayaw, rect_a, bx, by, byaw, rect_b, margin: float = 0.0)
 
 def learner_touches_keeper(lx, ly, lyaw, kx, ky, kyaw, pocket: bool = True,
                            margin: float = CONTACT_MARGIN_M):
-    """The collision test: the learner's chassis box (or, with ``pocket``, one of its
-    :data:`POCKET_GUIDES`) touches the keeper's chassis box within ``margin`` (arrays ok;
-    poses in m, rad). Bool array of the poses' broadcast shape."""
+    """The learner's chassis box (or, with ``pocket``, one of its :data:`POCKET_GUIDES`)
+    is within ``margin`` of the keeper's chassis box (arrays ok; poses in m, rad): where a
+    contact lasts, and where a start is not clear. Bool array of the poses' broadcast
+    shape."""
     touch = boxes_touch(lx, ly, lyaw, kx, ky, kyaw, margin=margin)
     for rect in POCKET_GUIDES if pocket else ():
         touch = touch | rects_touch(lx, ly, lyaw, rect, kx, ky, kyaw, CHASSIS_RECT,

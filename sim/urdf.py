@@ -57,6 +57,21 @@ GUIDE_MASS_KG = 0.05  #: each pocket guide; the learner's chassis is lighter by 
 GUIDE_NAMES = ("guide_left", "guide_right")
 
 
+def yaw_inertia_kgm2(pocket: bool = False) -> float:
+    """The robot's moment of inertia about the vertical axis through the chassis centre
+    (kg m^2), as the URDF's links give it: the chassis box, each wheel module (steering link
+    and wheel) as a point mass at its position, and with ``pocket`` the two guide boxes."""
+    chassis = CHASSIS_MASS_KG - (2 * GUIDE_MASS_KG if pocket else 0.0)
+    total = chassis * (ROBOT_LENGTH_M ** 2 + ROBOT_WIDTH_M ** 2) / 12
+    total += sum((WHEEL_MASS_KG + STEER_LINK_MASS_KG) * (x * x + y * y)
+                 for x, y in MODULE_POSITIONS_M)
+    if pocket:
+        gl, gt = POCKET_GUIDE_LENGTH_M, POCKET_GUIDE_THICKNESS_M
+        x, y = ROBOT_LENGTH_M / 2 + gl / 2, ROBOT_WIDTH_M / 2 - gt / 2
+        total += 2 * GUIDE_MASS_KG * ((gl * gl + gt * gt) / 12 + x * x + y * y)
+    return total
+
+
 def _box_inertia(m: float, x: float, y: float, z: float) -> str:
     ixx, iyy, izz = m * (y * y + z * z) / 12, m * (x * x + z * z) / 12, m * (x * x + y * y) / 12
     return f'<inertia ixx="{ixx:.6g}" ixy="0" ixz="0" iyy="{iyy:.6g}" iyz="0" izz="{izz:.6g}"/>'

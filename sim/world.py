@@ -33,9 +33,21 @@ Decisions (the fast simulator is checked against this world, so motion is simple
   ``COLOR_WHEEL``; they are low enough (:data:`sim.field.POCKET_GUIDE_HEIGHT_M`) for the
   learner's camera not to see them over its bumper.
   Contacts of a guide with the keeper's chassis are collisions, as the chassis' are.
+* **The robots' bodies are their chassis boxes (and the learner's guides).** A wheel's
+  collision shape is a sphere of the wheel's radius (it rolls smoothly whatever its
+  steering), so it reaches ``WHEEL_RADIUS_M - (ROBOT_WIDTH_M - TRACK_M) / 2`` = 3 cm past
+  the chassis' sides, where a straight wheel, 3 cm wide, stays inside them. The spheres
+  collide with the ground, the walls and the ball, but not with the other robot (a
+  collision filter per pair of links). Without the filter they held the chassis 3 cm
+  apart (6 cm side to side): the robots pushed each other through their wheels without
+  their bodies ever touching, and the collision event, which counts the bodies, missed
+  those contacts. Replayed open loop here, of 28 fast-simulator trials of a learned policy
+  that had a collision, 13 had one in this world without the filter and 19 with it (the
+  others lost the keeper's path before the contact).
 * **Events** are checked after every physics step, in :mod:`sim.rules` precedence: ``goal``,
   ``ball_out`` (terminal), ``collision`` (pybullet contact points between the learner's
-  chassis or guides and the keeper's chassis, counted once on entering a contact; the
+  chassis or guides and the keeper's chassis, counted once on entering a contact, which
+  lasts while they stay within ``CONTACT_MARGIN_M``, as in the fast simulator; the
   contact is kept in :attr:`PybulletWorld.collisions`),
   ``timeout`` at ``TRIAL_TIMEOUT_S`` (terminal). A terminal event is reported once;
   :attr:`PybulletWorld.done` then stays true until the next :meth:`PybulletWorld.reset`.
@@ -88,7 +100,7 @@ from sim.keeper import (
     world_to_body,
 )
 from sim.kinematics import modules_to_twist, twist_to_modules
-from sim.rules import EVENT_BALL_OUT, EVENT_GOAL, ball_event, sample_starts
+from sim.rules import CONTACT_MARGIN_M, EVENT_BALL_OUT, EVENT_GOAL, ball_event, sample_starts
 from sim.urdf import (
     CHASSIS_CENTRE_Z_M,
     GUIDE_NAMES,
@@ -284,9 +296,21 @@ class PybulletWorld:
                         "keeper": self._load_robot(COLOR_KEEPER, False)}
         #: the learner's links that make a collision with the keeper: chassis and guides
         self._learner_contact_links = (-1, *(_GUIDE_LINKS if pocket else ()))
+        self._wheels_clear_of_the_other_robot()
         self._targets = {r: (np.zeros(_MODULE_COUNT), np.zeros(_MODULE_COUNT)) for r in ROBOTS}
         for r in ROBOTS:
             self.apply_module_command(r, np.zeros(_MODULE_COUNT), np.zeros(_MODULE_COUNT))
+
+    def _wheels_clear_of_the_other_robot(self) -> None:
+        """No contact between a robot's wheel spheres and any link of the other robot (the
+        robots' bodies are their boxes; see the module docstring)."""
+        p = self._p
+        pairs = ((self._bodies["learner"], self._bodies["keeper"]),
+                 (self._bodies["keeper"], self._bodies["learner"]))
+        for body, other in pairs:
+            for i in range(_MODULE_COUNT):
+                for link in range(-1, p.getNumJoints(other)):
+                    p.setCollisionFilterPair(body, other, self._wheel_joint(i), link, 0)
 
     def _static_box(self, half, centre, rgb, restitution: float = 0.0,
                     friction: float = 0.5) -> int:
@@ -449,6 +473,7 @@ class PybulletWorld:
             bx, by = (float(v) for v in ball)
             p.resetBasePositionAndOrientation(self._ball, (bx, by, BALL_RADIUS_M), (0, 0, 0, 1))
             p.resetBaseVelocity(self._ball, (0, 0, 0), (0, 0, 0))
+        self._touching = False  # a contact starts afresh where the bodies were placed
         self._touching = self._robots_touch()
 
     def poses(self) -> dict[str, tuple[float, ...]]:
@@ -511,11 +536,14 @@ class PybulletWorld:
         return bool(self._p.getContactPoints(ids[a], ids[b]))
 
     def _robots_touch(self) -> bool:
-        """The learner's chassis or a pocket guide touches the keeper's chassis
-        (:func:`sim.rules.learner_touches_keeper`; wheels do not count)."""
-        lrn, kpr = self._bodies["learner"], self._bodies["keeper"]
-        return any(self._p.getContactPoints(lrn, kpr, link, -1)
-                   for link in self._learner_contact_links)
+        """The robots are in contact (:mod:`sim.rules`): the learner's chassis or a pocket
+        guide touches the keeper's chassis (the wheels do not meet the other robot), or they
+        were in contact and are still within ``CONTACT_MARGIN_M`` of each other."""
+        lrn, kpr, p = self._bodies["learner"], self._bodies["keeper"], self._p
+        if any(p.getContactPoints(lrn, kpr, link, -1) for link in self._learner_contact_links):
+            return True
+        return self._touching and any(p.getClosestPoints(lrn, kpr, CONTACT_MARGIN_M, link, -1)
+                                      for link in self._learner_contact_links)
 
     def _keeper_behaviour(self) -> None:
         kx, ky, kyaw = self._pose("keeper")

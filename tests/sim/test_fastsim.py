@@ -16,6 +16,8 @@ from sim.rules import POCKET_GUIDES, sample_starts, start_is_clear
 
 HL, HW = ROBOT_LENGTH_M / 2, ROBOT_WIDTH_M / 2
 FAR_KEEPER = (2.7, -1.6, np.pi)
+FORWARD, STOP = ACTION_BY_NAME["forward"].index, ACTION_BY_NAME["stop"].index
+BACKWARD = ACTION_BY_NAME["backward"].index
 
 
 def ball_in_body_frame(s, i=0):
@@ -48,12 +50,57 @@ def test_forward_push_carries_ball_straight_ahead_into_goal():
     assert abs(s.by[0]) < 0.05   # the flat bumper pushed it along the heading
 
 
-def test_collision_event_once_per_contact():
+def test_learner_pushes_a_standing_keeper_with_one_collision_event():
     s = FastSim(1, seed=0)
     s.place(0, learner=(1.5, 0.0, 0.0), ball=(-2.0, 1.5), keeper=(2.1, 0.0, np.pi))
-    events = [bool(s.step(np.array([1])).collision[0]) for _ in range(30)]
+    events = [bool(s.step(np.array([FORWARD])).collision[0]) for _ in range(12)]
     assert sum(events) == 1
-    assert s.lx[0] < 2.1 - 0.4 + 0.05   # blocked, not driven through
+    # 0.2 m apart, 0.6 m of drive: equal masses, so after the first 0.2 m both go on at half
+    # the learner's speed (as in pybullet), heading unchanged (a centred push), touching.
+    assert s.kx[0] == pytest.approx(2.3, abs=0.005)
+    assert s.lx[0] == pytest.approx(1.9, abs=0.005) and s.lyaw[0] == pytest.approx(0.0)
+    assert s.ky[0] == pytest.approx(0.0) and s.ly[0] == pytest.approx(0.0)
+
+
+def test_contact_lasts_while_the_robots_stay_within_the_margin():
+    s = FastSim(1, seed=0)
+    s.place(0, learner=(1.5, 0.0, 0.0), ball=(-2.0, 1.5), keeper=(2.0, 0.0, np.pi))
+    plan = [FORWARD] * 5 + [STOP] * 5 + [FORWARD] * 5 + [BACKWARD] * 3 + [FORWARD] * 8
+    events = [int(s.step(np.array([a])).collision[0]) for a in plan]
+    # resting against the keeper keeps the contact; backing off 0.15 m ends it
+    assert events.index(1) < 5 and sum(events[:15]) == 1 and sum(events) == 2
+
+
+@pytest.mark.parametrize("physics", ["numba", "numpy"])
+def test_a_pass_within_the_margin_is_no_collision_and_an_overlap_is_one(physics):
+    s = FastSim(3, seed=0, physics=physics)
+    for i, offset in enumerate((ROBOT_WIDTH_M + 0.005, ROBOT_WIDTH_M - 0.005, 0.35)):
+        s.place(i, learner=(1.2, offset, 0.0), ball=(-2.0, -1.5), keeper=(2.2, 0.0, np.pi))
+    coll = sum(s.step(np.full(3, FORWARD)).collision.astype(int) for _ in range(30))
+    assert list(coll) == [0, 1, 0]
+    assert s.lx[0] > 2.5 and s.ly[0] == pytest.approx(ROBOT_WIDTH_M + 0.005)   # straight past
+    assert s.ly[1] > ROBOT_WIDTH_M   # the overlapping one was pushed out sideways
+    assert s.ky[1] < 0   # and pushed the keeper the other way
+
+
+@pytest.mark.parametrize("physics", ["numba", "numpy"])
+def test_glancing_push_turns_the_learner_and_moves_the_keeper(physics):
+    s = FastSim(1, seed=0, physics=physics)
+    s.place(0, learner=(1.7, 0.0, 0.0), ball=(-2.0, 1.5), keeper=(2.3, 0.2, np.pi))
+    for _ in range(10):
+        s.step(np.array([FORWARD]))
+    # the learner's left bumper corner meets the keeper's face: it turns away (to the left:
+    # the impulse at its left front pushes that side back) and the keeper goes back
+    assert s.lyaw[0] > 0.15 and s.kx[0] > 2.3 + 0.1
+
+
+def test_a_keeper_held_by_the_goal_wall_stops_the_learner():
+    s = FastSim(1, seed=0)
+    s.place(0, learner=(2.0, 0.0, 0.0), ball=(-2.0, 1.5), keeper=(2.75, 0.0, np.pi))
+    for _ in range(20):
+        s.step(np.array([FORWARD]))
+    assert s.kx[0] == pytest.approx(3.0 - HL)   # pushed to the wall, no further
+    assert s.lx[0] <= s.kx[0] - 2 * HL   # and the learner stopped at it, not through it
 
 
 def test_features_equal_the_analytic_projection():
@@ -198,6 +245,27 @@ def test_numba_physics_equals_the_numpy_oracle(difficulty, pocket):
         assert seen["guide"] > 100, seen   # the balls do meet the pocket guides
 
 
+@pytest.mark.parametrize("pocket", [True, False])
+def test_numba_robot_contacts_equal_the_numpy_oracle(pocket):
+    from tests.sim.agreement import make_contact_rollouts
+
+    r = make_contact_rollouts(np.random.default_rng(5), 1000, pocket=pocket)
+    sims = [FastSim(len(r), keeper_speed=r.keeper_speed, physics=p, pocket=pocket)
+            for p in ("numba", "numpy")]
+    for s in sims:
+        s.reset(r.starts)
+    contacts = 0
+    for t in range(r.actions.shape[1]):
+        ra, rb = (s.step(r.actions[:, t]) for s in sims)
+        pa, pb = (s.poses() for s in sims)
+        for k in pa:
+            np.testing.assert_allclose(pa[k], pb[k], rtol=0, atol=1e-9, err_msg=k)
+        assert np.array_equal(ra.collision, rb.collision)
+        assert np.array_equal(sims[0].in_contact, sims[1].in_contact)
+        contacts += sims[0].in_contact.sum()
+    assert contacts > 2000   # many and long contacts: pushes, turns, keepers at the wall
+
+
 def test_unknown_physics_backend_is_rejected():
     with pytest.raises(ValueError, match="physics"):
         FastSim(2, physics="cuda")
@@ -262,7 +330,7 @@ def test_guides_stop_at_a_wall_and_block_the_keeper():
 
 
 @pytest.mark.parametrize("pocket", [False, True])
-def test_compiled_collision_test_equals_the_rules_one(pocket):
+def test_compiled_contact_test_equals_the_rules_one_where_a_contact_is_held(pocket):
     from sim.fastsim_kernel import keeper_touch
     from sim.rules import CHASSIS_RECT, CONTACT_MARGIN_M, learner_touches_keeper
 
@@ -273,10 +341,10 @@ def test_compiled_collision_test_equals_the_rules_one(pocket):
     lyaw, kyaw = rng.uniform(-np.pi, np.pi, n), rng.uniform(-np.pi, np.pi, n)
     want = learner_touches_keeper(lx, ly, lyaw, kx, ky, kyaw, pocket)
     rects = np.array((CHASSIS_RECT, *(POCKET_GUIDES if pocket else ())), float)
-    got = np.zeros(n, bool)
-    keeper_touch(lx, ly, lyaw, kx, ky, kyaw, 10.0, CONTACT_MARGIN_M, rects, got)
+    got, held = np.zeros(n, bool), rng.random(n) < 0.5
+    keeper_touch(lx, ly, lyaw, kx, ky, kyaw, 10.0, CONTACT_MARGIN_M, rects, got, held)
     assert 0.1 < want.mean() < 0.9   # both outcomes are well represented
-    assert np.array_equal(got, want)
+    assert np.array_equal(got, want & held)   # only a held contact is tested
 
 
 def test_compiled_step_events_equal_the_rules_ball_event_and_the_timeout():

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from sim.fastsim import FastSim
-from sim.field import MAX_STEER_RAD, STEER_RATE_RPS, VMAX_MPS, WHEELBASE_M
+from sim.field import MAX_STEER_RAD, ROBOT_WIDTH_M, STEER_RATE_RPS, VMAX_MPS, WHEELBASE_M
 from sim.keeper import GUARD_X_MAX_M, KEEPER_YAW_RAD
 from sim.kinematics import ACTION_BY_NAME
 from sim.projection import project_features
@@ -19,7 +19,9 @@ from tests.sim import agreement as ag
 pytest.importorskip("pybullet", reason="the agreement tests need the sim extra (pybullet)")
 
 N_RANDOM = 30
+N_CONTACT = 40
 FORWARD = ACTION_BY_NAME["forward"].index
+BACKWARD = ACTION_BY_NAME["backward"].index
 FORWARD_LEFT = ACTION_BY_NAME["forward_left"].index
 STOP = ACTION_BY_NAME["stop"].index
 FAR_KEEPER = (GUARD_X_MAX_M, 1.7, KEEPER_YAW_RAD)
@@ -104,6 +106,52 @@ def test_head_on_collision_is_one_event_in_both(worlds):
     w, f = both(worlds, scene((1.5, 0.0, 0.0), (-2.0, 1.5), (2.2, 0.0, KEEPER_YAW_RAD),
                               [FORWARD] * 20))
     assert w.events == f.events == [frozenset({"collision"})]
+
+
+def test_glancing_push_turns_the_learner_alike_in_both(worlds):
+    # The learner's left bumper corner meets the keeper's face: it pushes the keeper back and
+    # turns away, as pybullet does (a blocked learner used to stand still there).
+    w, f = both(worlds, scene((1.7, 0.0, 0.0), (-2.0, 1.5), (2.3, 0.2, KEEPER_YAW_RAD),
+                              [FORWARD] * 10))
+    e = ag.pose_errors(w, f)
+    assert w.poses[0, -1, 2] > 0.15 and f.poses[0, -1, 2] > 0.15   # it turned in both
+    assert e.learner[0] < 0.03 and e.learner_yaw[0] < 0.1 and e.keeper[0] < 0.03
+    assert w.collisions[0] == f.collisions[0] == 1
+
+
+@pytest.mark.parametrize("gap, collides", [(0.005, False), (-0.005, True)])
+def test_passing_beside_the_keeper_collides_only_where_the_bodies_meet(worlds, gap, collides):
+    # The learner drives past the keeper's side, its side `gap` from the keeper's: a
+    # collision where the chassis boxes overlap, none in a near miss, in both simulators
+    # (pybullet's wheel spheres, 3 cm wider than the chassis, used to hold the bodies
+    # apart, and the fast simulator counted a pass within 1 cm).
+    w, f = both(worlds, scene((1.2, ROBOT_WIDTH_M + gap, 0.0), (-2.0, -1.5),
+                              (2.2, 0.0, KEEPER_YAW_RAD), [FORWARD] * 25))
+    assert list(w.collisions) == list(f.collisions) == [int(collides)]
+    if not collides:   # and a near miss is no push either
+        e = ag.pose_errors(w, f)
+        assert e.learner[0] < 0.01 and e.keeper[0] < 0.01
+
+
+def test_resting_contact_is_one_collision_in_both(worlds):
+    r = scene((1.5, 0.0, 0.0), (-2.0, 1.5), (2.0, 0.0, KEEPER_YAW_RAD),
+              [FORWARD] * 5 + [STOP] * 5 + [FORWARD] * 5 + [BACKWARD] * 3 + [FORWARD] * 8)
+    w, f = both(worlds, r)
+    assert list(w.collisions) == list(f.collisions) == [2]   # the back-off ends the first
+
+
+def test_contact_rollouts_agree_on_collisions(worlds):
+    # Rollouts into a moving keeper (benchmark: bench_sim_agreement, 500 of them).
+    r = ag.make_contact_rollouts(np.random.default_rng(7), N_CONTACT)
+    ws = ag.make_worlds(speeds=ag.CONTACT_KEEPER_SPEEDS)
+    try:
+        w = ag.run_world(ws, r)
+    finally:
+        for x in ws.values():
+            x.close()
+    c = ag.collision_agreement(w, ag.run_fast(r))
+    assert c.rate_b > 0.3   # the rollouts do collide
+    assert c.agreement >= 0.85 and 0.8 <= c.ratio <= 1.25, c
 
 
 def test_random_rollouts_poses_within_stated_tolerance(random_traces):
