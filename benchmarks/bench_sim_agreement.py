@@ -71,12 +71,15 @@ def random_section(n: int, seed: int, pocket: bool, keeper: str) -> None:
     print("largest pose error over the first 1 s, percentiles "
           + "/".join(f"p{p}" for p in PERCENTILES) + ":")
     frac = ag.within_tolerance(err)
+    collided = (world.collisions > 0) | (fast.collisions > 0)
     for k, tol in ag.POSE_TOLERANCE.items():
         v = getattr(err, k)
         q = np.nanpercentile(v, PERCENTILES)
         unit = "rad" if k.endswith("yaw") else "m"
+        out = v > tol
         print(f"  {k:11s} " + " ".join(f"{x:6.3f}" for x in q)
-              + f" {unit};  within {tol} {unit}: {100 * frac[k]:.1f} %")
+              + f" {unit};  within {tol} {unit}: {100 * frac[k]:.1f} % (out: {out.sum()}, "
+              f"{(out & collided).sum()} of them with a collision)")
 
 
 def _collision_row(c: ag.CollisionAgreement) -> str:
