@@ -103,6 +103,19 @@ def _sat_radius(ca, sa, ux, uy, hl, hw):
 
 
 @numba.njit(inline="always")
+def _sat_axis(k, ca, sa, cb, sb):
+    """The separating axis ``k`` of two rectangles (headings by cosine and sine): 0, 1: A's
+    x and y axes; 2, 3: B's."""
+    if k == 0:
+        return ca, sa
+    if k == 1:
+        return -sa, ca
+    if k == 2:
+        return cb, sb
+    return -sb, cb
+
+
+@numba.njit(inline="always")
 def _rect_overlaps_box(ax, ay, ca, sa, ox, oy, hl, hw, bx, by, cb, sb, bhl=_HL, bhw=_HW):
     """Separating-axis test of a rectangle fixed to robot A (centre ``(ox, oy)``, half
     extents ``hl, hw``, A's body frame) against robot B's chassis box (half extents
@@ -110,14 +123,7 @@ def _rect_overlaps_box(ax, ay, ca, sa, ox, oy, hl, hw, bx, by, cb, sb, bhl=_HL, 
     given by cosine and sine."""
     dx, dy = bx - (ax + ca * ox - sa * oy), by - (ay + sa * ox + ca * oy)
     for k in range(4):
-        if k == 0:
-            ux, uy = ca, sa
-        elif k == 1:
-            ux, uy = -sa, ca
-        elif k == 2:
-            ux, uy = cb, sb
-        else:
-            ux, uy = -sb, cb
+        ux, uy = _sat_axis(k, ca, sa, cb, sb)
         if abs(dx * ux + dy * uy) > (_sat_radius(ca, sa, ux, uy, hl, hw)
                                      + _sat_radius(cb, sb, ux, uy, bhl, bhw)):
             return False
@@ -143,14 +149,7 @@ def _rect_box_depth(ax, ay, ca, sa, ox, oy, hl, hw, bx, by, cb, sb):
     dx, dy = bx - (ax + ca * ox - sa * oy), by - (ay + sa * ox + ca * oy)
     best, nx, ny, axis = math.inf, 0.0, 0.0, 0
     for k in range(4):
-        if k == 0:
-            ux, uy = ca, sa
-        elif k == 1:
-            ux, uy = -sa, ca
-        elif k == 2:
-            ux, uy = cb, sb
-        else:
-            ux, uy = -sb, cb
+        ux, uy = _sat_axis(k, ca, sa, cb, sb)
         proj = dx * ux + dy * uy
         depth = (_sat_radius(ca, sa, ux, uy, hl, hw) + _sat_radius(cb, sb, ux, uy, _HL, _HW)
                  - abs(proj))
