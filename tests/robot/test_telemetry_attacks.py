@@ -282,7 +282,7 @@ def test_killed_link_thread_stops_the_motors_reports_and_comes_back(link, gcs, l
 
 
 # ---- random input -------------------------------------------------------------------------
-OPS = st.one_of(
+JUNK = st.one_of(
     st.tuples(st.just("bytes"), st.binary(max_size=300)),
     st.tuples(st.just("bytes"), st.binary(max_size=30).map(lambda b: b"\xfd" + b)),
     st.tuples(st.just("bytes"), st.binary(max_size=30).map(lambda b: b"\xfe" + b)),
@@ -292,12 +292,17 @@ OPS = st.one_of(
     st.tuples(st.just("unsigned"), st.floats(width=32)),
     st.tuples(st.just("wrong_key"), st.floats(width=32)),
     st.tuples(st.just("replay"), st.integers(0, 100)),
+)
+COMMANDS = st.one_of(
     st.tuples(st.just("command"), st.sampled_from([0.0, 1.0])),
     st.tuples(st.just("bad_param"), st.sampled_from([math.nan, math.inf, -1.0, 0.25, 3.0])),
     st.tuples(st.just("junk+command"), st.binary(max_size=40), st.sampled_from([0.0, 1.0])),
 )
+#: about one datagram in ten a command to be answered: each costs a round trip and, when it
+#: acts, a stored signing state, so the junk is where the volume is
+OPS = st.one_of(*([JUNK] * 9), COMMANDS)
 DATAGRAMS_PER_EXAMPLE = 50
-EXAMPLES = 40  # 2,000 datagrams, about 500 of them commands that must be answered
+EXAMPLES = 200  # 10,000 datagrams, about 1,000 of them commands
 
 
 def test_random_datagrams_never_stall_or_kill_the_link(link, gcs):
@@ -356,7 +361,7 @@ def test_random_datagrams_never_stall_or_kill_the_link(link, gcs):
     finally:
         for s in strangers.values():
             s.close()
-    assert totals["datagrams"] >= 2_000 and totals["commands"] >= 250, totals
+    assert totals["datagrams"] >= 10_000 and totals["commands"] >= 500, totals
     assert link.alive and link.faults == 0
     assert all(link.rejected[c] > 0 for c in ("malformed", "unsigned", "bad_signature",
                                                "old_timestamp", "bad_param")), link.rejected
