@@ -16,7 +16,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from learning import cva  # noqa: E402
-from learning import cva_synth as cs  # noqa: E402
+from learning import testing as cs  # noqa: E402
 from learning.estimator import BatchStateEstimator, StateEstimator  # noqa: E402
 
 

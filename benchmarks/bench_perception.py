@@ -28,7 +28,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from perception import extract_features  # noqa: E402
 from sim.camera import DEFAULT_CAMERA  # noqa: E402
 from sim.projection import project_features  # noqa: E402
-from tests.perception import scenes as S  # noqa: E402
+from sim.testing import scenes as S  # noqa: E402
 
 TARGETS = "targets: centroid median <= 1 px, p95 <= 3 px; area median <= 10 %; goal corners " \
           "<= 3 px (fully visible); visibility >= 99 %; <= 1 ms per 320x240 frame"

@@ -1,6 +1,6 @@
 """Speed of sim.projection.project_features (the fast simulator's observation function) on one
 core: scenes per second at N = 1, 1,000, 8,192 and 100,000, before (the former numpy
-implementation, kept as the oracle in tests/sim/test_projection.py) and after (the numba
+implementation, kept as the oracle in sim/testing/reference_projection.py) and after (the numba
 kernel); plus the kernel's first-call compile time (empty cache) and its cache-load time.
 
 Scenes are the fast simulator's own training-like mix (learner behind the ball, keeper near
@@ -27,7 +27,7 @@ sys.path.insert(0, str(ROOT))
 
 from sim.camera import DEFAULT_CAMERA  # noqa: E402
 from sim.projection import project_features  # noqa: E402
-from tests.sim.test_projection import _ref_project_features  # noqa: E402
+from sim.testing.reference_projection import reference_project_features  # noqa: E402
 
 TARGET = "target: several M scenes/s (fast simulator >= 2 M trial-steps/s with features)"
 _COMPILE_SNIPPET = (
@@ -99,7 +99,7 @@ def main() -> None:
         print("      N        wall M/s   cpu M/s     wall M/s   cpu M/s      (cpu)")
         for n in (1, 1_000, 8_192, 100_000):
             args = _scenes(n, kind, rng)
-            bw, bc = _rate(_ref_project_features, args, n, budget)
+            bw, bc = _rate(reference_project_features, args, n, budget)
             aw, ac = _rate(project_features, args, n, budget)
             print(f"{n:7d}   {bw / 1e6:9.4f} {bc / 1e6:9.4f}   {aw / 1e6:9.3f} {ac / 1e6:9.3f}"
                   f"   {ac / bc:8.1f}x")

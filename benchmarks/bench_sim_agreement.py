@@ -1,5 +1,5 @@
 """Agreement of the fast simulator with the pybullet world (generator:
-``tests/sim/agreement.py``), on two sets of open-loop rollouts played in both:
+``sim/testing/agreement.py``), on two sets of open-loop rollouts played in both:
 
 * **random rollouts** (default 1,000): 1-3 s, starts from ``sim.rules.sample_starts``, keeper
   speeds 0 / 0.5 / 1, random actions held 2-5 control periods. Prints the event agreement
@@ -32,7 +32,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from sim.keeper import KEEPER_RULES  # noqa: E402
-from tests.sim import agreement as ag  # noqa: E402
+from sim.testing import agreement as ag  # noqa: E402
 
 PERCENTILES = (50, 90, 95, 99, 100)
 

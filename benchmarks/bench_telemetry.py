@@ -100,7 +100,7 @@ def flood(port: int, rate: float, valid_share: float, flooding, stop, results) -
     """Send the station's heartbeat at 1 Hz and, while ``flooding`` is set, the flood."""
     from pymavlink.dialects.v20 import common as mav2
 
-    from tests.robot.gcs_peer import Gcs
+    from robot.testing import Gcs
 
     os.nice(10)  # the network, not a competitor of the robot's process for the CPU
     station = Gcs(port, PASSPHRASE)

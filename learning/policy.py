@@ -199,7 +199,7 @@ def hold_codes(q: ModularQ, ball_code, goal_code, keeper_code, hold_on: dict) ->
     """The state whose change ends a held action under the ``hold_on`` departure: the
     combined code of each object's first ``hold_on[obj]`` components (lost codes kept).
 
-    Why (``learning/EXPERIMENTS.md`` section 10.6): on the quantised CVA state a change of
+    Why (``experiments/learner/NOTEBOOK.md`` section 10.6): on the quantised CVA state a change of
     any component ends a hold, and the ball's later components change every few periods
     while the robot pushes; that many decisions make one-step targets mostly noise.
     ``hold_on`` is checked once by the caller (:func:`check_hold_on`), not per step here;

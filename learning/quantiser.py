@@ -12,7 +12,7 @@ Decisions:
       quantiles, deterministic). Why the second: terciles of exploration data put the ball
       on the bumper (a cluster of rare, large nearness values) in one bin with the ball
       still to be reached; 3-means gives that cluster its own bin. Measured in
-      ``learning/EXPERIMENTS.md`` section 10.
+      ``experiments/learner/NOTEBOOK.md`` section 10.
       Component ``j`` falls in bin 0 if ``x_j < lo_j``, 1 if ``lo_j <= x_j < hi_j``, else 2.
     * One object's code, for its first ``k`` components: visible -> ``sum_j bin_j * 3**(k-1-j)``
       (``0 .. 3**k - 1``; the first component is the most significant digit, so adding a

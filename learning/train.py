@@ -22,27 +22,27 @@ Learning protocol (decisions; LEARNING-NOTES explains why each matters):
       Why: with 1,024 trials in flight, the first trials to finish after a change are the
       quick successes begun under the old setting; counted in finishing order they raised
       the easy-missions level every 300 trials before any trial at the new level was
-      judged (session 3, ``learning/EXPERIMENTS.md`` section 10).
+      judged (session 3, ``experiments/learner/NOTEBOOK.md`` section 10).
     * ``learner="modular"`` (the paper's, :class:`learning.modular.ModularQ`) or ``"plain"``
       (the non-modular baseline: one table over ball x goal x keeper, summed rewards).
     * Named departure ``lam`` (default ``None`` = the paper's one-step Q-learning): each
       trial's decisions are kept and, when it ends, every module moves towards its offline
       lambda-returns (:func:`learning.qlearning.lambda_returns`; ``lam = 1`` is Monte
       Carlo), instead of the online one-step updates. Measured beside the paper's learner in
-      ``learning/EXPERIMENTS.md``.
+      ``experiments/learner/NOTEBOOK.md``.
     * ``eval_every``: periodic frozen-policy evaluations from the full start distribution
       (their time is not counted in ``wall_s``), in ``RunResult.evals``; with ``keep_best``
       the policy returned is the best-evaluated of those snapshots (its trial and score in
       ``policy.meta["kept_snapshot"]``), not the last table. Why: on these aliased states the
       greedy table never settles (each update demotes the action just tried and failed), so
       the frozen last table scores well below the training rate and swings between
-      snapshots (``learning/EXPERIMENTS.md`` section 8).
+      snapshots (``experiments/learner/NOTEBOOK.md`` section 8).
     * Named departure ``hold_on`` (e.g. ``{"ball": 1, "goal": 2}``): a held action ends
       when the bins of the first ``hold_on[obj]`` components of an object change (or its
       lost code, or the hold cap), not on any change of the discrete state; the Q tables
       stay on the full state. Stored in the policy's meta, applied by :func:`evaluate` and
       :class:`learning.controller.LearnedController`. Why and what it does:
-      ``learning/EXPERIMENTS.md`` section 10.6.
+      ``experiments/learner/NOTEBOOK.md`` section 10.6.
     * Named departure ``alpha_end``: the learning rate falls linearly from ``alpha`` to
       ``alpha_end`` over the run's finished trials (section 10.6: a constant 0.05 keeps
       the greedy table moving once it is good).
@@ -51,7 +51,7 @@ Learning protocol (decisions; LEARNING-NOTES explains why each matters):
       in the policy's meta and applied by :func:`evaluate` and
       :class:`learning.controller.LearnedController`. ``eval_escape`` stores it for the
       frozen policy only (training acts without it): measured, escape helps frozen tables
-      and did not help while learning (``learning/EXPERIMENTS.md`` section 8).
+      and did not help while learning (``experiments/learner/NOTEBOOK.md`` section 8).
 
 Result file (JSON, one per run): the config, per-100-trial bins (success rate, collision rate
 = fraction of trials with a collision, mean keeper speed, keeper dimension, start difficulty),
@@ -197,13 +197,13 @@ def build_model(seed: int = 0, n_trials: int = 600, steps: int = 200, starts: st
     ``"mixed"`` from the easy-mission difficulties 0, 0.5 and 1 in equal thirds, so that
     the data also hold the ball at the bumper and the goal ahead, which the learner meets at
     the easy starts (measured: the ball's bearing component correlates 0.48 with the true
-    bearing on full-start data, 0.95 on mixed; ``learning/EXPERIMENTS.md`` sections 9-10).
+    bearing on full-start data, 0.95 on mixed; ``experiments/learner/NOTEBOOK.md`` sections 9-10).
     The keeper runs at full speed either way, as in the paper. ``thresholds``: the
     quantiser's rule (:data:`learning.quantiser.RULES`). ``pocket``: explore in the
     ball-pocket world. ``n_trials``: exploration trials of ``steps`` periods each; with
     ``starts="mixed"`` in the pocket world, 2,000 instead of 600 lifts what the discrete
     state can hold from the full starts from 63.5 % to 69-72 % (identification seeds 0-2;
-    ``learning/EXPERIMENTS.md`` section 10.8).
+    ``experiments/learner/NOTEBOOK.md`` section 10.8).
     """
     if starts not in IDENTIFY_STARTS:
         raise ValueError(f"unknown identification starts {starts!r}; use one of "

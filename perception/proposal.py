@@ -4,7 +4,7 @@ marked (``soccerbot calibrate``).
 Why jointly: a range proposed for each object on its own, from robust percentiles of its
 pixels widened by a fixed margin, takes in its neighbours' colours. On frames with a real
 camera's faults (white-balance cast, gamma, desaturation, vignetting, soft lens, noise,
-JPEG: ``tests/perception/scenes.py``) the ball's range overlapped the goal's and the keeper's
+JPEG: ``sim/testing/scenes.py``) the ball's range overlapped the goal's and the keeper's
 magenta range wrapped round the hue circle into the ball's orange; perception's visibility
 agreement fell to 84 % (masks 1 px inside the silhouettes) and 19 % (1 px outside).
 

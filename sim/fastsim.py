@@ -37,7 +37,7 @@ pybullet world has to agree with them):
   unchanged (the paper-faithful default). With the pocket the hand-written feature
   controller scores 80 % from the full starts (flat: 48 %), the discrete state holds 69-71 %
   (flat: 43-46 %), and the paper's learner with the set-up ``configs/profiles/best.toml``
-  reaches 64-69 % (learning/EXPERIMENTS.md section 10.8). Agreement with pybullet
+  reaches 64-69 % (experiments/learner/NOTEBOOK.md section 10.8). Agreement with pybullet
   (``bench_sim_agreement --pocket``, 1,000 rollouts, seed 0): events 96.4 % (target 95 %);
   within the pose tolerances: learner 95.2 %, heading 94.5 %, keeper 97.0 %, ball 92.7 %
   (flat: 96-98 % each). Of the 55 rollouts whose heading is out of tolerance, 41 have a

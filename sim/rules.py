@@ -44,7 +44,7 @@ CONTACT_MARGIN_M = 0.01
 #: At full difficulty the learner starts anywhere in the half-plane behind the ball (seen
 #: from the goal): its bearing from the ball is within +-90 degrees of "straight behind".
 #: (Up to +-135 degrees, i.e. between the ball and the goal, even a hand-written feature
-#: controller scored only 25-35 %; see learning/EXPERIMENTS.md.)
+#: controller scored only 25-35 %; see experiments/learner/NOTEBOOK.md.)
 START_BEARING_SPREAD_RAD = np.pi / 2
 #: A robot's chassis box in its body frame: ``(centre x, centre y, half length, half width)``
 #: (m). The keeper is this box alone; the learner also has :data:`POCKET_GUIDES`.

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from learning import cva
-from learning import cva_synth as cs
+from learning import testing as cs
 
 
 def _data(n, q, seed, trials=5, length=1000, noise=0.1):

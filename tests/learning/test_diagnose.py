@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from learning.diagnose import feature_expert, rollout
+from experiments.learner.diagnose import feature_expert, rollout
 
 
 def test_expert_turns_a_ball_on_the_bumper_towards_the_side_the_goal_was_last_seen():

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from learning import cva
-from learning import cva_synth as cs
+from learning import testing as cs
 from learning.estimator import BatchStateEstimator, StateEstimator
 
 

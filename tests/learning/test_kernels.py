@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from learning import cva
-from learning import cva_synth as cs
+from learning import testing as cs
 from learning.modular import ModularQ
 from learning.policy import FEATURE_SLICES, OBJECTS, StateCoder
 from learning.qlearning import epsilon_greedy, escape_values, lambda_returns

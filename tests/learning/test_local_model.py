@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from learning import cva
-from learning import cva_synth as cs
+from learning import testing as cs
 from learning.local_model import OBJECT_SLICES, LocalPredictiveModel
 
 TRUE_ORDERS = {"ball": 2, "goal": 2, "keeper": 4}

@@ -60,7 +60,7 @@ def test_dimension_outside_range_is_rejected(model, k):
 @pytest.fixture(scope="module")
 def full_model():
     """The model needs the full identification data: with 96 or 300 exploration trials the
-    learner does not learn (learning/EXPERIMENTS.md)."""
+    learner does not learn (experiments/learner/NOTEBOOK.md)."""
     return build_model(seed=0)
 
 

@@ -20,7 +20,7 @@ from perception.calibration import (
 from perception.proposal import dominant_hue_mask, overlap, propose
 from robot.cli import main
 from sim.camera import DEFAULT_CAMERA
-from tests.perception import scenes as S
+from sim.testing import scenes as S
 
 CAM = DEFAULT_CAMERA
 N_CAL, N_TEST = 20, 300

@@ -13,7 +13,7 @@ from perception import FEATURE_SIZES, Features, default_calibration, extract_fea
 from sim import projection as proj
 from sim.camera import DEFAULT_CAMERA
 from sim.field import BALL_RADIUS_M
-from tests.perception import scenes as S
+from sim.testing import scenes as S
 
 CAM = DEFAULT_CAMERA
 

@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import pytest
 
-from tests.robot.gcs_peer import start_link, write_key
+from robot.testing import start_link, write_key
 
 
 @pytest.fixture
 def key(tmp_path):
-    """``tmp_path/mavlink.key`` (mode 600) holding ``gcs_peer.PASS``."""
+    """``tmp_path/mavlink.key`` (mode 600) holding ``robot.testing.PASS``."""
     return write_key(tmp_path)
 
 

@@ -18,8 +18,7 @@ from hal.errors import ConfigError
 from robot.cli import main
 from robot.safety import SafetyMonitor
 from robot.telemetry import COUNTER_NAMES, MavlinkLink, TelemetryConfig, load_key, parse_url
-from robot.timing import IdleWindow
-from tests.robot.gcs_peer import (
+from robot.testing import (
     ACCEPTED,
     DENIED,
     PASS,
@@ -30,6 +29,7 @@ from tests.robot.gcs_peer import (
     wait_until,
     write_key,
 )
+from robot.timing import IdleWindow
 
 ROOT = Path(__file__).resolve().parents[2]
 

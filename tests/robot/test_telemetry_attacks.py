@@ -25,8 +25,8 @@ from robot.loop import ControlLoop, LoopConfig
 from robot.mavlink_wire import TICKS_PER_S, signing_timestamp_now, state_path_for
 from robot.safety import SafetyMonitor
 from robot.telemetry import MavlinkLink, TelemetryConfig
+from robot.testing import ACCEPTED, DENIED, PASS, Gcs, start_link, wait_until
 from robot.timing import WallClock
-from tests.robot.gcs_peer import ACCEPTED, DENIED, PASS, Gcs, start_link, wait_until
 
 
 @pytest.fixture

@@ -247,7 +247,7 @@ def test_numba_physics_equals_the_numpy_oracle(difficulty, pocket):
 
 @pytest.mark.parametrize("pocket", [True, False])
 def test_numba_robot_contacts_equal_the_numpy_oracle(pocket):
-    from tests.sim.agreement import make_contact_rollouts
+    from sim.testing.agreement import make_contact_rollouts
 
     r = make_contact_rollouts(np.random.default_rng(5), 1000, pocket=pocket)
     sims = [FastSim(len(r), keeper_speed=r.keeper_speed, physics=p, pocket=pocket)

@@ -19,6 +19,7 @@ from sim.field import (
     robot_box_corners,
 )
 from sim.projection import FEATURE_SIZES, MIN_AREA_FRAC, project_features
+from sim.testing.reference_projection import reference_project_features
 
 CAM = DEFAULT_CAMERA
 
@@ -206,273 +207,6 @@ def test_keeper_wholly_behind_a_nearer_ball_is_not_visible():
     assert vis[0, 2] and robot[0, 0] > 0
 
 
-# --- equivalence with the former numpy implementation (the oracle) ---------------------------
-# The compiled kernel in sim.projection must reproduce, to rounding, the numpy implementation
-# it replaced. That implementation is kept here verbatim (names prefixed _ref_; the only
-# addition is the optional ``stats`` counters that show the edge cases were exercised).
-# It is the oracle: do not "fix" it to match the package.
-_GOAL_CORNERS = np.array(goal_mouth_corners(), dtype=float)  # (4, 3) world
-_BOX_CORNERS = np.array(robot_box_corners(), dtype=float)  # (8, 3) robot frame
-_BOX_FACES = np.array([
-    [0, 1, 3, 2], [4, 5, 7, 6],  # bottom, top
-    [0, 1, 5, 4], [2, 3, 7, 6],  # front, back
-    [0, 2, 6, 4], [1, 3, 7, 5],  # left, right
-])
-# --- convex polygon helpers (vectorised; polygons may repeat vertices) ------------------------
-def _ref_clip_polygons(poly: np.ndarray, dist: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Clip convex polygons to the half-space ``dist >= 0`` (Sutherland-Hodgman, batched).
-
-    Args:
-        poly: vertices in cyclic order, shape (..., M, D); repeated vertices are allowed.
-        dist: signed distance of each vertex to the clipping plane, shape (..., M).
-
-    Returns:
-        ``(clipped, empty)``: vertices (..., M + 1, D), padded by repeating the first vertex,
-        and a mask (...) of polygons that were clipped away entirely.
-    """
-    inside = dist >= 0
-    n_in = inside.sum(axis=-1)
-    m = poly.shape[-2]
-    # Most polygons lie wholly on one side: pad those, clip only the rest (speed).
-    out = np.concatenate([poly, poly[..., :1, :]], axis=-2)
-    sel = (n_in > 0) & (n_in < m)
-    if sel.any():
-        p, dd, ins = poly[sel], dist[sel], inside[sel]
-        nxt, dn = np.roll(p, -1, axis=-2), np.roll(dd, -1, axis=-1)
-        cross = ins != (dn >= 0)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            t = np.where(cross, dd / (dd - dn), 0.0)
-        hit = p + t[..., None] * (nxt - p)
-        cand = np.stack([p, hit], axis=-2).reshape(p.shape[0], 2 * m, p.shape[-1])
-        keep = np.stack([ins, cross], axis=-1).reshape(p.shape[0], 2 * m)
-        order = np.argsort(~keep, axis=-1, kind="stable")[:, : m + 1]
-        q = np.take_along_axis(cand, order[..., None], axis=-2)
-        slot = np.arange(m + 1)
-        q = np.where((slot < keep.sum(axis=-1)[:, None])[..., None], q, q[:, :1, :])
-        out[sel] = q
-    return out, n_in == 0
-
-
-def _ref_clip_to_image(poly: np.ndarray, width: float, height: float):
-    """Clip 2-D convex polygons (..., M, 2) to ``[0, W] x [0, H]``; returns (poly, empty)."""
-    empty = np.zeros(poly.shape[:-2], dtype=bool)
-    for axis, lim, sign in ((0, 0.0, 1), (0, width, -1), (1, 0.0, 1), (1, height, -1)):
-        poly, e = _ref_clip_polygons(poly, sign * (poly[..., axis] - lim))
-        empty |= e
-    return poly, empty
-
-
-def _ref_polygon_area_centroid(poly: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Signed area (...) and centroid (..., 2) of 2-D polygons (..., M, 2) (shoelace)."""
-    x, y = poly[..., 0], poly[..., 1]
-    xn, yn = np.roll(x, -1, axis=-1), np.roll(y, -1, axis=-1)
-    cr = x * yn - xn * y
-    area = 0.5 * cr.sum(axis=-1)
-    sx = ((x + xn) * cr).sum(axis=-1) / 6.0
-    sy = ((y + yn) * cr).sum(axis=-1) / 6.0
-    with np.errstate(divide="ignore", invalid="ignore"):
-        c = np.stack([sx, sy], axis=-1) / area[..., None]
-    return area, np.nan_to_num(c)
-
-
-def _ref_to_pixels(camera: CameraModel, pc: np.ndarray) -> np.ndarray:
-    z = np.maximum(pc[..., 2], 1e-9)
-    return np.stack([camera.cx + camera.fx * pc[..., 0] / z,
-                     camera.cy + camera.fy * pc[..., 1] / z], axis=-1)
-
-
-def _ref_normalise_xy(camera: CameraModel, uv: np.ndarray) -> np.ndarray:
-    half = np.array([camera.width / 2, camera.height / 2])
-    return (uv - half) / half
-
-
-# --- the three objects ----------------------------------------------------------------------
-def _ref_project_outlines(camera: CameraModel, learner_x, learner_y, learner_yaw, ball_x, ball_y,
-                     keeper_x, keeper_y, keeper_yaw) -> dict[str, np.ndarray]:
-    """The objects' outlines in pixels, before clipping to the image (shared by
-    :func:`_ref_project_features` and the tests that draw synthetic images).
-
-    All pose arguments broadcast to one shape and are flattened to N scenes (metres, rad).
-
-    Returns:
-        dict with
-        ``ball_center`` (N, 2) px of the ellipse centre, ``ball_axes`` (N, 2) px semi-axes
-        (along the radial direction from the image centre, across it), ``ball_angle`` (N,) rad
-        of the major axis from +u, ``ball_ok`` (N,) the sphere is wholly in front of the camera,
-        ``ball_depth`` (N,) m; ``goal_poly`` (N, 5, 2) px (near-plane clipped), ``goal_ok`` (N,);
-        ``robot_faces`` (N, 6, 5, 2) px, ``robot_faces_ok`` (N, 6) facing and in front,
-        ``robot_depth`` (N,) m of the keeper's centre.
-    """
-    args = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in (
-        learner_x, learner_y, learner_yaw, ball_x, ball_y, keeper_x, keeper_y, keeper_yaw)))
-    lx, ly, lyaw, bx, by, kx, ky, kyaw = (a.reshape(-1) for a in args)
-    n = lx.shape[0]
-    near = camera.near_m
-    out: dict[str, np.ndarray] = {}
-
-    # Ball: the silhouette of a sphere is an ellipse with its major axis along the radial line.
-    ball_w = np.stack([bx, by, np.full(n, BALL_RADIUS_M)], axis=-1)[:, None, :]
-    c = camera.world_to_camera(ball_w, lx, ly, lyaw)[:, 0, :]
-    d = np.linalg.norm(c, axis=-1)
-    rho = np.hypot(c[:, 0], c[:, 1])
-    with np.errstate(divide="ignore", invalid="ignore"):
-        sin_a = np.clip(BALL_RADIUS_M / d, 0.0, 1.0)
-        cos_a = np.sqrt(1.0 - sin_a**2)
-        cos_t, sin_t = c[:, 2] / d, rho / d
-        denom = cos_t**2 - sin_a**2
-        ok = (d > BALL_RADIUS_M) & (c[:, 2] > near) & (denom > 1e-6)
-        denom = np.where(ok, denom, 1.0)
-        r0 = sin_t * cos_t / denom
-        a = sin_a * cos_a / denom
-        b = sin_a / np.sqrt(denom)
-        ex = np.where(rho > 1e-12, c[:, 0] / np.maximum(rho, 1e-12), 1.0)
-        ey = np.where(rho > 1e-12, c[:, 1] / np.maximum(rho, 1e-12), 0.0)
-    out["ball_center"] = np.stack([camera.cx + camera.fx * r0 * ex,
-                                   camera.cy + camera.fy * r0 * ey], axis=-1)
-    out["ball_axes"] = np.stack([a * camera.fx, b * camera.fx], axis=-1)
-    out["ball_angle"] = np.arctan2(ey, ex)
-    out["ball_ok"] = ok
-    out["ball_depth"] = c[:, 2]
-
-    # Goal mouth: a planar quadrilateral, clipped to the near plane.
-    gc = camera.world_to_camera(_GOAL_CORNERS[None], lx, ly, lyaw)  # (N, 4, 3)
-    gc, g_empty = _ref_clip_polygons(gc, gc[..., 2] - near)
-    out["goal_poly"] = _ref_to_pixels(camera, gc)
-    out["goal_ok"] = ~g_empty
-
-    # Keeper box: the silhouette of a convex body is the union of its camera-facing faces.
-    ck, sk = np.cos(kyaw)[:, None], np.sin(kyaw)[:, None]
-    bw = np.stack([kx[:, None] + ck * _BOX_CORNERS[:, 0] - sk * _BOX_CORNERS[:, 1],
-                   ky[:, None] + sk * _BOX_CORNERS[:, 0] + ck * _BOX_CORNERS[:, 1],
-                   np.broadcast_to(_BOX_CORNERS[:, 2], (n, 8))], axis=-1)
-    vc = camera.world_to_camera(bw, lx, ly, lyaw)  # (N, 8, 3)
-    faces = vc[:, _BOX_FACES, :]  # (N, 6, 4, 3)
-    centre = vc.mean(axis=1)[:, None, :]
-    fc = faces.mean(axis=2)
-    normal = np.cross(faces[:, :, 1] - faces[:, :, 0], faces[:, :, 3] - faces[:, :, 0])
-    outward = np.sign(np.einsum("nfk,nfk->nf", normal, fc - centre))
-    facing = np.einsum("nfk,nfk->nf", normal * outward[..., None], -fc) > 0
-    faces, f_empty = _ref_clip_polygons(faces, faces[..., 2] - near)
-    out["robot_faces"] = _ref_to_pixels(camera, faces)
-    out["robot_faces_ok"] = facing & ~f_empty
-    out["robot_depth"] = centre[:, 0, 2]
-    return out
-
-
-def _ref_point_in_convex(p: np.ndarray, poly: np.ndarray) -> np.ndarray:
-    """Whether points (..., 2) lie in convex polygons (..., M, 2) of either orientation."""
-    e = np.roll(poly, -1, axis=-2) - poly
-    w = p[..., None, :] - poly
-    cr = e[..., 0] * w[..., 1] - e[..., 1] * w[..., 0]
-    return np.all(cr >= -1e-9, axis=-1) | np.all(cr <= 1e-9, axis=-1)
-
-
-def _ref_project_features(camera: CameraModel, learner_x, learner_y, learner_yaw, ball_x, ball_y,
-                     keeper_x, keeper_y, keeper_yaw, *, return_visible: bool = False,
-                     stats: dict | None = None):
-    """Ground-truth features of N scenes (layout, normalisation and rules: module docstring).
-
-    Args:
-        camera: the learner's camera model (its resolution matters only for the visibility
-            threshold's pixel rounding, not for the normalised values).
-        learner_x, learner_y, learner_yaw: learner pose(s), m and rad (world frame).
-        ball_x, ball_y: ball centre(s) on the ground, m.
-        keeper_x, keeper_y, keeper_yaw: keeper pose(s), m and rad.
-        return_visible: also return a (N, 3) bool array (ball, goal, robot visible).
-
-    Returns:
-        ``(ball (N, 4), goal (N, 11), robot (N, 5))`` float arrays, all-zero rows for objects
-        not in view; plus the visibility array when ``return_visible``.
-    """
-    o = _ref_project_outlines(camera, learner_x, learner_y, learner_yaw, ball_x, ball_y,
-                         keeper_x, keeper_y, keeper_yaw)
-    w, h = float(camera.width), float(camera.height)
-    img_area = w * h
-    n = o["ball_ok"].shape[0]
-
-    # Robot: sum of the clipped facing faces.
-    faces, f_empty = _ref_clip_to_image(o["robot_faces"], w, h)
-    fok = o["robot_faces_ok"] & ~f_empty
-    f_area, f_c = _ref_polygon_area_centroid(faces)
-    f_area = np.where(fok, np.abs(f_area), 0.0)
-    r_area = f_area.sum(axis=1)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        r_c = np.nan_to_num((f_area[..., None] * f_c).sum(axis=1) / r_area[:, None])
-    used = np.broadcast_to(fok[..., None], faces.shape[:3])
-    lo = np.stack([np.where(used, faces[..., k], np.inf).reshape(n, -1).min(axis=1)
-                   for k in (0, 1)], axis=1)  # per coordinate: much faster than axis=(1, 2)
-    hi = np.stack([np.where(used, faces[..., k], -np.inf).reshape(n, -1).max(axis=1)
-                   for k in (0, 1)], axis=1)
-    lo, hi = np.where(np.isfinite(lo), lo, 0.0), np.where(np.isfinite(hi), hi, 0.0)
-    r_vis = r_area >= MIN_AREA_FRAC * img_area
-    # A keeper whose whole in-image silhouette lies inside the nearer ball's ellipse is hidden.
-    cand = np.nonzero(r_vis & o["ball_ok"] & (o["ball_depth"] < o["robot_depth"]))[0]
-    if cand.size:
-        ang = o["ball_angle"][cand]
-        e = np.stack([np.cos(ang), np.sin(ang)], axis=-1)[:, None, None, :]
-        d = faces[cand] - o["ball_center"][cand][:, None, None, :]
-        ax = o["ball_axes"][cand] + 1.0  # within a pixel of the outline counts as covered
-        q = ((d * e).sum(-1) / ax[:, 0, None, None]) ** 2 + (
-            (d[..., 1] * e[..., 0] - d[..., 0] * e[..., 1]) / ax[:, 1, None, None]) ** 2
-        covered = np.all((q <= 1.0) | ~fok[cand][..., None], axis=(1, 2))
-        r_vis[cand[covered]] = False
-        if stats is not None:
-            stats["keeper_covered"] = int(covered.sum())
-    robot = np.concatenate([(r_area / img_area)[:, None], _ref_normalise_xy(camera, r_c),
-                            ((hi[:, 0] - lo[:, 0]) / w)[:, None],
-                            ((hi[:, 1] - lo[:, 1]) / h)[:, None]], axis=1)
-    robot[~r_vis] = 0.0
-
-    # Goal: the clipped mouth polygon and its diagonal-extreme vertices.
-    gp, g_empty = _ref_clip_to_image(o["goal_poly"], w, h)
-    g_area, g_c = _ref_polygon_area_centroid(gp)
-    g_area = np.where(o["goal_ok"] & ~g_empty, np.abs(g_area), 0.0)
-    g_vis = g_area >= MIN_AREA_FRAC * img_area
-    gx = _ref_normalise_xy(camera, gp)
-    s, t = gx[..., 0] + gx[..., 1], gx[..., 0] - gx[..., 1]
-    picks = [np.argmin(s, axis=1), np.argmax(t, axis=1), np.argmax(s, axis=1),
-             np.argmin(t, axis=1)]
-    rows = np.arange(n)
-    corners = np.concatenate([gx[rows, k] for k in picks], axis=1)
-    goal = np.concatenate([(g_area / img_area)[:, None], _ref_normalise_xy(camera, g_c), corners],
-                          axis=1)
-    goal[~g_vis] = 0.0
-
-    # Ball: whole ellipse; visible if its centre is in the image and not behind the keeper.
-    bc, (ba, bb) = o["ball_center"], o["ball_axes"].T
-    inside = (bc[:, 0] >= 0) & (bc[:, 0] <= w) & (bc[:, 1] >= 0) & (bc[:, 1] <= h)
-    behind = o["ball_depth"] > o["robot_depth"]
-    hidden = np.zeros(n, dtype=bool)
-    cand = np.nonzero(behind & r_vis & inside & o["ball_ok"])[0]  # only these can be hidden
-    if cand.size:
-        hidden[cand] = np.any(fok[cand] & _ref_point_in_convex(bc[cand, None, :], faces[cand]),
-                              axis=1)
-    b_vis = o["ball_ok"] & inside & ~hidden
-    if stats is not None:
-        gpo = o["goal_poly"]
-        out_g = (gpo[..., 0] < 0) | (gpo[..., 0] > w) | (gpo[..., 1] < 0) | (gpo[..., 1] > h)
-        rf = o["robot_faces"]
-        out_r = (rf[..., 0] < 0) | (rf[..., 0] > w) | (rf[..., 1] < 0) | (rf[..., 1] > h)
-        out_r = (out_r & o["robot_faces_ok"][..., None]).any(axis=(1, 2))
-        amax = o["ball_axes"].max(axis=1)
-        cut = ((bc[:, 0] - amax < 0) | (bc[:, 0] + amax > w) | (bc[:, 1] - amax < 0)
-               | (bc[:, 1] + amax > h))
-        stats.update(
-            ball_hidden=int(hidden.sum()), ball_behind_camera=int((o["ball_depth"] < 0).sum()),
-            ball_cut=int((b_vis & cut).sum()),
-            goal_cut=int((g_vis & out_g.any(axis=1)).sum()),
-            goal_behind_camera=int((~o["goal_ok"]).sum()),
-            keeper_cut=int((r_vis & out_r).sum()),
-            **{k: int(v.sum()) for k, v in (("ball", b_vis), ("goal", g_vis), ("robot", r_vis))})
-    ball = np.stack([np.pi * ba * bb / img_area, *_ref_normalise_xy(camera, bc).T,
-                     np.sqrt(ba * bb) / w], axis=1)
-    ball[~b_vis] = 0.0
-
-    if return_visible:
-        return ball, goal, robot, np.stack([b_vis, g_vis, r_vis], axis=1)
-    return ball, goal, robot
-
-
 def _scene_sets(rng: np.random.Generator) -> dict[str, list[np.ndarray]]:
     """Random scenes (8 pose arrays each) that exercise every branch of the projection."""
     def u(lo, hi, n):
@@ -527,7 +261,7 @@ def test_compiled_features_equal_the_numpy_reference_on_random_scenes(scene_sets
     total: dict[str, int] = {}
     for label, args in scene_sets.items():
         stats: dict = {}
-        ref = _ref_project_features(CAM, *args, return_visible=True, stats=stats)
+        ref = reference_project_features(CAM, *args, return_visible=True, stats=stats)
         new = project_features(CAM, *args, return_visible=True)
         _assert_equal_features(new, ref, label)
         for key, v in stats.items():
@@ -549,7 +283,7 @@ def test_compiled_features_equal_the_reference_when_the_keeper_straddles_the_nea
                       np.broadcast_to(corners[:, 2], c.shape[:1] + (8,))], axis=-1)
     z = CAM.world_to_camera(world, *args[:3])[..., 2]
     straddle = (z.min(axis=1) < CAM.near_m) & (z.max(axis=1) > CAM.near_m)
-    ref = _ref_project_features(CAM, *args, return_visible=True)
+    ref = reference_project_features(CAM, *args, return_visible=True)
     assert (straddle & ref[3][:, 2]).sum() >= 20  # visible keepers cut by the near plane
     new = project_features(CAM, *args, return_visible=True)
     _assert_equal_features(new, ref, "keeper_close")
@@ -569,7 +303,7 @@ def test_compiled_features_equal_the_reference_at_the_edges_of_the_view():
     # ... and heading past the goal's sides too (the mouth at the view's edge)
     args[2] = np.where(rng.random(n) < 0.5, yaw, np.arctan2(-ly, GOAL_LINE_X_M - lx)
                        + side * (CAM.hfov_rad / 2 + rng.uniform(0.0, 0.6, n)))
-    ref = _ref_project_features(CAM, *args, return_visible=True)
+    ref = reference_project_features(CAM, *args, return_visible=True)
     new = project_features(CAM, *args, return_visible=True)
     _assert_equal_features(new, ref, "view edges")
     assert 0.05 < ref[3][:, 2].mean() < 0.95 and 0.05 < ref[3][:, 1].mean() < 0.95
@@ -584,7 +318,7 @@ def test_compiled_features_equal_the_reference_for_other_cameras(camera, scene_s
     for label, args in scene_sets.items():
         part = [a[:1500] for a in args]
         _assert_equal_features(project_features(camera, *part, return_visible=True),
-                               _ref_project_features(camera, *part, return_visible=True),
+                               reference_project_features(camera, *part, return_visible=True),
                                label)
 
 
@@ -600,7 +334,7 @@ def test_inputs_broadcast_and_convert_as_before(scene_sets):
     }
     for label, args in cases.items():
         _assert_equal_features(project_features(CAM, *args, return_visible=True),
-                               _ref_project_features(CAM, *args, return_visible=True), label)
+                               reference_project_features(CAM, *args, return_visible=True), label)
     plain = project_features(CAM, *a)
     assert len(plain) == 3 and plain[0].shape == (64, 4)
     empty = project_features(CAM, *(v[:0] for v in a), return_visible=True)

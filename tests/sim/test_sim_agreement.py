@@ -14,7 +14,7 @@ from sim.keeper import GUARD_X_MAX_M, KEEPER_YAW_RAD
 from sim.kinematics import ACTION_BY_NAME
 from sim.projection import project_features
 from sim.rules import Starts
-from tests.sim import agreement as ag
+from sim.testing import agreement as ag
 
 pytest.importorskip("pybullet", reason="the agreement tests need the sim extra (pybullet)")
 

@@ -1,8 +1,8 @@
 """A minimal pymavlink ground station for the link tests (a real peer on loopback UDP).
 
 Run as a script to poke a running ``soccerbot run``:
-    python tests/robot/gcs_peer.py --listen 14550 --key FILE arm|disarm|force-disarm|params
-    python tests/robot/gcs_peer.py --port 14551 --key FILE watch     (robot on udpin:...:14551)
+    python -m robot.testing --listen 14550 --key FILE arm|disarm|force-disarm|params
+    python -m robot.testing --port 14551 --key FILE watch     (robot on udpin:...:14551)
 """
 
 from __future__ import annotations

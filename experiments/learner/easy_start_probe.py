@@ -9,7 +9,7 @@ keeper's code left out (``state_ablation.state_variant``), hold cap 20. Rows:
 * the paper's one-step Q-learning (alpha 0.05), with and without the collision penalty;
 * the Monte Carlo departure (``lam = 1``) at alpha 0.02 and 0.005, with and without it.
 
-``python -m learning.experiments.easy_start_probe [--trials 8000] [--seeds 0] [--out FILE]``
+``python -m experiments.learner.easy_start_probe [--trials 8000] [--seeds 0] [--out FILE]``
 prints one line per row (training success per tenth of the run, then the frozen table, 10 %
 random actions, 1,000 fresh trials from d = 0) and writes ``easy_start_probe.json``. About 2
 minutes on this machine.
@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 import learning.train as train_mod
-from learning.experiments.state_ablation import state_variant
+from experiments.learner.state_ablation import state_variant
 from learning.modular import ModularQ
 from learning.policy import LearnedPolicy
 
@@ -54,7 +54,7 @@ def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--trials", type=int, default=8000)
     ap.add_argument("--seeds", type=int, nargs="+", default=[0])
-    ap.add_argument("--out", default="learning/experiments/easy_start_probe.json")
+    ap.add_argument("--out", default="experiments/learner/records/easy_start_probe.json")
     args = ap.parse_args(argv)
     t0 = time.perf_counter()
     models, quantiser = train_mod.build_model(seed=0, starts="mixed", thresholds="kmeans",

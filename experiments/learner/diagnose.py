@@ -1,6 +1,6 @@
 """Diagnostics of the shooting task: is the world shootable, can the discrete state express it.
 
-Used for the lab notebook (``learning/EXPERIMENTS.md``); nothing in training depends on it.
+Used for the lab notebook (``experiments/learner/NOTEBOOK.md``); nothing in training depends on it.
 
 * :func:`rollout` - the hand-written controller on the raw camera features
   (:func:`learning.baselines.feature_expert`). It tells how shootable the world and the
@@ -11,7 +11,7 @@ Used for the lab notebook (``learning/EXPERIMENTS.md``); nothing in training dep
 * :func:`component_correlations` - what each CVA state component correlates with among its
   object's raw features.
 
-``python -m learning.diagnose MODEL_FOLDER [TRIALS]`` prints all three.
+``python -m experiments.learner.diagnose MODEL_FOLDER [TRIALS]`` prints all three.
 """
 
 from __future__ import annotations

@@ -2,10 +2,10 @@
 
 A diagnostic, not a training path. For each world (flat bumper, ball pocket) it measures
 
-* the hand-written feature controller (:func:`learning.diagnose.feature_expert`), with and
+* the hand-written feature controller (:func:`experiments.learner.diagnose.feature_expert`), with and
   without its goal memory, from the easiest (d = 0) and the full (d = 1) starts;
 * that controller distilled onto the learner's discrete state
-  (:func:`learning.diagnose.distill`: its majority action per state, keeper dimension 1)
+  (:func:`experiments.learner.diagnose.distill`: its majority action per state, keeper dimension 1)
   for the identifications in :data:`IDENTIFICATIONS` (:func:`learning.train.build_model`):
   the default (full starts, tercile thresholds, 600 exploration trials), ``starts="mixed"``,
   ``starts="mixed"`` with the 3-means rule, and that on 2,000 exploration trials for three
@@ -14,9 +14,9 @@ A diagnostic, not a training path. For each world (flat bumper, ball pocket) it 
 The distilled table is a lower bound on the best policy the state holds: the ceiling a
 tabular learner on it could reach. All rates with 10 % random actions, keeper speed 0.
 
-``python -m learning.experiments.state_ceiling [--trials 1000] [--out FILE]`` prints one
+``python -m experiments.learner.state_ceiling [--trials 1000] [--out FILE]`` prints one
 line per measurement and writes them to a JSON file (default
-``learning/experiments/state_ceiling.json``); about 4 minutes on this machine.
+``experiments/learner/records/state_ceiling.json``); about 4 minutes on this machine.
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ import json
 import time
 from pathlib import Path
 
-from learning.diagnose import distill, rollout
+from experiments.learner.diagnose import distill, rollout
 from learning.train import build_model, evaluate
 
 #: (starts, threshold rule, exploration trials, identification seed)
@@ -39,7 +39,7 @@ DIFFICULTIES = (0.0, 0.5, 1.0)
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--trials", type=int, default=1000)
-    ap.add_argument("--out", default="learning/experiments/state_ceiling.json")
+    ap.add_argument("--out", default="experiments/learner/records/state_ceiling.json")
     args = ap.parse_args(argv)
     t0 = time.perf_counter()
     rows = []

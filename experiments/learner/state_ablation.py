@@ -17,10 +17,10 @@ or left out):
 * ``true`` - bins of the true geometry: bearing from the robot at +-0.3 rad, ball distance
   at 0.45 / 1.0 m, "lost" beyond +-0.7 rad.
 
-``python -m learning.experiments.state_ablation [--trials 3000] [--seeds 0] [--out FILE]``
+``python -m experiments.learner.state_ablation [--trials 3000] [--seeds 0] [--out FILE]``
 prints one row per variant (success per 300 training trials, then the frozen table from the
 same starts) and writes them to a JSON file (default
-``learning/experiments/state_ablation.json``). About 3 s per row after the models are
+``experiments/learner/records/state_ablation.json``). About 3 s per row after the models are
 identified (~1 min on this machine).
 """
 
@@ -161,7 +161,7 @@ def main(argv=None) -> None:
     ap.add_argument("--trials", type=int, default=3000)
     ap.add_argument("--seeds", type=int, nargs="+", default=[0])
     ap.add_argument("--flat", action="store_true", help="the flat-bumper world (default: pocket)")
-    ap.add_argument("--out", default="learning/experiments/state_ablation.json")
+    ap.add_argument("--out", default="experiments/learner/records/state_ablation.json")
     args = ap.parse_args(argv)
     pocket = not args.flat
     t0 = time.perf_counter()
