@@ -18,9 +18,9 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from sim.camera import DEFAULT_CAMERA  # noqa: E402
-from sim.field import CONTROL_PERIOD_S, PHYSICS_STEP_S  # noqa: E402
-from sim.kinematics import action_to_modules  # noqa: E402
 from sim.world import PybulletWorld, WorldConfig  # noqa: E402
+from spec.field import CONTROL_PERIOD_S, PHYSICS_STEP_S  # noqa: E402
+from spec.kinematics import action_to_modules  # noqa: E402
 
 
 def best_of(fn, repeats: int = 3) -> float:

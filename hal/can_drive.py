@@ -46,8 +46,8 @@ from hal import can_protocol as cp
 from hal.base import DriveBase
 from hal.errors import DeviceTimeoutError, DriveFaultError, HalError
 from hal.types import MODULE_NAMES, DriveCommand, DriveLimits, DriveState, WheelState
-from sim.field import MODULE_STEER_LIMIT_RAD, WHEEL_RADIUS_M
-from sim.kinematics import MODULE_SPEED_LIMIT_MPS
+from spec.field import MODULE_STEER_LIMIT_RAD, WHEEL_RADIUS_M
+from spec.kinematics import MODULE_SPEED_LIMIT_MPS
 
 TWO_PI = 2.0 * math.pi
 

@@ -42,7 +42,7 @@ from typing import Literal
 import can
 
 from hal import can_protocol as cp
-from sim.field import MODULE_STEER_LIMIT_RAD
+from spec.field import MODULE_STEER_LIMIT_RAD
 
 Kind = Literal["drive", "steer"]
 

@@ -17,8 +17,8 @@ import numpy as np
 from hal.base import DriveBase, LifecycleBase
 from hal.errors import HalError
 from hal.types import NUM_MODULES, DriveCommand, DriveLimits, DriveState, Frame, WheelState
-from sim.field import MODULE_STEER_LIMIT_RAD
-from sim.kinematics import MODULE_SPEED_LIMIT_MPS
+from spec.field import MODULE_STEER_LIMIT_RAD
+from spec.kinematics import MODULE_SPEED_LIMIT_MPS
 
 
 @dataclass(frozen=True, slots=True)
@@ -27,7 +27,7 @@ class FakeDriveConfig:
 
     Attributes:
         max_speed_mps: rim-speed limit the drive clips to (default: the fastest wheel of
-            any of the 7 actions, :data:`sim.kinematics.MODULE_SPEED_LIMIT_MPS`).
+            any of the 7 actions, :data:`spec.kinematics.MODULE_SPEED_LIMIT_MPS`).
         max_steer_rad: steering limit the drive clips to.
     """
 

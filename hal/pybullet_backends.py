@@ -33,9 +33,9 @@ from hal.base import DriveBase, LifecycleBase
 from hal.errors import DeviceNotConnectedError
 from hal.types import DriveCommand, DriveLimits, DriveState, Frame, WheelState
 from sim.camera import DEFAULT_CAMERA
-from sim.field import MODULE_STEER_LIMIT_RAD
-from sim.kinematics import MODULE_SPEED_LIMIT_MPS
 from sim.world import PybulletWorld, default_world
+from spec.field import MODULE_STEER_LIMIT_RAD
+from spec.kinematics import MODULE_SPEED_LIMIT_MPS
 
 
 def _world_or_default(world: PybulletWorld | None) -> PybulletWorld:

@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 
 from sim.fastsim import FastSim
-from sim.kinematics import ACTION_BY_NAME, NUM_ACTIONS
+from spec.kinematics import ACTION_BY_NAME, NUM_ACTIONS
 
 CONTROLLERS = ("forward", "random", "expert")
 FORWARD = ACTION_BY_NAME["forward"].index

@@ -8,7 +8,7 @@ It holds an action as training did: a new decision is taken when the discrete st
 the policy's ``escape`` departure
 (:func:`learning.qlearning.escape_values`) a hold-cap decision in an unchanged state does
 not re-choose the held action, as in training and :func:`learning.train.evaluate`. Call
-:meth:`LearnedController.act` once per control period (``sim.field.CONTROL_PERIOD_S``);
+:meth:`LearnedController.act` once per control period (``spec.field.CONTROL_PERIOD_S``);
 ``stamp_ns`` is used only to reject time going backwards (a sign of a replayed or restarted
 stream without :meth:`reset`).
 
@@ -67,7 +67,7 @@ class LearnedController:
         return self._action
 
     def act(self, features: np.ndarray, stamp_ns: int, previous_action: int | None = None) -> int:
-        """One control period: the action (0..6, :data:`sim.kinematics.ACTIONS`) to apply.
+        """One control period: the action (0..6, :data:`spec.kinematics.ACTIONS`) to apply.
 
         Args:
             features: ``(20,)`` perception's feature vector (ball, goal, robot blocks).

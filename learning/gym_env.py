@@ -17,7 +17,7 @@ The task (decisions):
   environment never exposes the simulator's ground-truth poses (not in ``info`` either).
   Bounds: image coordinates in ``[-1, 1]``, goal/robot areas and sizes in ``[0, 1]``; the
   ball's area and radius describe its whole silhouette and are unbounded above.
-* **Action**: ``Discrete(7)``, the indices of :data:`sim.kinematics.ACTIONS`, applied for one
+* **Action**: ``Discrete(7)``, the indices of :data:`spec.kinematics.ACTIONS`, applied for one
   control period (``CONTROL_PERIOD_S``). Holding an action until the state changes is the
   learner's business, not the environment's.
 * **Reward**: :data:`learning.qlearning.REWARD_GOAL` (+1) on a goal,
@@ -47,10 +47,10 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from learning.qlearning import REWARD_COLLISION, REWARD_GOAL
-from sim.fastsim import FEATURE_DIM, TIMEOUT_STEPS, FastSim
-from sim.kinematics import NUM_ACTIONS
-from sim.projection import FEATURE_SIZES
+from sim.fastsim import TIMEOUT_STEPS, FastSim
 from sim.rules import sample_starts
+from spec.features import FEATURE_DIM, FEATURE_SIZES
+from spec.kinematics import NUM_ACTIONS
 
 ENV_ID = "soccerbot/Shoot-v0"
 OPTION_KEYS = ("keeper_speed", "difficulty")
@@ -151,7 +151,7 @@ class SoccerShootEnv(gym.Env):
             raise RuntimeError("call reset() before step() (and after an episode ends)")
         if not self.action_space.contains(action):
             raise ValueError(f"action must be an int in 0..{NUM_ACTIONS - 1} "
-                             f"(sim.kinematics.ACTIONS), got {action!r}")
+                             f"(spec.kinematics.ACTIONS), got {action!r}")
         res = self._sim.step(np.array([int(action)], dtype=np.int64))
         terminated = bool(res.goal[0] or res.ball_out[0])
         truncated = not terminated and bool(res.timeout[0] or res.steps[0] >= self.max_steps)

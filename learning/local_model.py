@@ -3,17 +3,16 @@
 Each object gets its own CVA model (:mod:`learning.cva`) from its own image features plus the
 learner's action codes ``u = (v, phi)`` (m = 2):
 
-==========  =========================  ====================
-object      features (slice of the 20)  paper's order
-==========  =========================  ====================
-``keeper``  ``robot`` [15:20] (5)       4
-``ball``    ``ball`` [0:4] (4)          4
-``goal``    ``goal`` [4:15] (11)        2
-==========  =========================  ====================
+==========  ===============================  =============
+object      features (:mod:`spec.features`)  paper's order
+==========  ===============================  =============
+``keeper``  5: area, x, y, width, height     4
+``ball``    4: area, x, y, radius            4
+``goal``    11: area, x, y, 4 corners        2
+==========  ===============================  =============
 
-The 20-vector layout is ``perception.Features.vector()`` / ``sim.projection``: ball, goal,
-robot. Inputs follow the CVA time convention (``u[t]`` = the action in effect while
-``features[t]`` was captured; :func:`learning.cva.align_actions` shifts a log of chosen actions).
+Inputs follow the CVA time convention (``u[t]`` = the action in effect while ``features[t]``
+was captured; :func:`learning.cva.align_actions` shifts a log of chosen actions).
 
 Each model's state is ordered by canonical correlation, so the paper's "first k keeper
 components" is :meth:`LocalPredictiveModel.state` ``(obj, k)`` on a live stream, or
@@ -33,13 +32,13 @@ import numpy as np
 
 from learning import cva
 from learning.estimator import BatchStateEstimator, StateEstimator
+from spec.features import FEATURE_DIM, FEATURE_SLICES
 
 FORMAT = "soccerbot.local_model"
 FORMAT_VERSION = 1
-N_FEATURES = 20
-#: object name -> slice of the 20-feature vector
-OBJECT_SLICES: dict[str, slice] = {"keeper": slice(15, 20), "ball": slice(0, 4),
-                                   "goal": slice(4, 15)}
+N_FEATURES = FEATURE_DIM
+#: object name -> slice of the 20-feature vector, in the order the models are identified
+OBJECT_SLICES: dict[str, slice] = {o: FEATURE_SLICES[o] for o in ("keeper", "ball", "goal")}
 OBJECTS = tuple(OBJECT_SLICES)
 PAPER_ORDERS = {"keeper": 4, "ball": 4, "goal": 2}
 

@@ -38,7 +38,7 @@ import numpy as np
 
 from learning.qlearning import ALPHA, GAMMA, batched_update, q_target
 from learning.quantiser import grow_code_map, n_codes
-from sim.kinematics import NUM_ACTIONS
+from spec.kinematics import NUM_ACTIONS
 
 CONFLICT_MARGIN = 0.01
 

@@ -31,13 +31,11 @@ import numpy as np
 from learning import kernels
 from learning.modular import ModularQ
 from learning.quantiser import LostTracker, Quantiser, leading_code, n_codes
-from sim.kinematics import ACTION_PHI, ACTION_V
+from spec.features import FEATURE_SLICES, OBJECTS
+from spec.kinematics import ACTION_PHI, ACTION_V
 
 FORMAT = "soccerbot.policy"
 VERSION = 1
-OBJECTS = ("ball", "goal", "keeper")
-#: feature blocks of each object in the 20-vector (perception's layout)
-FEATURE_SLICES = {"ball": slice(0, 4), "goal": slice(4, 15), "keeper": slice(15, 20)}
 
 
 class PolicyError(ValueError):

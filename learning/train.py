@@ -89,7 +89,7 @@ from learning.qlearning import (
 )
 from learning.quantiser import Quantiser
 from sim.fastsim import FastSim
-from sim.kinematics import ACTION_PHI, ACTION_V, NUM_ACTIONS
+from spec.kinematics import ACTION_PHI, ACTION_V, NUM_ACTIONS
 
 BIN_TRIALS = 100
 #: model orders are capped at the paper's dimensions (keeper 4, ball 4, goal 2)

@@ -200,7 +200,7 @@ _SPECS = (
          "name": _STR, "module": _STR, "decided": _BOOL, "random": _BOOL,
          "previous_action": _INT, "q_values": _Q7, "q_shoot": _Q7, "q_avoid": _Q7, **_STEP},
         required=("action",), extra=True, title="policy output u(t)"),
-        description="per decision: action index 0..6 (sim.kinematics.ACTIONS), its (v, phi), "
+        description="per decision: action index 0..6 (spec.kinematics.ACTIONS), its (v, phi), "
                     "the module that chose it and the values it acted on"),
     ChannelSpec("/drive/command", KIND_JSON, "soccerbot.DriveCommand", _obj(
         {"modules": {"type": "array", "items": _WHEEL_COMMAND, "minItems": 4, "maxItems": 4}},

@@ -1,7 +1,7 @@
 """Colour calibration: HSV thresholds per object, the camera's field of view, and proposing
 thresholds from example images.
 
-A calibration is a JSON file (the default, for the simulator's colours in ``sim/field.py``,
+A calibration is a JSON file (the default, for the simulator's colours in ``spec/field.py``,
 is ``perception/data/colors.json``)::
 
     {"hfov_deg": 80.0, "camera_height_m": 0.25, "camera_pitch_deg": 22.0,

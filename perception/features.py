@@ -1,23 +1,14 @@
-"""Image features from one RGB frame: ball (4), goal (11), other robot (5).
+"""Image features from one RGB frame: ball (4), goal (11), keeper (5).
 
-Layout, normalisation and the out-of-view rule are the ones of ``sim/projection.py`` (the
-analytic ground truth the fast simulator trains on); this package may not import ``sim``, so
-the constants are repeated here and a test asserts they agree:
+Layout, normalisation and the out-of-view rule are :mod:`spec.features` (the same the
+analytic projection of the simulators computes). What perception adds:
 
-    * ``x = (u - W/2) / (W/2)``, ``y = (v - H/2) / (H/2)`` (image spans [-1, 1]^2, u right,
-      v down); areas as fractions of ``W * H``; widths / W, heights / H.
-    * ball ``area, x, y, radius``: the WHOLE silhouette ellipse of the sphere (also when the
-      border or the keeper cuts it): area, centre, ``sqrt(a * b) / W``.
-    * goal ``area, x, y, tl_x, tl_y, tr_x, tr_y, br_x, br_y, bl_x, bl_y``: the mouth
-      quadrilateral clipped to the image; corners are that polygon's extreme vertices towards
-      the four image diagonals (top-left = argmin(x + y), top-right = argmax(x - y),
-      bottom-right = argmax(x + y), bottom-left = argmin(x - y)).
-    * robot ``area, x, y, width, height``: the keeper's silhouette clipped to the image, its
-      centroid and bounding box.
     * Not visible: the all-zero vector (``area == 0``), and the ``*_visible`` flag false.
       Ball visible: the fitted ellipse centre lies in the image and is not covered by the
-      keeper (keeper-coloured pixels there: the ball is behind it). Goal / robot visible: area
-      ``>= MIN_AREA_FRAC``.
+      keeper (keeper-coloured pixels there: the ball is behind it). Goal / keeper visible:
+      area ``>= MIN_AREA_FRAC``.
+    * :class:`Features` names the keeper's block ``robot``, as the colour calibration names
+      its colour class (the keeper is the other robot on the field).
 
 Method (one HSV conversion; per object one threshold of each HSV plane):
     * Ball: the largest orange blob after a 3x3 opening (removes noise specks and blur
@@ -55,13 +46,7 @@ import cv2
 import numpy as np
 
 from perception.calibration import Calibration, default_calibration
-
-FEATURE_SIZES = {"ball": 4, "goal": 11, "robot": 5}
-BALL_FIELDS = ("area", "x", "y", "radius")
-GOAL_FIELDS = ("area", "x", "y", "tl_x", "tl_y", "tr_x", "tr_y", "br_x", "br_y", "bl_x", "bl_y")
-ROBOT_FIELDS = ("area", "x", "y", "width", "height")
-#: Goal and robot count as visible from this fraction of the image area on (20 px at 320x240).
-MIN_AREA_FRAC = 20.0 / (320 * 240)
+from spec.features import FEATURE_SIZES, MIN_AREA_FRAC
 
 _MIN_BALL_PIXELS = 6
 _KERNEL = np.ones((3, 3), np.uint8)
@@ -84,7 +69,7 @@ class Features:
     robot_visible: bool
 
     def vector(self) -> np.ndarray:
-        """All 20 features: ball[0:4], goal[4:15], robot[15:20]."""
+        """All 20 features in :data:`spec.features.FEATURE_SLICES` order (the keeper last)."""
         return np.concatenate([self.ball, self.goal, self.robot])
 
 
@@ -613,6 +598,6 @@ def extract_features(image: np.ndarray, calibration: Calibration | None = None) 
     return Features(
         ball=ball if ball is not None else np.zeros(FEATURE_SIZES["ball"]),
         goal=goal if goal is not None else np.zeros(FEATURE_SIZES["goal"]),
-        robot=robot if robot is not None else np.zeros(FEATURE_SIZES["robot"]),
+        robot=robot if robot is not None else np.zeros(FEATURE_SIZES["keeper"]),
         ball_visible=ball is not None, goal_visible=goal is not None,
         robot_visible=robot is not None)

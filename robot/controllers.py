@@ -2,10 +2,10 @@
 
 They follow the :class:`robot.loop.Controller` protocol of
 ``learning.controller.LearnedController``: ``reset()`` and
-``act(features (20,), stamp_ns) -> action index`` (``sim.kinematics.ACTIONS``). Feature layout
-and normalisation are those of :mod:`sim.projection` (= perception): ``ball[0:4] = area, x,
-y, radius``, ``goal[4:15] = area, x, y, 4 corners``, ``robot[15:20] = area, x, y, width,
-height``; image x in ``[-1, 1]`` (positive to the right), ``area > 0`` means visible.
+``act(features (20,), stamp_ns) -> action index`` (``spec.kinematics.ACTIONS``). Feature layout
+and normalisation: :mod:`spec.features` (ball ``area, x, y, radius``, goal ``area, x, y, 4
+corners``, keeper ``area, x, y, width, height``); image x in ``[-1, 1]`` (positive to the
+right), ``area > 0`` means visible.
 """
 
 from __future__ import annotations
@@ -14,7 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sim.kinematics import ACTION_BY_NAME, NUM_ACTIONS
+from spec.features import FEATURE_DIM, FEATURE_SLICES, OBJECTS
+from spec.kinematics import ACTION_BY_NAME, NUM_ACTIONS
 
 FORWARD = ACTION_BY_NAME["forward"].index
 LEFT = ACTION_BY_NAME["forward_left"].index  # positive steering turns left
@@ -92,9 +93,9 @@ class ScriptedController:
 
     def act(self, features: np.ndarray, stamp_ns: int) -> int:
         f = np.asarray(features, dtype=float)
-        if f.shape != (20,):
-            raise ValueError(f"features must have shape (20,), got {f.shape}")
-        ball, goal, robot = f[0:4], f[4:15], f[15:20]
+        if f.shape != (FEATURE_DIM,):
+            raise ValueError(f"features must have shape ({FEATURE_DIM},), got {f.shape}")
+        ball, goal, robot = (f[FEATURE_SLICES[o]] for o in OBJECTS)
         if ball[0] <= 0:
             if (self._near_ns is not None
                     and stamp_ns - self._near_ns <= self.config.dribble_s * 1e9):

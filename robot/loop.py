@@ -41,8 +41,8 @@ from hal.types import DriveCommand, Frame
 from robot import safety as S
 from robot.scheduling import apply_helper_priority, apply_realtime  # noqa: F401 - re-export
 from robot.timing import Clock, IdleWindow, LoopStats, is_lockstep
-from sim.field import CONTROL_PERIOD_S
-from sim.kinematics import NUM_ACTIONS, twist_of_action, twist_to_modules
+from spec.field import CONTROL_PERIOD_S
+from spec.kinematics import NUM_ACTIONS, twist_of_action, twist_to_modules
 
 SECTIONS = ("capture", "drive_read", "perceive", "decide", "act", "publish")
 CAPTURE_MODES = ("auto", "thread", "triggered", "inline")
@@ -55,7 +55,7 @@ class Controller(Protocol):
     def reset(self) -> None: ...
 
     def act(self, features: np.ndarray, stamp_ns: int) -> int:
-        """Action index 0..6 (``sim.kinematics.ACTIONS``) for the feature vector (20,)."""
+        """Action index 0..6 (``spec.kinematics.ACTIONS``) for the feature vector (20,)."""
         ...
 
 

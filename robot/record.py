@@ -27,7 +27,7 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-from sim.kinematics import ACTIONS
+from spec.kinematics import ACTIONS
 
 
 class CanFrameTap:

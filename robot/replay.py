@@ -37,8 +37,14 @@ from typing import Any
 
 import numpy as np
 
-OBJECTS = {"ball": 4, "goal": 11, "robot": 5}
-STATE_OBJECTS = ("ball", "goal", "keeper")
+from spec.features import FEATURE_SIZES
+from spec.features import OBJECTS as STATE_ORDER
+
+#: The /perception/features record's blocks and their sizes (the record and perception name
+#: the keeper's block "robot").
+OBJECTS = {"ball": FEATURE_SIZES["ball"], "goal": FEATURE_SIZES["goal"],
+           "robot": FEATURE_SIZES["keeper"]}
+STATE_OBJECTS = STATE_ORDER
 INPUTS = ("auto", "perception", "recorded")
 TOPICS = ("/camera/image", "/perception/features", "/policy/action", "/estimator/state",
           "/state/discrete")

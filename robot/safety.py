@@ -34,7 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from hal.types import DriveCommand
-from sim.field import MODULE_STEER_LIMIT_RAD, VMAX_MPS
+from spec.field import MODULE_STEER_LIMIT_RAD, VMAX_MPS
 
 # Reason names, used in STATUSTEXT, the recording and the tests.
 NOT_ARMED = "not_armed"

@@ -1,6 +1,6 @@
 """A batched numpy simulator of the soccer world, for fast training.
 
-The same world as the pybullet one (:mod:`sim.field` geometry, :mod:`sim.kinematics` motion,
+The same world as the pybullet one (:mod:`spec.field` geometry, :mod:`spec.kinematics` motion,
 :mod:`sim.keeper` behaviour, :mod:`sim.rules` starts, events and contact test), stepped for
 ``n`` independent trials at once with plain numpy arrays of shape ``(n,)``. Observations come
 only from :func:`sim.projection.project_features` (the analytic camera projection that
@@ -11,10 +11,10 @@ Physics, per sub-step of ``CONTROL_PERIOD_S / substeps`` (decisions, documented 
 pybullet world has to agree with them):
 
 * Learner: a per-trial steering state ``(n, 4)`` slews toward the action's module steering
-  angles (:func:`sim.kinematics.action_to_modules`) at ``STEER_RATE_RPS`` (as the pybullet
-  world's steering joints do); the body twist is :func:`sim.kinematics.modules_to_twist` of
+  angles (:func:`spec.kinematics.action_to_modules`) at ``STEER_RATE_RPS`` (as the pybullet
+  world's steering joints do); the body twist is :func:`spec.kinematics.modules_to_twist` of
   the action's module speeds and the steering averaged over the sub-step (exact for the
-  linear slew), integrated as a constant-twist arc (:func:`sim.kinematics.integrate_pose`).
+  linear slew), integrated as a constant-twist arc (:func:`spec.kinematics.integrate_pose`).
   A new trial starts with the wheels straight.
 * Keeper: crab mode at its fixed heading, toward the velocity of
   :func:`sim.keeper.keeper_velocity`; its four modules share one steering angle, which also
@@ -114,7 +114,20 @@ from dataclasses import dataclass
 import numpy as np
 
 from sim.camera import DEFAULT_CAMERA, CameraModel
-from sim.field import (
+from sim.keeper import keeper_rule_edges, keeper_velocity
+from sim.robot_contact import BOX_REACH_M, POCKET_REACH_M, clamp_box, push_apart
+from sim.rules import (
+    CHASSIS_RECT,
+    CONTACT_MARGIN_M,
+    EVENT_GOAL,
+    EVENT_TIMEOUT,
+    POCKET_GUIDES,
+    Starts,
+    sample_starts,
+)
+from sim.urdf import yaw_inertia_kgm2
+from spec.features import FEATURE_DIM
+from spec.field import (
     BALL_RADIUS_M,
     CONTROL_PERIOD_S,
     GOAL_HALF_WIDTH_M,
@@ -128,19 +141,7 @@ from sim.field import (
     STEER_RATE_RPS,
     TRIAL_TIMEOUT_S,
 )
-from sim.keeper import keeper_rule_edges, keeper_velocity
-from sim.kinematics import ACTION_PHI, ACTION_V, NUM_ACTIONS, action_to_modules, modules_to_twist
-from sim.robot_contact import BOX_REACH_M, POCKET_REACH_M, clamp_box, push_apart
-from sim.rules import (
-    CHASSIS_RECT,
-    CONTACT_MARGIN_M,
-    EVENT_GOAL,
-    EVENT_TIMEOUT,
-    POCKET_GUIDES,
-    Starts,
-    sample_starts,
-)
-from sim.urdf import yaw_inertia_kgm2
+from spec.kinematics import ACTION_PHI, ACTION_V, NUM_ACTIONS, action_to_modules, modules_to_twist
 
 SUBSTEPS = 2  #: physics sub-steps per control period
 BALL_ROLL_DECEL_MPS2 = 0.2  #: rolling deceleration of the ball, m/s^2
@@ -149,7 +150,6 @@ BUMPER_RESTITUTION = 0.1  #: learner's bumper: a push, not a kick
 BUMPER_GRIP = 0.0  #: fraction of the tangential slip the bumper removes per contact
 KEEPER_RESTITUTION = 0.3
 TIMEOUT_STEPS = int(round(TRIAL_TIMEOUT_S / CONTROL_PERIOD_S))
-FEATURE_DIM = 20
 _HL, _HW = ROBOT_LENGTH_M / 2, ROBOT_WIDTH_M / 2
 _R = BALL_RADIUS_M
 
@@ -647,5 +647,5 @@ class FastSim:
                 self.bvy[m] += dv * ny
 
 
-__all__ = ["FastSim", "StepResult", "SUBSTEPS", "TIMEOUT_STEPS", "FEATURE_DIM",
+__all__ = ["FastSim", "StepResult", "SUBSTEPS", "TIMEOUT_STEPS",
            "EVENT_GOAL", "EVENT_TIMEOUT"]

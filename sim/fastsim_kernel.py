@@ -27,7 +27,10 @@ import math
 import numba
 import numpy as np
 
-from sim.field import (
+from sim.keeper import GUARD_X_MAX_M, GUARD_Y_MAX_M, KEEPER_GAIN_PER_S
+from sim.numba_jit import jit
+from sim.rules import CONTACT_MARGIN_M, POCKET_GUIDES
+from spec.field import (
     BALL_RADIUS_M,
     GOAL_HALF_WIDTH_M,
     GOAL_LINE_X_M,
@@ -39,9 +42,6 @@ from sim.field import (
     ROBOT_WIDTH_M,
     VMAX_MPS,
 )
-from sim.keeper import GUARD_X_MAX_M, GUARD_Y_MAX_M, KEEPER_GAIN_PER_S
-from sim.numba_jit import jit
-from sim.rules import CONTACT_MARGIN_M, POCKET_GUIDES
 
 _HL, _HW, _R = ROBOT_LENGTH_M / 2, ROBOT_WIDTH_M / 2, BALL_RADIUS_M
 _BOX_REACH_M = 2 * math.hypot(_HL, _HW) + CONTACT_MARGIN_M

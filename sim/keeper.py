@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from sim.field import GOAL_HALF_WIDTH_M, GOAL_LINE_X_M, ROBOT_LENGTH_M, VMAX_MPS
+from spec.field import GOAL_HALF_WIDTH_M, GOAL_LINE_X_M, ROBOT_LENGTH_M, VMAX_MPS
 
 #: Guard area (world frame): the box the keeper's centre stays in.
 GUARD_X_MIN_M = GOAL_LINE_X_M - 1.0

@@ -19,44 +19,18 @@ implementation as the oracle and checks equality (1e-9 relative, identical visib
 ~7-10 s, later processes load it in ~0.4 s.
 :func:`project_outlines` / :func:`clip_to_image` stay numpy (drawing synthetic test images).
 
-This is THE definition of the features the learner observes. Perception (``perception/``)
-measures the same quantities from pixels, and the fast simulator calls
-:func:`project_features` to produce the learner's observations, so both agree by construction.
-``perception`` may not import ``sim``; it defines the same layout constants and a test asserts
-they agree.
-
-Feature layout and normalisation (resolution independent for a fixed field of view):
-    * Image coordinates ``(u, v)`` in pixels as in :mod:`sim.camera` (u right, v down, image
-      ``[0, W] x [0, H]``) are normalised to ``x = (u - W/2) / (W/2)``,
-      ``y = (v - H/2) / (H/2)``, so the image spans ``[-1, 1] x [-1, 1]``.
-    * Areas are fractions of the image area ``W * H``; lengths along u are fractions of ``W``,
-      lengths along v fractions of ``H``.
-    * ``ball`` (4): ``area, x, y, radius``: the sphere's silhouette is an ellipse; ``area`` is
-      its full area, ``(x, y)`` its centre, ``radius = sqrt(a * b) / W`` (geometric mean of
-      its semi-axes, pixels, so ``area = pi * radius**2 * W / H``).
-    * ``goal`` (11): ``area, x, y, tl_x, tl_y, tr_x, tr_y, br_x, br_y, bl_x, bl_y``: the goal
-      mouth quadrilateral (:func:`sim.field.goal_mouth_corners`) clipped to the image; ``area``
-      and centroid of that clipped polygon; the "corners" are the clipped polygon's extreme
-      vertices in the four diagonal directions of the normalised image (top-left =
-      ``argmin(x + y)``, top-right = ``argmax(x - y)``, bottom-right = ``argmax(x + y)``,
-      bottom-left = ``argmin(x - y)``). When the goal is fully in view these are its four
-      corners; when it is cut by the border they are vertices of the visible part (on the
-      border), which perception can measure too.
-    * ``robot`` (5): ``area, x, y, width, height``: the keeper's chassis box
-      (:func:`sim.field.robot_box_corners`) silhouette clipped to the image: area, centroid,
-      axis-aligned bounding box width / W and height / H.
-
-Visibility rule (stateless; memory such as "lost to the left" belongs to the learner):
-    * An object that is not visible has the all-zero vector; a visible one has ``area > 0``,
-      so ``area > 0`` is the visibility flag (:func:`project_features` can also return it).
+The features' layout, normalisation and out-of-view rule are :mod:`spec.features`; this
+module computes them from poses. Perception (``perception/``) measures the same quantities
+from pixels, and the fast simulator calls :func:`project_features` to produce the learner's
+observations. How the projection decides visibility:
     * Ball: visible when the sphere is fully in front of the camera and the centre of its
       silhouette ellipse is inside the image, and that centre is not behind the keeper's
-      silhouette (the keeper is nearer than the ball). Features describe the WHOLE ellipse,
-      even when the border cuts part of it (perception fits the sphere's cone to the visible
-      outline).
-    * Goal and robot: visible when their silhouette clipped to the image (and to the camera's
-      near plane) has area ``>= MIN_AREA_FRAC`` of the image; the robot also needs not to be
-      wholly inside the silhouette of a nearer ball.
+      silhouette (the keeper is nearer than the ball).
+    * Goal and keeper: visible when their silhouette clipped to the image (and to the camera's
+      near plane) has area ``>= MIN_AREA_FRAC`` of the image; the keeper also needs not to be
+      wholly inside the silhouette of a nearer ball. The goal's silhouette is the mouth
+      quadrilateral (:func:`spec.field.goal_mouth_corners`), the keeper's its chassis box
+      (:func:`spec.field.robot_box_corners`).
 
 Occlusion: the projection ignores partial occlusion of the goal and of the keeper (by the
 keeper, the ball, the learner's own bumper at the image bottom): features describe the whole
@@ -73,15 +47,9 @@ import numba
 import numpy as np
 
 from sim.camera import CameraModel
-from sim.field import BALL_RADIUS_M, goal_mouth_corners, robot_box_corners
 from sim.numba_jit import jit
-
-FEATURE_SIZES = {"ball": 4, "goal": 11, "robot": 5}
-BALL_FIELDS = ("area", "x", "y", "radius")
-GOAL_FIELDS = ("area", "x", "y", "tl_x", "tl_y", "tr_x", "tr_y", "br_x", "br_y", "bl_x", "bl_y")
-ROBOT_FIELDS = ("area", "x", "y", "width", "height")
-#: Goal and robot count as visible from this fraction of the image area on (20 px at 320x240).
-MIN_AREA_FRAC = 20.0 / (320 * 240)
+from spec.features import FEATURE_SLICES, MIN_AREA_FRAC, OBJECTS
+from spec.field import BALL_RADIUS_M, goal_mouth_corners, robot_box_corners
 
 _GOAL_CORNERS = np.array(goal_mouth_corners(), dtype=float)  # (4, 3) world
 _BOX_CORNERS = np.array(robot_box_corners(), dtype=float)  # (8, 3) robot frame
@@ -726,7 +694,7 @@ def project_features(camera: CameraModel, learner_x, learner_y, learner_yaw, bal
             "allocate it with np.empty((n, 20)) or leave it out")
     vis = np.empty((n, 3), dtype=np.bool_)
     _features_kernel(*args, _camera_params(camera), out, vis, _EVERY)
-    ball, goal, robot = out[:, 0:4], out[:, 4:15], out[:, 15:20]
+    ball, goal, robot = (out[:, FEATURE_SLICES[o]] for o in OBJECTS)
     if return_visible:
         return ball, goal, robot, vis
     return ball, goal, robot

@@ -7,14 +7,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from sim.field import (
+from sim.rules import CHASSIS_RECT, CONTACT_MARGIN_M, rects_touch
+from spec.field import (
     HALF_LENGTH_M,
     HALF_WIDTH_M,
     POCKET_GUIDE_LENGTH_M,
     ROBOT_LENGTH_M,
     ROBOT_WIDTH_M,
 )
-from sim.rules import CHASSIS_RECT, CONTACT_MARGIN_M, rects_touch
 
 _HL, _HW = ROBOT_LENGTH_M / 2, ROBOT_WIDTH_M / 2
 #: centre distance beyond which two chassis boxes cannot touch (within the margin)

@@ -16,7 +16,7 @@ Events (checked after every control period, in this order of precedence):
       of each other (:func:`learner_touches_keeper`), so that robots resting against each
       other, or pushing and sliding, make one contact, but a pass that does not touch is
       none. It does not end the trial.
-    * ``timeout``: :data:`~sim.field.TRIAL_TIMEOUT_S` elapsed.
+    * ``timeout``: :data:`~spec.field.TRIAL_TIMEOUT_S` elapsed.
 """
 
 from __future__ import annotations
@@ -25,7 +25,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sim.field import (
+from sim.keeper import GUARD_X_MAX_M, KEEPER_YAW_RAD
+from spec.field import (
     BALL_RADIUS_M,
     GOAL_HALF_WIDTH_M,
     GOAL_LINE_X_M,
@@ -36,7 +37,6 @@ from sim.field import (
     ROBOT_LENGTH_M,
     ROBOT_WIDTH_M,
 )
-from sim.keeper import GUARD_X_MAX_M, KEEPER_YAW_RAD
 
 #: A contact, once the bodies touched, lasts while they are within this distance (m); also
 #: the clearance of the starts (:func:`start_is_clear`).

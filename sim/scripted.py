@@ -3,7 +3,7 @@
 * :class:`ScriptedShooter` (``--policy scripted``): from the true poses it drives round behind
   the ball on the line from the ball to an aim point in the goal (the side away from the
   keeper), then pushes the ball along that line with the flat bumper. It uses only the 7
-  actions of :data:`sim.kinematics.ACTIONS`, as the learner does. It is a baseline and a test
+  actions of :data:`spec.kinematics.ACTIONS`, as the learner does. It is a baseline and a test
   driver, not a perfect player: a fast keeper can still block it.
 * :class:`RandomPolicy` (``--policy random``): a uniformly random action, held for
   ``hold_periods`` control periods.
@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from sim.field import (
+from spec.field import (
     BALL_RADIUS_M,
     CONTROL_PERIOD_S,
     GOAL_HALF_WIDTH_M,
@@ -28,7 +28,7 @@ from sim.field import (
     HALF_WIDTH_M,
     ROBOT_LENGTH_M,
 )
-from sim.kinematics import ACTIONS, NUM_ACTIONS, action_index, action_to_modules
+from spec.kinematics import ACTIONS, NUM_ACTIONS, action_index, action_to_modules
 
 AIM_OFFSET_M = 0.45  #: aim this far from the goal's centre line, on the side away from the keeper
 LOOKAHEAD_M = 0.35  #: pursuit carrot distance along the approach line

@@ -1,6 +1,6 @@
 """The pybullet world: field, walls, recessed goal, ball, learner and goalkeeper.
 
-Geometry, colours and timing come from :mod:`sim.field`; start poses and events from
+Geometry, colours and timing come from :mod:`spec.field`; start poses and events from
 :mod:`sim.rules`; the keeper's behaviour from :mod:`sim.keeper`; the robots from the one URDF
 of :mod:`sim.urdf`.
 
@@ -17,9 +17,9 @@ Decisions (the fast simulator is checked against this world, so motion is simple
   joint odometry). So by default (``drive_model="odometry"``) the wheels touch the
   ground without friction (they carry the weight only) and before every physics step the
   chassis gets the planar twist that the *measured* joint states imply
-  (:func:`sim.kinematics.modules_to_twist`, applied with ``resetBaseVelocity``). The base stays
+  (:func:`spec.kinematics.modules_to_twist`, applied with ``resetBaseVelocity``). The base stays
   a dynamic body: it pushes the ball, is stopped by walls and by the other robot, and its
-  contacts are real. Motion therefore follows ``sim.kinematics.action_to_twist`` once the
+  contacts are real. Motion therefore follows ``spec.kinematics.action_to_twist`` once the
   steering has settled (a steering change takes about ``MAX_STEER_RAD / STEER_RATE_RPS``).
 * **Goal.** The mouth (``GOAL_WIDTH_M x GOAL_HEIGHT_M``) is an opening in the wall at
   ``x = +GOAL_LINE_X_M``; the wall continues above it. The interior (back, sides, ceiling and
@@ -30,7 +30,7 @@ Decisions (the fast simulator is checked against this world, so motion is simple
   loads ``sim/data/learner4ws.urdf``: two guide links fixed at the chassis' front corners
   (the keeper has none). Their
   ball contact is the bumper's (``CHASSIS_FRICTION``, restitution 0); they are coloured
-  ``COLOR_WHEEL``; they are low enough (:data:`sim.field.POCKET_GUIDE_HEIGHT_M`) for the
+  ``COLOR_WHEEL``; they are low enough (:data:`spec.field.POCKET_GUIDE_HEIGHT_M`) for the
   learner's camera not to see them over its bumper.
   Contacts of a guide with the keeper's chassis are collisions, as the chassis' are.
 * **The robots' bodies are their chassis boxes (and the learner's guides).** A wheel's
@@ -68,7 +68,22 @@ from dataclasses import dataclass
 import numpy as np
 
 from sim.camera import DEFAULT_CAMERA, CameraModel
-from sim.field import (
+from sim.keeper import (
+    GUARD_X_MAX_M,
+    KEEPER_YAW_RAD,
+    keeper_rule_edges,
+    keeper_velocity,
+    world_to_body,
+)
+from sim.rules import CONTACT_MARGIN_M, EVENT_BALL_OUT, EVENT_GOAL, ball_event, sample_starts
+from sim.urdf import (
+    CHASSIS_CENTRE_Z_M,
+    GUIDE_NAMES,
+    LEARNER_URDF_PATH,
+    URDF_MODULE_NAMES,
+    URDF_PATH,
+)
+from spec.field import (
     BALL_MASS_KG,
     BALL_RADIUS_M,
     COLOR_BALL,
@@ -92,22 +107,7 @@ from sim.field import (
     WALL_THICKNESS_M,
     WHEEL_RADIUS_M,
 )
-from sim.keeper import (
-    GUARD_X_MAX_M,
-    KEEPER_YAW_RAD,
-    keeper_rule_edges,
-    keeper_velocity,
-    world_to_body,
-)
-from sim.kinematics import modules_to_twist, twist_to_modules
-from sim.rules import CONTACT_MARGIN_M, EVENT_BALL_OUT, EVENT_GOAL, ball_event, sample_starts
-from sim.urdf import (
-    CHASSIS_CENTRE_Z_M,
-    GUIDE_NAMES,
-    LEARNER_URDF_PATH,
-    URDF_MODULE_NAMES,
-    URDF_PATH,
-)
+from spec.kinematics import modules_to_twist, twist_to_modules
 
 # --- drive motors ----------------------------------------------------------------------------
 STEER_FORCE_NM = 5.0  #: steering motor torque limit

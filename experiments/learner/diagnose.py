@@ -114,11 +114,11 @@ def component_correlations(models: dict, quantiser, n: int = 200, steps: int = 1
 
 def main(argv: list[str]) -> None:
     from learning.train import evaluate, load_model
-    from sim.projection import BALL_FIELDS, GOAL_FIELDS, ROBOT_FIELDS
+    from spec.features import FIELDS
 
     models, quantiser = load_model(argv[0])
     n = int(argv[1]) if len(argv) > 1 else 1000
-    names = {"ball": BALL_FIELDS, "goal": GOAL_FIELDS, "keeper": ROBOT_FIELDS}
+    names = FIELDS
     for o, rows in component_correlations(models, quantiser).items():
         print(f"{o}: canonical correlations "
               f"{np.round(models[o].canonical_correlations[:models[o].order], 3).tolist()}")

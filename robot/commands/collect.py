@@ -18,6 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
+from spec.features import FEATURE_SLICES, OBJECTS
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("collect", help="record exploring trials for CVA identification")
@@ -36,7 +38,7 @@ def simulate(trials: int, keeper_speed: float, seed: int = 0, batch: int = 256,
              mean_hold: float = 5.0):
     """Yield ``(features (T, 20), actions (T,) int, outcome str)`` per finished trial."""
     from sim.fastsim import FastSim
-    from sim.kinematics import NUM_ACTIONS
+    from spec.kinematics import NUM_ACTIONS
 
     if trials < 1:
         raise ValueError(f"--trials must be >= 1, got {trials}")
@@ -91,8 +93,8 @@ def _collect(args: argparse.Namespace) -> int:
     import time
 
     from logs.recorder import Recorder, RecorderConfig
-    from sim.field import CONTROL_PERIOD_S
-    from sim.kinematics import ACTION_PHI, ACTION_V
+    from spec.field import CONTROL_PERIOD_S
+    from spec.kinematics import ACTION_PHI, ACTION_V
 
     out = Path(args.out)
     period_ns = int(round(CONTROL_PERIOD_S * 1e9))
@@ -110,11 +112,12 @@ def _collect(args: argparse.Namespace) -> int:
             for t in range(len(a)):
                 stamp = clock + t * period_ns
                 row = f[t]
+                # the record names the keeper's block "robot", as perception does
+                blocks = dict(zip(("ball", "goal", "robot"),
+                                  (row[FEATURE_SLICES[o]] for o in OBJECTS), strict=True))
                 rec.write("/perception/features", {
-                    "ball": row[0:4].tolist(), "goal": row[4:15].tolist(),
-                    "robot": row[15:20].tolist(), "ball_visible": bool(row[0] > 0),
-                    "goal_visible": bool(row[4] > 0), "robot_visible": bool(row[15] > 0)},
-                    stamp)
+                    **{k: b.tolist() for k, b in blocks.items()},
+                    **{f"{k}_visible": bool(b[0] > 0) for k, b in blocks.items()}}, stamp)
                 rec.write("/policy/action", {"action": int(a[t]), "v": int(ACTION_V[a[t]]),
                                              "phi": int(ACTION_PHI[a[t]]), "random": True},
                           stamp)

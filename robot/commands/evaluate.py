@@ -29,9 +29,12 @@ import time
 from pathlib import Path
 
 from learning.options import add_profile_options
+from spec.features import FEATURE_SLICES
 
 SCHEMA = "soccerbot.closedloop"
-BLOCKS = {"ball": slice(0, 4), "goal": slice(4, 15), "robot": slice(15, 20)}
+#: The record's feature blocks; the record names the keeper's block "robot", as perception does.
+BLOCKS = {"ball": FEATURE_SLICES["ball"], "goal": FEATURE_SLICES["goal"],
+          "robot": FEATURE_SLICES["keeper"]}
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -115,10 +118,10 @@ def pybullet_trials(policy_path: str, speed: float, difficulty: float, n: int, s
     from learning.policy import action_codes
     from perception import extract_features
     from sim.camera import DEFAULT_CAMERA
-    from sim.field import CONTROL_PERIOD_S
-    from sim.kinematics import ACTIONS, action_to_modules
     from sim.projection import project_features
     from sim.world import PybulletWorld, WorldConfig
+    from spec.field import CONTROL_PERIOD_S
+    from spec.kinematics import ACTIONS, action_to_modules
 
     cam = DEFAULT_CAMERA.with_resolution(*resolution)
     ctrl = LearnedController.load(policy_path)

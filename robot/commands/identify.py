@@ -67,12 +67,12 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _codes(actions: np.ndarray) -> np.ndarray:
-    from sim.kinematics import ACTION_PHI, ACTION_V
+    from spec.kinematics import ACTION_PHI, ACTION_V
 
     a = np.asarray(actions)
     if a.ndim == 1:
         if a.size and (a.min() < 0 or a.max() > 6):
-            raise ValueError("action indices must be 0..6 (sim.kinematics.ACTIONS)")
+            raise ValueError("action indices must be 0..6 (spec.kinematics.ACTIONS)")
         return np.stack([ACTION_V[a.astype(int)], ACTION_PHI[a.astype(int)]], axis=1)
     return a.astype(float)
 

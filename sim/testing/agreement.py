@@ -43,10 +43,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from sim.fastsim import FastSim
-from sim.field import CONTROL_PERIOD_S, GOAL_HALF_WIDTH_M, HALF_WIDTH_M
 from sim.keeper import GUARD_X_MAX_M, KEEPER_YAW_RAD
-from sim.kinematics import ACTION_BY_NAME, ACTIONS, NUM_ACTIONS, action_to_modules
 from sim.rules import Starts, sample_starts, start_is_clear  # noqa: F401 (re-exported)
+from spec.field import CONTROL_PERIOD_S, GOAL_HALF_WIDTH_M, HALF_WIDTH_M
+from spec.kinematics import ACTION_BY_NAME, ACTIONS, NUM_ACTIONS, action_to_modules
 
 POSE_HORIZON_STEPS = int(round(1.0 / CONTROL_PERIOD_S))  #: poses compared over 1 s
 MIN_STEPS, MAX_STEPS = 10, 30  #: rollout length, control periods (1-3 s)

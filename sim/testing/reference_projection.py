@@ -13,12 +13,12 @@ from __future__ import annotations
 import numpy as np
 
 from sim.camera import CameraModel
-from sim.field import (
+from sim.projection import MIN_AREA_FRAC
+from spec.field import (
     BALL_RADIUS_M,
     goal_mouth_corners,
     robot_box_corners,
 )
-from sim.projection import MIN_AREA_FRAC
 
 _GOAL_CORNERS = np.array(goal_mouth_corners(), dtype=float)  # (4, 3) world
 _BOX_CORNERS = np.array(robot_box_corners(), dtype=float)  # (8, 3) robot frame

@@ -18,7 +18,11 @@ import cv2
 import numpy as np
 
 from sim.camera import CameraModel
-from sim.field import (
+from sim.projection import project_features, project_outlines
+from sim.rules import boxes_touch
+from sim.silhouettes import depth_order, silhouettes
+from sim.silhouettes import visible_masks as sim_visible_masks
+from spec.field import (
     BALL_RADIUS_M,
     COLOR_BALL,
     COLOR_FIELD,
@@ -30,10 +34,6 @@ from sim.field import (
     HALF_WIDTH_M,
     ROBOT_LENGTH_M,
 )
-from sim.projection import project_features, project_outlines
-from sim.rules import boxes_touch
-from sim.silhouettes import depth_order, silhouettes
-from sim.silhouettes import visible_masks as sim_visible_masks
 
 KEYS = ("learner_x", "learner_y", "learner_yaw", "ball_x", "ball_y", "keeper_x", "keeper_y",
         "keeper_yaw")

@@ -74,7 +74,7 @@ def test_speed_and_steer_are_sent_in_axis_units(channel, can_drive, nodes):
     can_drive.activate()
     can_drive.write(DriveCommand.from_arrays([0.1, 0.2, -0.3, 0.4], [0.1, -0.2, 0.3, 0.0]))
     time.sleep(0.05)
-    from sim.field import WHEEL_RADIUS_M
+    from spec.field import WHEEL_RADIUS_M
 
     for i, node_id in enumerate(cp.DEFAULT_DRIVE_NODE_IDS):
         want = [0.1, 0.2, -0.3, 0.4][i] / (2 * math.pi * WHEEL_RADIUS_M)

@@ -5,8 +5,8 @@ pytest.importorskip("pybullet", reason="the pybullet camera needs the 'sim' extr
 
 from hal.errors import DeviceNotConnectedError  # noqa: E402
 from hal.pybullet_backends import PybulletCamera, PybulletCameraConfig, SimClock  # noqa: E402
-from sim.field import BALL_RADIUS_M, COLOR_BALL, goal_mouth_corners  # noqa: E402
 from sim.world import PybulletWorld  # noqa: E402
+from spec.field import BALL_RADIUS_M, COLOR_BALL, goal_mouth_corners  # noqa: E402
 
 
 @pytest.fixture

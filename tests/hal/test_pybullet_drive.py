@@ -6,8 +6,8 @@ pytest.importorskip("pybullet", reason="the pybullet drive needs the 'sim' extra
 from hal.pybullet_backends import PybulletDrive, PybulletDriveConfig, SimClock  # noqa: E402
 from hal.registry import load_backend  # noqa: E402
 from hal.types import DriveCommand  # noqa: E402
-from sim.kinematics import action_to_modules, action_to_twist, integrate_pose  # noqa: E402
 from sim.world import PybulletWorld  # noqa: E402
+from spec.kinematics import action_to_modules, action_to_twist, integrate_pose  # noqa: E402
 from tests.hal.drive_contract import DriveContract  # noqa: E402
 
 

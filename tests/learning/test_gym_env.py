@@ -8,8 +8,9 @@ from gymnasium.vector import AutoresetMode
 
 from learning.gym_env import ENV_ID, SoccerShootEnv, SoccerShootVectorEnv
 from learning.qlearning import REWARD_COLLISION, REWARD_GOAL
-from sim.fastsim import FEATURE_DIM, TIMEOUT_STEPS
-from sim.kinematics import ACTION_BY_NAME
+from sim.fastsim import TIMEOUT_STEPS
+from spec.features import FEATURE_DIM
+from spec.kinematics import ACTION_BY_NAME
 
 FORWARD = ACTION_BY_NAME["forward"].index
 

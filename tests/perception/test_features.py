@@ -8,22 +8,20 @@ import math
 import numpy as np
 import pytest
 
-import perception.features as pf
-from perception import FEATURE_SIZES, Features, default_calibration, extract_features
+from perception import Features, default_calibration, extract_features
 from sim import projection as proj
 from sim.camera import DEFAULT_CAMERA
-from sim.field import BALL_RADIUS_M
 from sim.testing import scenes as S
+from spec.features import FEATURE_DIM, FEATURE_SIZES, FEATURE_SLICES, FIELDS, OBJECTS
+from spec.field import BALL_RADIUS_M
 
 CAM = DEFAULT_CAMERA
 
 
-def test_layout_constants_match_the_projection():
-    assert FEATURE_SIZES == proj.FEATURE_SIZES
-    assert pf.BALL_FIELDS == proj.BALL_FIELDS
-    assert pf.GOAL_FIELDS == proj.GOAL_FIELDS
-    assert pf.ROBOT_FIELDS == proj.ROBOT_FIELDS
-    assert pf.MIN_AREA_FRAC == proj.MIN_AREA_FRAC
+def test_layout_tiles_the_feature_vector_and_the_camera_matches_the_projection():
+    ends = [(FEATURE_SLICES[o].start, FEATURE_SLICES[o].stop) for o in OBJECTS]
+    assert ends == [(0, 4), (4, 15), (15, FEATURE_DIM)] and FEATURE_DIM == 20
+    assert [len(FIELDS[o]) for o in OBJECTS] == [FEATURE_SIZES[o] for o in OBJECTS]
     cal = default_calibration()
     assert cal.hfov_rad == pytest.approx(CAM.hfov_rad)
     assert cal.camera_height_m == pytest.approx(CAM.mount_z_m)
@@ -191,7 +189,7 @@ def test_goal_bottom_hidden_by_the_ball_and_the_keeper_is_recovered():
 
 
 def test_calibration_carries_the_mouth_height():
-    from sim.field import GOAL_HEIGHT_M
+    from spec.field import GOAL_HEIGHT_M
 
     cal = default_calibration()
     assert cal.goal_height_m == pytest.approx(GOAL_HEIGHT_M)
@@ -204,8 +202,8 @@ def test_rendered_ball_at_the_bumper_has_its_true_size():
     inside the silhouette, and a ball at the bumper came out 15 % too small (area 0.273
     against 0.320)."""
     pytest.importorskip("pybullet", reason="rendering needs the 'sim' extra (pybullet)")
-    from sim.field import ROBOT_LENGTH_M
     from sim.world import PybulletWorld, WorldConfig
+    from spec.field import ROBOT_LENGTH_M
 
     with PybulletWorld(WorldConfig(learner_pocket=True)) as world:
         world.reset()

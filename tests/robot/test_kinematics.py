@@ -3,7 +3,8 @@ import math
 import numpy as np
 import pytest
 
-from robot.kinematics import (
+from spec.field import MAX_STEER_RAD, MODULE_POSITIONS_M, VMAX_MPS, WHEELBASE_M
+from spec.kinematics import (
     ACTIONS,
     NUM_ACTIONS,
     action_index,
@@ -13,7 +14,6 @@ from robot.kinematics import (
     modules_to_twist,
     twist_to_modules,
 )
-from sim.field import MAX_STEER_RAD, MODULE_POSITIONS_M, VMAX_MPS, WHEELBASE_M
 
 POS = np.asarray(MODULE_POSITIONS_M)
 

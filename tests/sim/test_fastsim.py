@@ -2,7 +2,9 @@ import numpy as np
 import pytest
 
 from sim.fastsim import BALL_ROLL_DECEL_MPS2, BUMPER_RESTITUTION, SUBSTEPS, TIMEOUT_STEPS, FastSim
-from sim.field import (
+from sim.projection import project_features
+from sim.rules import POCKET_GUIDES, sample_starts, start_is_clear
+from spec.field import (
     BALL_RADIUS_M,
     CONTROL_PERIOD_S,
     POCKET_GUIDE_LENGTH_M,
@@ -10,9 +12,7 @@ from sim.field import (
     ROBOT_WIDTH_M,
     STEER_RATE_RPS,
 )
-from sim.kinematics import ACTION_BY_NAME, ACTION_PHI, ACTION_V, action_to_modules, twist_of_action
-from sim.projection import project_features
-from sim.rules import POCKET_GUIDES, sample_starts, start_is_clear
+from spec.kinematics import ACTION_BY_NAME, ACTION_PHI, ACTION_V, action_to_modules, twist_of_action
 
 HL, HW = ROBOT_LENGTH_M / 2, ROBOT_WIDTH_M / 2
 FAR_KEEPER = (2.7, -1.6, np.pi)
@@ -349,8 +349,8 @@ def test_compiled_contact_test_equals_the_rules_one_where_a_contact_is_held(pock
 
 def test_compiled_step_events_equal_the_rules_ball_event_and_the_timeout():
     from sim.fastsim_kernel import step_events
-    from sim.field import GOAL_HALF_WIDTH_M, GOAL_LINE_X_M, HALF_LENGTH_M, HALF_WIDTH_M
     from sim.rules import EVENT_BALL_OUT, EVENT_GOAL, EVENT_NONE, ball_event
+    from spec.field import GOAL_HALF_WIDTH_M, GOAL_LINE_X_M, HALF_LENGTH_M, HALF_WIDTH_M
 
     rng = np.random.default_rng(11)
     n = 20000

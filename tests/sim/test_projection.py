@@ -8,7 +8,10 @@ import numpy as np
 import pytest
 
 from sim.camera import DEFAULT_CAMERA, CameraModel
-from sim.field import (
+from sim.projection import project_features
+from sim.testing.reference_projection import reference_project_features
+from spec.features import FEATURE_SIZES, MIN_AREA_FRAC, OBJECTS
+from spec.field import (
     BALL_RADIUS_M,
     GOAL_LINE_X_M,
     ROBOT_CLEARANCE_M,
@@ -18,8 +21,6 @@ from sim.field import (
     goal_mouth_corners,
     robot_box_corners,
 )
-from sim.projection import FEATURE_SIZES, MIN_AREA_FRAC, project_features
-from sim.testing.reference_projection import reference_project_features
 
 CAM = DEFAULT_CAMERA
 
@@ -172,8 +173,7 @@ def test_batched_equals_one_scene_at_a_time_and_is_finite():
             rng.uniform(-3, 3, n), rng.uniform(-2, 2, n), rng.uniform(-3, 3, n),
             rng.uniform(-2, 2, n), rng.uniform(-np.pi, np.pi, n)]
     batch = project_features(CAM, *args, return_visible=True)
-    assert [b.shape for b in batch[:3]] == [(n, FEATURE_SIZES[k]) for k in ("ball", "goal",
-                                                                          "robot")]
+    assert [b.shape for b in batch[:3]] == [(n, FEATURE_SIZES[k]) for k in OBJECTS]
     for arr in batch[:3]:
         assert np.isfinite(arr).all()
     for i in range(0, n, 37):

@@ -9,12 +9,12 @@ import numpy as np
 import pytest
 
 from sim.fastsim import FastSim
-from sim.field import MAX_STEER_RAD, ROBOT_WIDTH_M, STEER_RATE_RPS, VMAX_MPS, WHEELBASE_M
 from sim.keeper import GUARD_X_MAX_M, KEEPER_YAW_RAD
-from sim.kinematics import ACTION_BY_NAME
 from sim.projection import project_features
 from sim.rules import Starts
 from sim.testing import agreement as ag
+from spec.field import MAX_STEER_RAD, ROBOT_WIDTH_M, STEER_RATE_RPS, VMAX_MPS, WHEELBASE_M
+from spec.kinematics import ACTION_BY_NAME
 
 pytest.importorskip("pybullet", reason="the agreement tests need the sim extra (pybullet)")
 

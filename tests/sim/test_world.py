@@ -5,12 +5,12 @@ import pytest
 
 pytest.importorskip("pybullet", reason="the pybullet world needs the 'sim' extra")
 
-from sim.field import BALL_RADIUS_M, ROBOT_LENGTH_M, ROBOT_WIDTH_M  # noqa: E402
 from sim.keeper import GUARD_X_MAX_M  # noqa: E402
-from sim.kinematics import ACTION_BY_NAME, ACTIONS, action_to_modules  # noqa: E402
 from sim.scripted import RandomPolicy, ScriptedShooter, run_trial  # noqa: E402
 from sim.urdf import LEARNER_URDF_PATH, URDF_PATH, robot_urdf  # noqa: E402
 from sim.world import PybulletWorld, WorldConfig  # noqa: E402
+from spec.field import BALL_RADIUS_M, ROBOT_LENGTH_M, ROBOT_WIDTH_M  # noqa: E402
+from spec.kinematics import ACTION_BY_NAME, ACTIONS, action_to_modules  # noqa: E402
 
 
 def start(learner, ball, keeper):
@@ -182,7 +182,7 @@ def test_pushed_ball_rolls_on_and_slows_down(make_world):
 
 
 def test_chassis_follows_its_joint_odometry_through_action_changes(make_world):
-    from sim.kinematics import integrate_pose, modules_to_twist
+    from spec.kinematics import integrate_pose, modules_to_twist
 
     w = make_world()
     w.place(learner=(-1.0, 0.0, 0.0), ball=(-2.5, 1.5), keeper=(GUARD_X_MAX_M, 1.5, math.pi))

@@ -10,8 +10,8 @@ speed then follow from that one rigid-body twist, so all four are consistent wit
 With ``v = 0`` steering does nothing, so the 9 pairs give the 7 distinct actions of
 :data:`ACTIONS`.
 
-This module lives in ``sim`` (which imports nothing of ours) so that the fast simulator, the
-pybullet world and the robot share it; ``robot.kinematics`` is its public face.
+The fast simulator, the pybullet world, the HAL drivers, safety and the learner share this
+one definition (:mod:`spec` imports nothing of ours).
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sim.field import MAX_STEER_RAD, MODULE_POSITIONS_M, VMAX_MPS, WHEELBASE_M
+from spec.field import MAX_STEER_RAD, MODULE_POSITIONS_M, VMAX_MPS, WHEELBASE_M
 
 
 @dataclass(frozen=True, slots=True)
