@@ -49,7 +49,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from robot.commands import run as run_command  # noqa: E402
+from robot import assemble as assembly  # noqa: E402
 from robot.config import config_from_dict  # noqa: E402
 from robot.timing import format_summary  # noqa: E402
 
@@ -129,7 +129,7 @@ def run_once(args, record: str) -> dict:
 
     cfg = config_from_dict(config(args, record))
     t0 = time.perf_counter()
-    result = run_command.run_config(cfg, log=lambda line: print("  " + line, flush=True),
+    result = assembly.run_config(cfg, log=lambda line: print("  " + line, flush=True),
                                     on_loop=on_loop)
     wall = time.perf_counter() - t0
     s = result.summary
@@ -216,7 +216,7 @@ def main() -> None:
                          "as with a real camera; triggered in-process)")
     ap.add_argument("--switch-interval-ms", type=float, default=None,
                     help="CPython's GIL switch interval during the run "
-                         f"(default {run_command.GIL_SWITCH_INTERVAL_S * 1e3:g} ms)")
+                         f"(default {assembly.GIL_SWITCH_INTERVAL_S * 1e3:g} ms)")
     ap.add_argument("--floor", type=float, default=5.0,
                     help="seconds of an empty 30 Hz loop before each run: the floor")
     ap.add_argument("--record", default=None, help="MCAP file (default: a temporary file)")
@@ -236,7 +236,7 @@ def main() -> None:
     if args.capture is None:
         args.capture = "triggered" if args.in_process else "thread"
     if args.switch_interval_ms is not None:
-        run_command.GIL_SWITCH_INTERVAL_S = args.switch_interval_ms / 1e3
+        assembly.GIL_SWITCH_INTERVAL_S = args.switch_interval_ms / 1e3
     tmp = tempfile.TemporaryDirectory()
     where = ("IN-PROCESS (world, CAN nodes and stepping in the loop's process; rendering in a "
              "render child)" if args.in_process else
@@ -245,7 +245,7 @@ def main() -> None:
     print(f"bench_loop: {where}", flush=True)
     print(f"  wall clock 30 Hz for {args.duration:g} s, pybullet camera 320x240 ({args.capture} "
           f"capture), drive {args.drive}, GIL switch interval "
-          f"{run_command.GIL_SWITCH_INTERVAL_S * 1e3:g} ms; {os.cpu_count()} CPUs, load "
+          f"{assembly.GIL_SWITCH_INTERVAL_S * 1e3:g} ms; {os.cpu_count()} CPUs, load "
           f"average {', '.join(f'{x:.2f}' for x in os.getloadavg())} (other processes share "
           f"them: the floor says how much)", flush=True)
     record = args.record or os.path.join(tmp.name, "bench.mcap")

@@ -17,6 +17,10 @@ BACKENDS: dict[str, dict[str, str]] = {
         "fake": "hal.fake:FakeDrive",
         "pybullet": "hal.pybullet_backends:PybulletDrive",
         "can": "hal.can_drive:CanDrive",
+        # the CAN drive talking to simulated motor controllers (hal.can_sim_node) that move
+        # the pybullet robot (hal.can_pybullet); its config is the CAN drive's, on the
+        # "virtual" interface
+        "can_pybullet": "hal.can_drive:CanDrive",
     },
     "camera": {
         "fake": "hal.fake:FakeCamera",
@@ -24,6 +28,18 @@ BACKENDS: dict[str, dict[str, str]] = {
         "opencv": "hal.opencv_camera:OpencvCamera",
         "replay": "hal.replay_camera:ReplayCamera",
     },
+}
+
+#: kind -> the backends that move or render the pybullet world (they are handed the world,
+#: and a config that chooses one needs the simulator)
+WORLD_BACKENDS: dict[str, frozenset[str]] = {
+    "drive": frozenset({"pybullet", "can_pybullet"}),
+    "camera": frozenset({"pybullet"}),
+}
+#: backend -> further modules it needs at run time (imported by :func:`load_backend`, so that
+#: their absence is the same clear error)
+REQUIRES: dict[tuple[str, str], tuple[str, ...]] = {
+    ("drive", "can_pybullet"): ("hal.can_pybullet",),
 }
 
 #: third-party module -> the extra of ``soccerbot`` that installs it
@@ -53,6 +69,8 @@ def load_backend(kind: str, name: str) -> type:
     module_name, _, class_name = BACKENDS[kind][name].partition(":")
     try:
         module = importlib.import_module(module_name)
+        for extra_module in REQUIRES.get((kind, name), ()):
+            importlib.import_module(extra_module)
     except ModuleNotFoundError as err:
         top = (err.name or "").split(".")[0]
         if top in EXTRAS:
@@ -64,7 +82,13 @@ def load_backend(kind: str, name: str) -> type:
     return getattr(module, class_name)
 
 
-def create(kind: str, name: str, config: object | None = None):
-    """Instantiate a backend; ``config`` is its ``<Class>Config`` (or None for defaults)."""
+def needs_world(kind: str, name: str) -> bool:
+    """Whether the backend ``name`` of ``kind`` moves or renders the pybullet world."""
+    return name in WORLD_BACKENDS.get(kind, ())
+
+
+def create(kind: str, name: str, config: object | None = None, **kwargs):
+    """Instantiate a backend; ``config`` is its ``<Class>Config`` (or None for defaults),
+    ``kwargs`` go to its constructor (``world=`` for the pybullet backends)."""
     cls = load_backend(kind, name)
-    return cls(config) if config is not None else cls()
+    return cls(config, **kwargs) if config is not None else cls(**kwargs)

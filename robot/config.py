@@ -5,8 +5,8 @@ Layout (see ``configs/*.toml``)::
     [run]        clock = "sim" | "wall", trials, duration_s, record
     [loop]       robot.loop.LoopConfig
     [safety]     robot.safety.SafetyConfig
-    [drive]      backend = "pybullet" | "can" | "fake" | "can_pybullet", then the backend's
-                 own <Class>Config keys (e.g. hal.can_drive.CanDriveConfig)
+    [drive]      backend = "pybullet" | "can" | "fake" | "can_pybullet" (hal.registry), then
+                 the backend's own <Class>Config keys (e.g. hal.can_drive.CanDriveConfig)
     [camera]     backend = "pybullet" | "opencv" | "fake" | "replay", then its config keys
     [controller] kind = "scripted" | "learned" | "explore", policy = PATH (learned), scripted
                  gains, explore settings (robot.controllers.ExploreControllerConfig)
@@ -36,21 +36,12 @@ from typing import Any
 
 from hal.config import config_from_mapping, load_toml
 from hal.errors import ConfigError
-from hal.registry import BACKENDS, load_backend
+from hal.registry import BACKENDS, load_backend, needs_world
 from logs.recorder import RecorderConfig
 from robot.controllers import ExploreControllerConfig, ScriptedControllerConfig
 from robot.loop import LoopConfig
 from robot.safety import SafetyConfig
 from robot.telemetry import TelemetryConfig
-
-#: Drive backends that move the pybullet robot, and so need a [sim] world.
-SIM_DRIVES = ("pybullet", "can_pybullet")
-SIM_CAMERAS = ("pybullet",)
-#: Backends this module knows beyond the registry: the CAN drive (``hal.can_drive.CanDrive``,
-#: configured by ``CanDriveConfig``) whose simulated motor-controller nodes on a virtual bus
-#: move the pybullet robot (``hal.can_pybullet``); ``soccerbot run`` builds it with
-#: ``make_can_sim``.
-EXTRA_DRIVES = {"can_pybullet": "hal.can_drive:CanDrive"}
 
 
 @dataclass(frozen=True, slots=True)
@@ -139,11 +130,13 @@ class DeviceConfig:
         backend: registry name.
         target: ``"module:Class"`` it resolves to.
         config: the backend's ``<Class>Config`` instance.
+        kind: ``"drive"`` or ``"camera"``.
     """
 
     backend: str
     target: str
     config: Any
+    kind: str = "drive"
 
 
 @dataclass(frozen=True, slots=True)
@@ -166,21 +159,12 @@ class RobotConfig:
 
     @property
     def needs_world(self) -> bool:
-        return (self.run.clock == "sim" or self.drive.backend in SIM_DRIVES
-                or self.camera.backend in SIM_CAMERAS)
+        return (self.run.clock == "sim" or needs_world("drive", self.drive.backend)
+                or needs_world("camera", self.camera.backend))
 
 
 TABLES = ("run", "loop", "safety", "drive", "camera", "controller", "telemetry", "sim",
           "perception", "recorder")
-
-
-def _backend_target(kind: str, name: str) -> str:
-    if kind == "drive" and name in EXTRA_DRIVES:
-        return EXTRA_DRIVES[name]
-    valid = sorted(BACKENDS[kind]) + (sorted(EXTRA_DRIVES) if kind == "drive" else [])
-    if name not in BACKENDS[kind]:
-        raise ConfigError(f"[{kind}] backend = {name!r} is unknown; valid: {', '.join(valid)}")
-    return BACKENDS[kind][name]
 
 
 def _device(kind: str, table: dict) -> DeviceConfig:
@@ -190,28 +174,22 @@ def _device(kind: str, table: dict) -> DeviceConfig:
     name = table.pop("backend")
     if not isinstance(name, str):
         raise ConfigError(f"{kind}.backend must be a string, got {name!r}")
-    target = _backend_target(kind, name)
-    module_name, _, class_name = target.partition(":")
-    if kind == "drive" and name in EXTRA_DRIVES:
-        try:
-            cls = getattr(importlib.import_module(module_name), class_name)
-            importlib.import_module("hal.can_pybullet")
-        except (ModuleNotFoundError, AttributeError) as err:
-            raise ConfigError(f"[drive] backend = {name!r} needs {target} and "
-                              f"hal.can_pybullet, which are not available ({err})") from err
-    else:
-        cls = load_backend(kind, name)
-    cfg_cls = getattr(importlib.import_module(cls.__module__), class_name + "Config", None)
+    if name not in BACKENDS[kind]:
+        raise ConfigError(f"[{kind}] backend = {name!r} is unknown; valid: "
+                          f"{', '.join(sorted(BACKENDS[kind]))}")
+    target = BACKENDS[kind][name]
+    cls = load_backend(kind, name)
+    cfg_cls = getattr(importlib.import_module(cls.__module__), cls.__name__ + "Config", None)
     if cfg_cls is None:
         if table:
             raise ConfigError(f"[{kind}] backend {name!r} takes no options; remove "
                               f"{', '.join(sorted(table))}")
-        return DeviceConfig(name, target, None)
+        return DeviceConfig(name, target, None, kind)
     config = config_from_mapping(cfg_cls, table, where=kind)
     if name == "can_pybullet" and config.interface != "virtual":
         raise ConfigError(f"drive.interface must be 'virtual' for backend 'can_pybullet' (the "
                           f"simulated nodes run in this process), got {config.interface!r}")
-    return DeviceConfig(name, target, config)
+    return DeviceConfig(name, target, config, kind)
 
 
 def _resolve(path: str, base: Path) -> str:
@@ -312,3 +290,31 @@ def load_config(path: str | Path) -> RobotConfig:
     """
     path = Path(path)
     return config_from_dict(load_toml(path), path.parent, str(path))
+
+
+def apply_overrides(cfg, record=None, trials=None, controller=None, duration=None,
+                    telemetry=None, key_file=None, overwrite=None, keep_files=None,
+                    keep_gib=None):
+    """The config with the command-line overrides applied (validated again)."""
+    given = {"trials": trials, "duration_s": duration, "record": record,
+             "overwrite": overwrite, "keep_files": keep_files, "keep_gib": keep_gib}
+    tel = cfg.telemetry
+    try:
+        run = dataclasses.replace(cfg.run, **{k: v for k, v in given.items() if v is not None})
+        if telemetry is not None or key_file is not None:
+            tel = dataclasses.replace(
+                tel, enabled=tel.enabled or telemetry is not None,
+                url=telemetry if telemetry is not None else tel.url,
+                key_file=str(Path(key_file).expanduser()) if key_file is not None
+                else tel.key_file)
+    except ValueError as err:
+        raise ConfigError(f"command line: {err}") from err
+    ctl = cfg.controller
+    if controller in ("scripted", "explore"):
+        ctl = dataclasses.replace(ctl, kind=controller, policy="")
+    elif controller is not None:
+        ctl = dataclasses.replace(ctl, kind="learned", policy=controller)
+    sim = cfg.sim
+    if ctl.kind == "explore" and sim is not None:
+        sim = dataclasses.replace(sim, keeper_speed=1.0)  # identification: keeper at full speed
+    return dataclasses.replace(cfg, run=run, controller=ctl, sim=sim, telemetry=tel)

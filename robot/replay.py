@@ -217,7 +217,7 @@ def build_controller(meta: dict, attachments: dict):
     if cfg.kind == "explore":
         return ExploreController(cfg.explore), "explore"
     from learning.controller import LearnedController
-    from robot.commands.run import POLICY_ATTACHMENT
+    from robot.assemble import POLICY_ATTACHMENT
 
     data = attachments.get(POLICY_ATTACHMENT)
     if data is None:

@@ -65,3 +65,31 @@ def apply_helper_priority(threads, priority: int) -> list[str]:
         except (OSError, AttributeError) as err:
             notes.append(f"helper thread {th.name}: real-time priority not applied ({err})")
     return notes
+
+
+def measure_machine_floor(cfg, clock, log) -> dict | None:
+    """On the wall clock: the jitter of an empty loop at the loop's rate, before the devices
+    are opened (their threads are not running yet; a simulator child already is), with the
+    loop thread's real-time priority and pinning when they are permitted (then restored, so
+    that the threads started next do not inherit them)."""
+    from robot.timing import is_lockstep, measure_floor
+
+    if is_lockstep(clock) or cfg.run.floor_s <= 0:
+        return None
+    affinity = os.sched_getaffinity(0) if hasattr(os, "sched_getaffinity") else None
+    notes = apply_realtime(cfg.loop.rt_priority, cfg.loop.cpu)
+    try:
+        floor = measure_floor(cfg.loop.rate_hz, cfg.run.floor_s)
+    finally:
+        if cfg.loop.rt_priority > 0 and hasattr(os, "sched_setscheduler"):
+            try:
+                os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+            except OSError:
+                pass
+        if affinity is not None and cfg.loop.cpu >= 0:
+            os.sched_setaffinity(0, affinity)
+    how = "; ".join(n for n in notes if "not applied" not in n) or "normal priority"
+    log(f"machine floor (an empty {cfg.loop.rate_hz:g} Hz loop, {cfg.run.floor_s:g} s, {how}): "
+        f"period jitter median {floor['median']:.3f} / p99 {floor['p99']:.3f} ms")
+    floor["scheduling"] = how
+    return floor

@@ -66,8 +66,8 @@ def _say(msg: str) -> None:
 def run(args: argparse.Namespace) -> int:
     from learning.options import profile_from_args
     from learning.train import build_model, evaluate, save_model, train
-    from robot.commands.run import apply_overrides, run_config
-    from robot.config import load_config
+    from robot.assemble import run_config
+    from robot.config import apply_overrides, load_config
     from robot.timing import format_summary
 
     out = Path(args.out).resolve()

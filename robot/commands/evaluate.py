@@ -1,11 +1,14 @@
 """``soccerbot evaluate``: a learned policy closed-loop in the pybullet world, beside the fast
 simulator's rates for the same policy.
 
-Per keeper speed, ``--trials`` trials in :class:`sim.world.PybulletWorld` (DIRECT): every
-control period the learner's camera is rendered (``world.render``, TinyRenderer), the image
-goes through real perception (:func:`perception.extract_features`), the features through the
-policy's CVA estimators, quantiser and greedy modular Q policy
-(:class:`learning.controller.LearnedController`), and the action to the wheel modules. The
+Per keeper speed, ``--trials`` trials of the robot's own control loop
+(:class:`robot.loop.ControlLoop`, built by :func:`robot.assemble.run_config`) in lock-step
+with :class:`sim.world.PybulletWorld` (DIRECT, no wall clock): every control period the
+pybullet camera backend renders the learner's view (TinyRenderer), the image goes through
+real perception (:func:`perception.extract_features`), the features through the policy's CVA
+estimators, quantiser and greedy modular Q policy
+(:class:`learning.controller.LearnedController`), and the action through the 4WS kinematics
+and the safety monitor to the pybullet drive backend. The
 same policy is then evaluated in the fast simulator (``learning.train.evaluate``, greedy, the
 same start difficulty and speed). Diagnostics measured in the same pybullet trials: the
 perception features against the analytic projection of the true poses
@@ -109,71 +112,112 @@ def _parse(args) -> tuple[list[float], tuple[int, int]]:
     return speeds, (w, h)
 
 
+def _tally() -> dict:
+    return {"trials": 0, "goals": 0, "collided": 0, "outcomes": {}, "length_s": 0.0,
+            "frames": 0, "code_mismatch": 0, "vis_mismatch": dict.fromkeys(BLOCKS, 0),
+            "abs_err": dict.fromkeys(BLOCKS, 0.0), "err_frames": dict.fromkeys(BLOCKS, 0)}
+
+
+class _Probe:
+    """The learned controller, and at each of its decisions the diagnostics of the module
+    docstring: the features perception gave it against the analytic projection of the world's
+    true poses (lock-step: the world has not moved since the frame was rendered), and the
+    discrete state from each."""
+
+    def __init__(self, ctrl, camera, tally: dict) -> None:
+        self.ctrl, self.camera, self.tally = ctrl, camera, tally
+        self.truth, self.seen = ctrl.policy.coder(1), ctrl.policy.coder(1)
+        self.world = None  # the loop's world, set before the first trial
+
+    def reset(self) -> None:
+        self.ctrl.reset()
+        self.truth.reset()
+        self.seen.reset()
+
+    def act(self, features, stamp_ns: int) -> int:
+        import numpy as np
+
+        from learning.policy import action_codes
+        from sim.projection import project_features
+
+        f = np.asarray(features, float)
+        po = self.world.poses()
+        (lx, ly, lyaw), (bx, by), (kx, ky, kyaw) = po["learner"], po["ball"], po["keeper"]
+        g = np.concatenate(project_features(self.camera, lx, ly, lyaw, bx, by, kx, ky, kyaw),
+                           axis=1)[0]
+        u_prev = action_codes([self.ctrl.action])
+        a = self.ctrl.act(f, stamp_ns)
+        t = self.tally
+        seen = np.array(self.seen.codes(u_prev, f[None, :]))[:, 0]
+        true = np.array(self.truth.codes(u_prev, g[None, :]))[:, 0]
+        t["code_mismatch"] += int(np.any(seen != true))
+        for name, sl in BLOCKS.items():
+            vp, vt = f[sl][0] > 0, g[sl][0] > 0
+            t["vis_mismatch"][name] += int(vp != vt)
+            if vp and vt:
+                t["abs_err"][name] += float(np.abs(f[sl] - g[sl]).mean())
+                t["err_frames"][name] += 1
+        t["frames"] += 1
+        return a
+
+
+def loop_config(policy_path: str, speed: float, difficulty: float, n: int, seed: int,
+                resolution: tuple[int, int], pocket: bool, keeper: str):
+    """The robot config of ``n`` evaluation trials: the control loop in lock-step with the
+    pybullet world (drive, camera and clock its backends), deciding and running at the
+    policy's control period, with the robot's safety. The safety's speed limit is the
+    drive's (:data:`spec.kinematics.MODULE_SPEED_LIMIT_MPS`, the fastest wheel of any action),
+    so that turns are those the policy was trained on."""
+    from robot.config import config_from_dict
+    from spec.field import CONTROL_PERIOD_S, STEER_RATE_RPS
+    from spec.kinematics import MODULE_SPEED_LIMIT_MPS
+
+    return config_from_dict({
+        "run": {"clock": "sim", "trials": n},
+        "loop": {"rate_hz": 1.0 / CONTROL_PERIOD_S, "decision_period_s": CONTROL_PERIOD_S,
+                 "record_images_every": 0},
+        "safety": {"auto_arm": True, "require_gcs": False,
+                   "max_speed_mps": MODULE_SPEED_LIMIT_MPS, "max_steer_rate_rps": STEER_RATE_RPS},
+        "drive": {"backend": "pybullet"},
+        "camera": {"backend": "pybullet", "width": resolution[0], "height": resolution[1]},
+        "controller": {"kind": "learned", "policy": str(policy_path)},
+        "sim": {"keeper_speed": speed, "seed": seed, "difficulty": difficulty,
+                "learner_pocket": pocket, "keeper_rule": keeper},
+    })
+
+
 def pybullet_trials(policy_path: str, speed: float, difficulty: float, n: int, seed: int,
                     resolution: tuple[int, int]) -> dict:
-    """``n`` closed-loop trials in one world (one worker's share); raw tallies."""
-    import numpy as np
-
+    """``n`` closed-loop trials through the robot's control loop (one worker's share): raw
+    tallies."""
     from learning.controller import LearnedController
-    from learning.policy import action_codes
-    from perception import extract_features
+    from robot.assemble import run_config
     from sim.camera import DEFAULT_CAMERA
-    from sim.projection import project_features
-    from sim.world import PybulletWorld, WorldConfig
-    from spec.field import CONTROL_PERIOD_S
-    from spec.kinematics import ACTIONS, action_to_modules
 
-    cam = DEFAULT_CAMERA.with_resolution(*resolution)
     ctrl = LearnedController.load(policy_path)
-    truth, seen_coder = ctrl.policy.coder(1), ctrl.policy.coder(1)
-    tally = {"trials": 0, "goals": 0, "collided": 0, "outcomes": {}, "length_s": 0.0,
-             "frames": 0, "code_mismatch": 0,
-             "vis_mismatch": dict.fromkeys(BLOCKS, 0), "abs_err": dict.fromkeys(BLOCKS, 0.0),
-             "err_frames": dict.fromkeys(BLOCKS, 0)}
     pocket = bool(ctrl.policy.meta.get("pocket", False))  # the world it was trained for
     keeper = str(ctrl.policy.meta.get("keeper", "box"))
-    with PybulletWorld(WorldConfig(keeper_speed=speed, seed=seed, difficulty=difficulty,
-                                   learner_pocket=pocket, keeper_rule=keeper)) as w:
-        for _ in range(n):
-            w.reset()
-            ctrl.reset()
-            truth.reset()
-            seen_coder.reset()
-            collided = False
-            while not w.done:
-                f = extract_features(w.render(cam)).vector()
-                po = w.poses()
-                (lx, ly, lyaw), (bx, by), (kx, ky, kyaw) = po["learner"], po["ball"], po["keeper"]
-                g = np.concatenate(project_features(cam, lx, ly, lyaw, bx, by, kx, ky, kyaw),
-                                   axis=1)[0]
-                u_prev = action_codes([ctrl.action])
-                a = ctrl.act(f, w.time_ns)
-                # the same state pipeline on perception's and on the analytic features
-                seen = np.array(seen_coder.codes(u_prev, f[None, :]))[:, 0]
-                true = np.array(truth.codes(u_prev, g[None, :]))[:, 0]
-                tally["code_mismatch"] += int(np.any(seen != true))
-                for name, sl in BLOCKS.items():
-                    vp, vt = f[sl][0] > 0, g[sl][0] > 0
-                    tally["vis_mismatch"][name] += int(vp != vt)
-                    if vp and vt:
-                        tally["abs_err"][name] += float(np.abs(f[sl] - g[sl]).mean())
-                        tally["err_frames"][name] += 1
-                tally["frames"] += 1
-                w.apply_module_command("learner", *action_to_modules(ACTIONS[a].v,
-                                                                     ACTIONS[a].phi))
-                collided |= "collision" in w.step(CONTROL_PERIOD_S)
-            tally["trials"] += 1
-            tally["goals"] += int(w.outcome == "goal")
-            tally["collided"] += int(collided)
-            tally["outcomes"][w.outcome] = tally["outcomes"].get(w.outcome, 0) + 1
-            tally["length_s"] += (w.outcome_time_ns or w.time_ns) / 1e9
+    cfg = loop_config(policy_path, speed, difficulty, n, seed, resolution, pocket, keeper)
+    tally = _tally()
+    probe = _Probe(ctrl, DEFAULT_CAMERA.with_resolution(*resolution), tally)
+
+    def on_loop(loop) -> None:
+        probe.world = loop.camera.world
+
+    def on_trial(_i: int, outcome: str, events: list[str], world) -> None:
+        tally["trials"] += 1
+        tally["goals"] += int(outcome == "goal")
+        tally["collided"] += int("collision" in events)
+        tally["outcomes"][outcome] = tally["outcomes"].get(outcome, 0) + 1
+        tally["length_s"] += (world.outcome_time_ns or world.time_ns) / 1e9
+
+    run_config(cfg, log=lambda line: None, on_loop=on_loop, controller=probe,
+               on_trial=on_trial)
     return tally
 
 
 def _merge(parts: list[dict]) -> dict:
-    t = {"trials": 0, "goals": 0, "collided": 0, "outcomes": {}, "length_s": 0.0, "frames": 0,
-         "code_mismatch": 0, "vis_mismatch": dict.fromkeys(BLOCKS, 0),
-         "abs_err": dict.fromkeys(BLOCKS, 0.0), "err_frames": dict.fromkeys(BLOCKS, 0)}
+    t = _tally()
     for p in parts:
         for k in ("trials", "goals", "collided", "length_s", "frames", "code_mismatch"):
             t[k] += p[k]

@@ -410,8 +410,8 @@ def explore_and_identify(config, folder: Path, trials: int = 20, duration_s: flo
     """
     import dataclasses
 
-    from robot.commands.run import apply_overrides, run_config
-    from robot.config import load_config
+    from robot.assemble import run_config
+    from robot.config import apply_overrides, load_config
 
     cfg = apply_overrides(load_config(config), record=f"{folder}/", trials=trials,
                           controller="explore", duration=duration_s)

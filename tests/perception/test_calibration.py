@@ -364,7 +364,7 @@ def _config(tmp_path, calibration: str):
 
 
 def test_the_robot_loop_perceives_with_the_configured_calibration(tmp_path):
-    from robot.commands.run import perceiver
+    from robot.assemble import perceiver
 
     img = next(im for im in _scene_with_masks() if extract_features(im).ball_visible)
     blind = default_calibration().replace(ball=(HsvRange(90, 91, 250, 255, 250, 255),))

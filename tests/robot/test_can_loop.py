@@ -17,7 +17,7 @@ from hal.can_drive import CanDriveConfig  # noqa: E402
 from hal.can_pybullet import make_can_sim  # noqa: E402
 from hal.fake import FakeCamera  # noqa: E402
 from robot import safety as S  # noqa: E402
-from robot.commands.run import run_config  # noqa: E402
+from robot.assemble import run_config  # noqa: E402
 from robot.config import load_config  # noqa: E402
 from robot.controllers import FORWARD, ConstantController  # noqa: E402
 from robot.loop import ControlLoop, LoopConfig  # noqa: E402

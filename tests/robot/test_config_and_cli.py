@@ -117,7 +117,7 @@ def test_a_policy_in_a_world_it_was_not_trained_for_is_a_config_error(tmp_path):
     import tomllib
 
     from learning.train import TrainConfig, build_model, train
-    from robot.commands.run import build_controller
+    from robot.assemble import build_controller
 
     models, quantiser = build_model(seed=0, n_trials=96, steps=150, pocket=True)
     res = train(models, quantiser, TrainConfig(trials=50, batch=50, max_speed=0.0,

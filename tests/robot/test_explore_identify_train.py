@@ -21,8 +21,8 @@ def explore_logs(tmp_path_factory):
     """``soccerbot run --controller explore --record DIR/`` on configs/sim.toml: 4 trials of
     12 s from the easy starts, at 10 Hz (one decision a cycle) and 160x120."""
     pytest.importorskip("pybullet", reason="the simulator (sim extra) is not installed")
-    from robot.commands.run import apply_overrides, run_config
-    from robot.config import load_config
+    from robot.assemble import run_config
+    from robot.config import apply_overrides, load_config
     from tests.robot.test_full_loop import easy
 
     folder = tmp_path_factory.mktemp("explore")
@@ -52,8 +52,8 @@ def test_explore_holds_random_actions_for_random_durations_with_the_keeper_at_fu
 def test_exploration_log_to_identify_to_short_train_to_the_learned_policy_in_the_loop(
         explore_logs, capsys):
     from logs import read_messages
-    from robot.commands.run import apply_overrides, run_config
-    from robot.config import load_config
+    from robot.assemble import run_config
+    from robot.config import apply_overrides, load_config
     from tests.robot.test_full_loop import easy
 
     folder, logs = explore_logs

@@ -11,8 +11,11 @@ import pytest
 pytest.importorskip("pybullet", reason="the simulator (sim extra) is not installed")
 
 from logs import read_messages  # noqa: E402
-from robot.commands.run import apply_overrides, run_config  # noqa: E402
-from robot.config import load_config  # noqa: E402
+from robot.assemble import run_config
+from robot.config import (
+    apply_overrides,  # noqa: E402
+    load_config,  # noqa: E402
+)
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 

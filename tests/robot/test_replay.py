@@ -28,7 +28,7 @@ CONTROLLER_META = {"controller": dataclasses.asdict(ControllerConfig())}
 def png_log(tmp_path_factory):
     """configs/sim.toml (pybullet, scripted) with every frame recorded as PNG."""
     pytest.importorskip("pybullet", reason="the simulator (sim extra) is not installed")
-    from robot.commands.run import run_config
+    from robot.assemble import run_config
     from robot.config import load_config
     from tests.robot.test_full_loop import easy
 

@@ -14,7 +14,7 @@ pytest.importorskip("pybullet", reason="the simulator (sim extra) is not install
 
 from logs import channels as ch  # noqa: E402
 from logs import read_messages  # noqa: E402
-from robot.commands.run import run_config  # noqa: E402
+from robot.assemble import run_config  # noqa: E402
 from robot.config import load_config  # noqa: E402
 from tests.robot.test_full_loop import easy  # noqa: E402
 

@@ -24,7 +24,7 @@ pytest.importorskip("can_remote", reason="python-can-remote is not installed "
 from hal.can_drive import CanDrive  # noqa: E402
 from hal.errors import ConfigError, DeviceNotConnectedError, DriveFaultError  # noqa: E402
 from hal.types import DriveCommand  # noqa: E402
-from robot.commands.run import run_config  # noqa: E402
+from robot.assemble import run_config  # noqa: E402
 from robot.config import config_from_dict  # noqa: E402
 from robot.sim_process import SimProcess  # noqa: E402
 from sim.world import WorldConfig  # noqa: E402
