@@ -19,8 +19,10 @@ $(STAMP): $(PY) pyproject.toml
 demo: $(STAMP)
 	$(VENV)/bin/soccerbot demo $(DEMO_ARGS)
 
+# ruff, and the import contract of the README's package table (pyproject [tool.importlinter])
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
+	$(VENV)/bin/lint-imports
 
 test: $(STAMP) lint
 	$(PY) -m pytest

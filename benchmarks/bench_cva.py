@@ -25,7 +25,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from learning import cva  # noqa: E402
+from learning import cva, cva_predict  # noqa: E402
 from learning import testing as cs  # noqa: E402
 from learning.cva import CvaModel, Scaling  # noqa: E402
 
@@ -39,7 +39,8 @@ def _raw_model(a, b, c, d, k) -> CvaModel:
 
 
 def _errors(model, ut, yt, ks=(1, 10)):
-    return [cva.nrmse(yt, cva.predict_k_step(model, ut, yt, k), burn_in=100) for k in ks]
+    return [cva_predict.nrmse(yt, cva_predict.predict_k_step(model, ut, yt, k), burn_in=100)
+            for k in ks]
 
 
 def order_selection(seeds: int) -> None:

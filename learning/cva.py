@@ -66,6 +66,8 @@ from pathlib import Path
 import numpy as np
 import scipy.linalg as sla
 
+from learning.cva_predict import innovation_cov
+
 FORMAT_VERSION = 1
 CRITERIA = ("aicc_knee", "aicc", "aic", "svc", "knee")
 _CHUNK_ROWS = 4096
@@ -560,15 +562,5 @@ def identify(inputs, outputs, lag: int | None = None, order: int | None = None,
     return fit(compute_moments(inputs, outputs, lag, max_lag), order=order,
                criterion=criterion, max_order=max_order, kalman=kalman, knee_ratio=knee_ratio)
 
-
-# Prediction helpers live in learning.cva_predict (kept here as names for convenience).
-from learning.cva_predict import (  # noqa: E402
-    innovation_cov,
-    kalman_states,
-    nrmse,
-    predict_k_step,
-)
-
 __all__ = ["CRITERIA", "CvaModel", "CvaMoments", "CvaWarning", "Scaling", "align_actions",
-           "compute_moments", "fit", "fit_scaling", "identify", "innovation_cov",
-           "kalman_states", "nrmse", "predict_k_step", "select_lag"]
+           "compute_moments", "fit", "fit_scaling", "identify", "select_lag"]

@@ -1,15 +1,31 @@
 """Prediction with an identified CVA model: Kalman predictor states, k-step predictions,
-NRMSE, and the innovation covariance used by AIC (see :mod:`learning.cva`)."""
+NRMSE, and the innovation covariance used by AIC (see :mod:`learning.cva`).
+
+This module imports nothing of :mod:`learning.cva` (which uses :func:`innovation_cov` while
+it fits): a model is anything with the :class:`StateSpaceModel` attributes, such as
+:class:`learning.cva.CvaModel`.
+"""
 
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
+from typing import Any, Protocol
 
 import numpy as np
 
-if TYPE_CHECKING:
-    from learning.cva import CvaModel
+
+class StateSpaceModel(Protocol):
+    """What prediction needs of a model: the innovation-form matrices ``A, B, C, D, K`` of the
+    scaled system, its order and output count, and the scaling of inputs and outputs."""
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    K: np.ndarray
+    order: int
+    n_outputs: int
+    scaling: Any
 
 
 def innovation_cov(mats: dict, trials: list[np.ndarray], m: int, burn_in: int,
@@ -80,7 +96,7 @@ def innovation_cov(mats: dict, trials: list[np.ndarray], m: int, burn_in: int,
     return acc / count, count
 
 
-def kalman_states(model: CvaModel, u: np.ndarray, y: np.ndarray) -> np.ndarray:
+def kalman_states(model: StateSpaceModel, u: np.ndarray, y: np.ndarray) -> np.ndarray:
     """One-step predicted states ``x(t|t-1)`` for t = 0..T (scaled model, x(0) = 0).
 
     Args:
@@ -99,7 +115,7 @@ def kalman_states(model: CvaModel, u: np.ndarray, y: np.ndarray) -> np.ndarray:
     return x
 
 
-def predict_k_step(model: CvaModel, u: np.ndarray, y: np.ndarray, k: int) -> np.ndarray:
+def predict_k_step(model: StateSpaceModel, u: np.ndarray, y: np.ndarray, k: int) -> np.ndarray:
     """k-step-ahead predictions ``ŷ(t | y(..t-k), u(..t))`` of one trial, raw units.
 
     Returns:

@@ -317,7 +317,7 @@ def _plots(model, out: Path) -> list[str]:
 
 def prediction_errors(model, us, fs) -> dict:
     """obj -> {k: mean NRMSE over trials} of each model's Kalman predictor (burn-in = lag)."""
-    from learning.cva import nrmse, predict_k_step
+    from learning.cva_predict import nrmse, predict_k_step
     from learning.local_model import OBJECT_SLICES
 
     out = {}

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from learning import cva
+from learning import cva, cva_predict
 from learning import testing as cs
 
 
@@ -46,8 +46,8 @@ def test_prediction_error_within_10pct_of_true_kalman_predictor(k):
         sys, us, ys, ut, yt = _data(6, 6, seed, trials=5, length=1000)
         model = cva.identify(us, ys)
         truth = cs.true_predictor(sys)
-        e_model = cva.nrmse(yt, cva.predict_k_step(model, ut, yt, k), burn_in=50)
-        e_true = cva.nrmse(yt, cva.predict_k_step(truth, ut, yt, k), burn_in=50)
+        e_model = cva_predict.nrmse(yt, cva_predict.predict_k_step(model, ut, yt, k), burn_in=50)
+        e_true = cva_predict.nrmse(yt, cva_predict.predict_k_step(truth, ut, yt, k), burn_in=50)
         assert e_model <= 1.10 * e_true, (seed, e_model, e_true)
 
 
@@ -89,8 +89,8 @@ def test_save_load_round_trip(tmp_path):
         np.testing.assert_array_equal(getattr(back, name), getattr(model, name))
     assert (back.lag, back.order) == (model.lag, model.order)
     assert back.info["orders"] == model.info["orders"]
-    np.testing.assert_allclose(cva.predict_k_step(back, ut, yt, 3),
-                               cva.predict_k_step(model, ut, yt, 3))
+    np.testing.assert_allclose(cva_predict.predict_k_step(back, ut, yt, 3),
+                               cva_predict.predict_k_step(model, ut, yt, 3))
 
 
 def test_load_rejects_other_versions(tmp_path):
