@@ -55,7 +55,7 @@ def show(name: str, wall: float, cpu: float, target: str) -> None:
           f"{cpu / cores:6.1f} s on {cores} idle cores")
 
 
-class Clock:
+class Stopwatch:
     """Wall and CPU (this process) time of a block."""
 
     def __enter__(self):
@@ -84,13 +84,13 @@ def measure_parts(profile_name: str, seed: int, variants: list[str]) -> dict:
     prof = Profile.load(profile_name)
     plan = make_plan(prof, n_seeds=1, first_seed=seed)
     specs = {s.variant: s for s in plan.runs()}
-    with Clock() as c:
+    with Stopwatch() as c:
         ident = identify_seed(seed, plan.profile)
     parts = {"identify": (c.cpu, c.wall)}
     print(f"identify seed {seed:<14} {c.wall:7.1f} s wall, CPU {c.cpu:7.1f} s", flush=True)
     runs = {}
     for v in variants:
-        with Clock() as c:
+        with Stopwatch() as c:
             rec = train_run(specs[v], ident["files"])["record"]
         # the run and its grid apart: the CPU time split as the record's wall times
         share = rec["wall_s"] / max(rec["wall_s"] + rec["eval_wall_s"], 1e-9)
@@ -100,7 +100,7 @@ def measure_parts(profile_name: str, seed: int, variants: list[str]) -> dict:
         print(f"run {v:<24} {c.wall:7.1f} s wall, CPU {c.cpu:7.1f} s: training {tc:6.1f} s "
               f"CPU ({rec['steps'] / 1e6:5.1f} M steps, {rec['steps'] / tc / 1e6:5.2f} M/s), "
               f"evaluation grid {c.cpu - tc:6.1f} s CPU", flush=True)
-    with Clock() as c:
+    with Stopwatch() as c:
         baseline_run(seed, plan.profile, plan.evaluation, BASELINES)
     parts["baselines"] = (c.cpu, c.wall)
     print(f"baselines {'x'.join(BASELINES):<18} {c.wall:7.1f} s wall, CPU {c.cpu:7.1f} s",

@@ -192,8 +192,8 @@ def main() -> int:
     a = ap.parse_args()
 
     from hal.fake import FakeCamera, FakeDrive
-    from robot.controllers import ScriptedController
     from robot.loop import ControlLoop, LoopConfig, apply_realtime
+    from robot.rule_controllers import ScriptedController
     from robot.safety import SafetyConfig, SafetyMonitor
     from robot.telemetry import MavlinkLink, TelemetryConfig
     from robot.timing import WallClock

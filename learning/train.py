@@ -31,7 +31,7 @@ Learning protocol (decisions; LEARNING-NOTES explains why each matters):
       Carlo), instead of the online one-step updates. Measured beside the paper's learner in
       ``experiments/learner/NOTEBOOK.md``.
     * ``eval_every``: periodic frozen-policy evaluations from the full start distribution
-      (their time is not counted in ``wall_s``), in ``RunResult.evals``; with ``keep_best``
+      (their time is not counted in ``wall_s``), in ``TrainResult.evals``; with ``keep_best``
       the policy returned is the best-evaluated of those snapshots (its trial and score in
       ``policy.meta["kept_snapshot"]``), not the last table. Why: on these aliased states the
       greedy table never settles (each update demotes the action just tried and failed), so
@@ -276,7 +276,7 @@ class TrainConfig:
 
 
 @dataclass
-class RunResult:
+class TrainResult:
     config: dict
     bins: list
     changes: list
@@ -533,7 +533,7 @@ def _hold_on(hold_on, q: ModularQ) -> dict | None:
 
 
 def train(models: dict, quantiser: Quantiser, cfg: TrainConfig, progress=None,
-          eval_trials: int = 2000) -> RunResult:
+          eval_trials: int = 2000) -> TrainResult:
     """One training run (see the module docstring). ``progress(row)`` is called per bin."""
     check_dim(cfg.dim, models["keeper"].order)
     t0 = time.perf_counter()
@@ -615,7 +615,7 @@ def train(models: dict, quantiser: Quantiser, cfg: TrainConfig, progress=None,
                                         "success": best[0]}
     evaluation = evaluate(policy, eval_trials, speed=sched.speed, seed=cfg.seed + 1,
                           epsilon=cfg.epsilon) if eval_trials else {}
-    return RunResult(asdict(cfg), bins.rows, [asdict(c) for c in sched.changes],
+    return TrainResult(asdict(cfg), bins.rows, [asdict(c) for c in sched.changes],
                      lem.changes if lem else [], evaluation, wall, steps, policy, evals)
 
 

@@ -60,7 +60,7 @@ class LoopResult:
 
 def build_controller(cfg):
     """The configured controller; a missing policy file is a :class:`ConfigError`."""
-    from robot.controllers import ExploreController, ScriptedController
+    from robot.rule_controllers import ExploreController, ScriptedController
 
     c = cfg.controller
     if c.kind == "scripted":

@@ -9,7 +9,7 @@ Layout (see ``configs/*.toml``)::
                  the backend's own <Class>Config keys (e.g. hal.can_drive.CanDriveConfig)
     [camera]     backend = "pybullet" | "opencv" | "fake" | "replay", then its config keys
     [controller] kind = "scripted" | "learned" | "explore", policy = PATH (learned), scripted
-                 gains, explore settings (robot.controllers.ExploreControllerConfig)
+                 gains, explore settings (robot.rule_controllers.ExploreControllerConfig)
     [telemetry]  robot.telemetry.TelemetryConfig
     [perception] calibration = FILE (``soccerbot calibrate``; default: the simulator's colours)
     [recorder]   logs.RecorderConfig (image format, chunk size, queues) of ``--record``
@@ -38,8 +38,8 @@ from hal.config import config_from_mapping, load_toml
 from hal.errors import ConfigError
 from hal.registry import BACKENDS, load_backend, needs_world
 from logs.recorder import RecorderConfig
-from robot.controllers import ExploreControllerConfig, ScriptedControllerConfig
 from robot.loop import LoopConfig
+from robot.rule_controllers import ExploreControllerConfig, ScriptedControllerConfig
 from robot.safety import SafetyConfig
 from robot.telemetry import TelemetryConfig
 
@@ -91,8 +91,8 @@ CONTROLLER_KINDS = ("scripted", "learned", "explore")
 @dataclass(frozen=True, slots=True)
 class ControllerConfig:
     """Attributes:
-        kind: ``"scripted"`` (robot.controllers.ScriptedController), ``"learned"``, or
-            ``"explore"`` (robot.controllers.ExploreController: random actions held for
+        kind: ``"scripted"`` (robot.rule_controllers.ScriptedController), ``"learned"``, or
+            ``"explore"`` (robot.rule_controllers.ExploreController: random actions held for
             random durations, to record data for identification).
         policy: policy file for ``"learned"`` (learning.controller.LearnedController.load).
         scripted: gains of the scripted controller.

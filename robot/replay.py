@@ -204,7 +204,7 @@ def build_controller(meta: dict, attachments: dict):
     """The controller a run used, from its metadata (and the policy attached to the log)."""
     from hal.config import config_from_mapping
     from robot.config import ControllerConfig
-    from robot.controllers import ExploreController, ScriptedController
+    from robot.rule_controllers import ExploreController, ScriptedController
 
     raw = meta.get("controller")
     if raw is None:

@@ -1,9 +1,24 @@
 """Clocks for the control loop and the loop's timing statistics.
 
-The loop takes its clock as an argument (DESIGN.md): :class:`WallClock` on the robot
-(``time.monotonic_ns`` and absolute-deadline sleeps), a lock-step simulator clock in the sim
-(``hal.pybullet_backends.SimClock``: ``sleep_until`` steps the physics), and
-:class:`ManualClock` (simulated time with no physics behind it, for the fake backends).
+The loop takes its clock as an argument (:class:`Clock`: ``now_ns`` and absolute-deadline
+``sleep_until``), so that one loop runs on the robot, in lock-step with a simulator and in
+tests. Each clock is a different answer to "what moves while the loop sleeps":
+
+==============================================  ==============================================
+clock                                           while the loop sleeps
+==============================================  ==============================================
+:class:`WallClock`                              real time passes (the robot)
+:class:`ManualClock`                            nothing: time jumps to the deadline (fakes)
+``hal.pybullet_backends.SimClock``              the pybullet world is stepped (lock-step)
+``hal.can_pybullet.CanPybulletClock``           the world and its simulated CAN nodes are
+                                                stepped (lock-step)
+:class:`RealTimeSimClock`                       real time; the world is stepped to catch up
+:class:`ThreadedSimClock`                       real time; a thread steps the world and nodes
+``robot.sim_process.SimProcessClock``           real time; a child process steps the world
+==============================================  ==============================================
+
+Those that step a world live beside it (``hal``, ``robot.sim_process``); :func:`is_lockstep`
+tells the two families apart.
 """
 
 from __future__ import annotations

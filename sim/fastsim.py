@@ -115,14 +115,17 @@ import numpy as np
 
 from sim.camera import DEFAULT_CAMERA, CameraModel
 from sim.keeper import keeper_rule_edges, keeper_velocity
-from sim.robot_contact import BOX_REACH_M, POCKET_REACH_M, clamp_box, push_apart
+from sim.robot_contact import push_apart
 from sim.rules import (
+    BOX_REACH_M,
     CHASSIS_RECT,
     CONTACT_MARGIN_M,
     EVENT_GOAL,
     EVENT_TIMEOUT,
     POCKET_GUIDES,
+    POCKET_REACH_M,
     Starts,
+    clamp_box,
     sample_starts,
 )
 from sim.urdf import yaw_inertia_kgm2

@@ -27,9 +27,15 @@ import math
 import numba
 import numpy as np
 
-from sim.keeper import GUARD_X_MAX_M, GUARD_Y_MAX_M, KEEPER_GAIN_PER_S
+from sim.keeper import keeper_step_velocity
 from sim.numba_jit import jit
-from sim.rules import CONTACT_MARGIN_M, POCKET_GUIDES
+from sim.rules import (
+    BOX_REACH_M,
+    POCKET_GUIDES,
+    POCKET_REACH_M,
+    PUSH_GAP_M,
+    clamp_footprint,
+)
 from spec.field import (
     BALL_RADIUS_M,
     GOAL_HALF_WIDTH_M,
@@ -44,18 +50,12 @@ from spec.field import (
 )
 
 _HL, _HW, _R = ROBOT_LENGTH_M / 2, ROBOT_WIDTH_M / 2, BALL_RADIUS_M
-_BOX_REACH_M = 2 * math.hypot(_HL, _HW) + CONTACT_MARGIN_M
 #: a ball penetrating a rectangle by less than this (m) is not in contact: a ball left exactly
 #: touching (pushed out by one contact, squeezed against another) is then not re-decided by
 #: rounding, which differs between this kernel and the numpy oracle
 _TOUCH_TOL_M = 1e-9
 _GL = POCKET_GUIDE_LENGTH_M
 _GUIDES = np.asarray(POCKET_GUIDES, dtype=float)  #: (2, 4): centre x, y, half length, width
-#: learner-keeper centre distance beyond which a guide cannot touch the keeper's box
-_POCKET_REACH_M = math.hypot(_HL + _GL, _HW) + math.hypot(_HL, _HW) + CONTACT_MARGIN_M
-#: robots pushed apart end this far apart (m): then they no longer overlap whatever the
-#: rounding (which differs between this kernel and the numpy oracle)
-_PUSH_GAP_M = 1e-6
 _POS = np.asarray(MODULE_POSITIONS_M, dtype=float)
 _POS_NORM = float(_POS[:, 0] @ _POS[:, 0] + _POS[:, 1] @ _POS[:, 1])
 
@@ -83,18 +83,6 @@ def _slew(cur, target, rdt):
         mv = math.copysign(rdt, mv)
         end = cur + mv
     return end, end - mv * abs(mv) / (2 * rdt)
-
-
-@numba.njit(inline="always")
-def _clamp_box(x, y, c, s, fwd):
-    """Clamp a robot's centre (heading cosine, sine ``c, s``) so that its footprint stays in
-    the walls: the chassis box, reaching ``fwd`` further forward (the pocket guides; 0: none)."""
-    ac, as_ = abs(c), abs(s)
-    hl = _HL + fwd / 2
-    ex, ey = hl * ac + _HW * as_, hl * as_ + _HW * ac
-    ox, oy = c * (fwd / 2), s * (fwd / 2)  # footprint centre from the robot centre
-    return (_clip(x, -HALF_LENGTH_M + ex - ox, HALF_LENGTH_M - ex - ox),
-            _clip(y, -HALF_WIDTH_M + ey - oy, HALF_WIDTH_M - ey - oy))
 
 
 @numba.njit(inline="always")
@@ -368,18 +356,13 @@ def physics_step(actions, live, substeps, params, mod_speed, mod_steer, arc, kee
             elif nyaw <= -math.pi:
                 nyaw += 2 * math.pi
             nc, ns = (math.cos(nyaw), math.sin(nyaw)) if dth != 0 else (c, s)
-            nlx, nly = _clamp_box(lx[i] + c * dxb - s * dyb, ly[i] + s * dxb + c * dyb, nc, ns,
+            nlx, nly = clamp_footprint(lx[i] + c * dxb - s * dyb, ly[i] + s * dxb + c * dyb, nc, ns,
                                   fwd)
             # Keeper: crab toward the clamped ball, along its slewed wheels.
             kvx = kvy = 0.0
             if vmax > 0:
-                tx = _clip(bx[i], front_x, GUARD_X_MAX_M) if bx[i] >= front_x else wait_x
-                ty = _clip(by[i], -GUARD_Y_MAX_M, GUARD_Y_MAX_M)
-                kvx, kvy = KEEPER_GAIN_PER_S * (tx - kx[i]), KEEPER_GAIN_PER_S * (ty - ky[i])
-                norm = math.hypot(kvx, kvy)
-                if norm > vmax:
-                    sc = vmax / max(norm, 1e-12)
-                    kvx, kvy = kvx * sc, kvy * sc
+                kvx, kvy = keeper_step_velocity(kx[i], ky[i], bx[i], by[i], vmax, front_x,
+                                                wait_x)
                 bvx_k, bvy_k = kc * kvx + ks * kvy, -ks * kvx + kc * kvy
                 speed = math.hypot(bvx_k, bvy_k)
                 ang = math.atan2(bvy_k, bvx_k)
@@ -394,17 +377,17 @@ def physics_step(actions, live, substeps, params, mod_speed, mod_steer, arc, kee
                 kvx, kvy = kc * vx - ks * vy, ks * vx + kc * vy
             else:  # standing: the wheels still turn to the last commanded angle
                 ksteer[i] = _slew(ksteer[i], ktarget[i], rdt)[0]
-            nkx, nky = _clamp_box(kx[i] + kvx * dt, ky[i] + kvy * dt, kc, ks, 0.0)
+            nkx, nky = clamp_footprint(kx[i] + kvx * dt, ky[i] + kvy * dt, kc, ks, 0.0)
             # Robots push each other apart (the learner's chassis box or one of its guides).
             lom = om
             ddx, ddy = nkx - nlx, nky - nly
             # hypot(ddx, ddy) >= max(|ddx|, |ddy|): far pairs skip it (same decisions)
-            far = abs(ddx) >= _POCKET_REACH_M or abs(ddy) >= _POCKET_REACH_M
-            dist = _POCKET_REACH_M if far else math.hypot(ddx, ddy)
+            far = abs(ddx) >= POCKET_REACH_M or abs(ddy) >= POCKET_REACH_M
+            dist = POCKET_REACH_M if far else math.hypot(ddx, ddy)
             hit = False
-            if dist < (_POCKET_REACH_M if pocket else _BOX_REACH_M):
+            if dist < (POCKET_REACH_M if pocket else BOX_REACH_M):
                 for r in range(nrect):
-                    if r == 0 and not dist < _BOX_REACH_M:
+                    if r == 0 and not dist < BOX_REACH_M:
                         continue
                     ox, oy, hl, hw = _learner_rect(r)
                     depth, nx, ny, axis = _rect_box_depth(nlx, nly, nc, ns, ox, oy, hl, hw, nkx,
@@ -422,7 +405,7 @@ def physics_step(actions, live, substeps, params, mod_speed, mod_steer, arc, kee
                         px, py = _contact_point(nkx, nky, kc, ks, _HL, _HW, rcx, rcy, nc, ns,
                                                 hl, hw, -nx, -ny)
                     arm = (px - nlx) * ny - (py - nly) * nx
-                    h = (depth + _PUSH_GAP_M) / (2.0 + arm * arm / gyr2)
+                    h = (depth + PUSH_GAP_M) / (2.0 + arm * arm / gyr2)
                     nlx, nly, nkx, nky = nlx - h * nx, nly - h * ny, nkx + h * nx, nky + h * ny
                     turn = -h * arm / gyr2
                     nyaw += turn
@@ -434,8 +417,8 @@ def physics_step(actions, live, substeps, params, mod_speed, mod_steer, arc, kee
                     lom += turn / dt
             if hit:
                 overlap[i] = True
-                clx, cly = _clamp_box(nlx, nly, nc, ns, fwd)
-                ckx, cky = _clamp_box(nkx, nky, kc, ks, 0.0)
+                clx, cly = clamp_footprint(nlx, nly, nc, ns, fwd)
+                ckx, cky = clamp_footprint(nkx, nky, kc, ks, 0.0)
                 stuck = False
                 if clx != nlx or cly != nly or ckx != nkx or cky != nky:  # a wall in the way
                     nlx, nly, nkx, nky = clx, cly, ckx, cky

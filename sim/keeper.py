@@ -1,8 +1,9 @@
 """The goalkeeper's behaviour: move to the ball at ``speed_fraction * VMAX_MPS``.
 
-A pure function used by the pybullet world and by the fast simulator alike, so both keepers
-behave the same. Decisions (documented because the paper says only "a basic behaviour of
-moving to the ball"):
+One definition (:func:`keeper_step_velocity`) used by the pybullet world, the fast
+simulator's compiled kernel and its numpy oracle alike, so all keepers behave the same.
+Decisions (documented because the paper says only "a basic behaviour of moving to the
+ball"):
 
 * The keeper chases the ball inside its guard area (a box in front of its goal): its target
   is the ball's position clamped into that box. Outside the box it waits, at the box's front
@@ -19,8 +20,12 @@ moving to the ball"):
 
 from __future__ import annotations
 
+import math
+
+import numba
 import numpy as np
 
+from sim.numba_jit import jit
 from spec.field import GOAL_HALF_WIDTH_M, GOAL_LINE_X_M, ROBOT_LENGTH_M, VMAX_MPS
 
 #: Guard area (world frame): the box the keeper's centre stays in.
@@ -47,31 +52,54 @@ def keeper_rule_edges(rule: str) -> tuple[float, float]:
             from None
 
 
-def keeper_target(ball_x, ball_y, front_x: float = GUARD_X_MIN_M, wait_x: float = GUARD_X_MIN_M):
-    """Where the keeper heads for (arrays ok): the ball clamped into the guard area while the
-    ball is in it (``ball_x >= front_x``), else ``(wait_x, ball_y)``, y clamped to the area
-    (:data:`KEEPER_RULES`)."""
-    ball_x = np.asarray(ball_x, float)
-    tx = np.where(ball_x >= front_x, np.clip(ball_x, front_x, GUARD_X_MAX_M), wait_x)
-    ty = np.clip(ball_y, -GUARD_Y_MAX_M, GUARD_Y_MAX_M)
-    return tx, ty
+@numba.njit(inline="always")
+def keeper_step_velocity(keeper_x: float, keeper_y: float, ball_x: float, ball_y: float,
+                         vmax_mps: float, front_x: float, wait_x: float) -> tuple[float, float]:
+    """The keeper's rule for one keeper (scalars; compiled, and inlined into the fast
+    simulator's kernel): the world-frame velocity command towards its target, saturated at
+    ``vmax_mps``.
+
+    The target is the ball clamped into the guard area while the ball is in it
+    (``ball_x >= front_x``), else ``(wait_x, ball_y)``, y clamped to the area
+    (:data:`KEEPER_RULES`); the command is :data:`KEEPER_GAIN_PER_S` times the distance.
+
+    Returns:
+        ``(vx_world_mps, vy_world_mps)``.
+    """
+    tx = min(max(ball_x, front_x), GUARD_X_MAX_M) if ball_x >= front_x else wait_x
+    ty = min(max(ball_y, -GUARD_Y_MAX_M), GUARD_Y_MAX_M)
+    vx, vy = KEEPER_GAIN_PER_S * (tx - keeper_x), KEEPER_GAIN_PER_S * (ty - keeper_y)
+    norm = math.hypot(vx, vy)
+    if norm > vmax_mps:
+        sc = vmax_mps / max(norm, 1e-12)
+        vx, vy = vx * sc, vy * sc
+    return vx, vy
+
+
+@jit
+def _keeper_velocities(kx, ky, bx, by, vmax, front_x, wait_x, out_x, out_y):
+    for i in range(kx.shape[0]):
+        out_x[i], out_y[i] = keeper_step_velocity(kx[i], ky[i], bx[i], by[i], vmax[i],
+                                                  front_x, wait_x)
 
 
 def keeper_velocity(keeper_x, keeper_y, ball_x, ball_y, speed_fraction,
                     rule: tuple[float, float] = KEEPER_RULES["box"]):
-    """World-frame velocity command of the keeper, saturated at ``speed_fraction * VMAX``,
-    towards :func:`keeper_target` under ``rule`` (``(front_x, wait_x)``).
+    """World-frame velocity command of the keeper(s) under ``rule`` (``(front_x, wait_x)``),
+    saturated at ``speed_fraction * VMAX_MPS``: :func:`keeper_step_velocity` over arrays.
 
     Returns:
         ``(vx_world_mps, vy_world_mps)``, broadcast over the inputs.
     """
-    tx, ty = keeper_target(np.asarray(ball_x, float), np.asarray(ball_y, float), *rule)
-    dx, dy = tx - keeper_x, ty - keeper_y
-    vx, vy = KEEPER_GAIN_PER_S * dx, KEEPER_GAIN_PER_S * dy
-    vmax = np.clip(np.asarray(speed_fraction, float), 0.0, 1.0) * VMAX_MPS
-    norm = np.hypot(vx, vy)
-    scale = np.where(norm > vmax, vmax / np.maximum(norm, 1e-12), 1.0)
-    return vx * scale, vy * scale
+    kx, ky, bx, by, sf = np.broadcast_arrays(*(np.asarray(v, float) for v in (
+        keeper_x, keeper_y, ball_x, ball_y, speed_fraction)))
+    shape = kx.shape
+    vmax = np.clip(sf, 0.0, 1.0).ravel() * VMAX_MPS
+    out_x, out_y = np.empty(vmax.shape), np.empty(vmax.shape)
+    _keeper_velocities(np.ascontiguousarray(kx).ravel(), np.ascontiguousarray(ky).ravel(),
+                       np.ascontiguousarray(bx).ravel(), np.ascontiguousarray(by).ravel(),
+                       vmax, float(rule[0]), float(rule[1]), out_x, out_y)
+    return out_x.reshape(shape), out_y.reshape(shape)
 
 
 def world_to_body(vx_world, vy_world, yaw):

@@ -7,26 +7,20 @@ from __future__ import annotations
 
 import numpy as np
 
-from sim.rules import CHASSIS_RECT, CONTACT_MARGIN_M, rects_touch
+from sim.rules import (
+    BOX_REACH_M,
+    CHASSIS_RECT,
+    POCKET_REACH_M,
+    PUSH_GAP_M,
+    clamp_box,
+    rects_touch,
+)
 from spec.field import (
-    HALF_LENGTH_M,
-    HALF_WIDTH_M,
-    POCKET_GUIDE_LENGTH_M,
     ROBOT_LENGTH_M,
     ROBOT_WIDTH_M,
 )
 
 _HL, _HW = ROBOT_LENGTH_M / 2, ROBOT_WIDTH_M / 2
-#: centre distance beyond which two chassis boxes cannot touch (within the margin)
-BOX_REACH_M = 2 * np.hypot(_HL, _HW) + CONTACT_MARGIN_M
-#: learner-keeper centre distance beyond which a pocket guide cannot touch the keeper's box
-POCKET_REACH_M = (np.hypot(_HL + POCKET_GUIDE_LENGTH_M, _HW) + np.hypot(_HL, _HW)
-                  + CONTACT_MARGIN_M)
-#: robots pushed apart end this far apart (m): then they no longer overlap whatever the
-#: rounding (the kernel's ``_PUSH_GAP_M``)
-PUSH_GAP_M = 1e-6
-
-
 def push_apart(live, prev, new, kvx, kvy, om, rects, fwd, gyr2, dt):
     """Live robots whose new poses overlap push each other apart, in place: for each of
     the learner's rectangles in turn that overlaps the keeper's box, an impulse at the
@@ -173,15 +167,3 @@ def contact_point(rx, ry, rc, rs, rhl, rhw, ix, iy, ic, is_, ihl, ihw, nx, ny):
     deeper = dp >= dq
     return (np.where(both, (dp * px + dq * qx) / w, np.where(deeper, px, qx)),
             np.where(both, (dp * py + dq * qy) / w, np.where(deeper, py, qy)))
-
-
-def clamp_box(x, y, yaw, fwd: float = 0.0):
-    """Keep a robot's centre so that its footprint stays inside the field walls: the chassis
-    box, reaching ``fwd`` (m) further forward (the learner's pocket guides)."""
-    c, s = np.cos(yaw), np.sin(yaw)
-    ac, as_ = np.abs(c), np.abs(s)
-    hl = _HL + fwd / 2
-    ex, ey = hl * ac + _HW * as_, hl * as_ + _HW * ac
-    ox, oy = c * (fwd / 2), s * (fwd / 2)  # footprint centre from the robot centre
-    return (np.clip(x, -HALF_LENGTH_M + ex - ox, HALF_LENGTH_M - ex - ox),
-            np.clip(y, -HALF_WIDTH_M + ey - oy, HALF_WIDTH_M - ey - oy))

@@ -21,11 +21,14 @@ Events (checked after every control period, in this order of precedence):
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from sim.keeper import GUARD_X_MAX_M, KEEPER_YAW_RAD
+from sim.numba_jit import jit
 from spec.field import (
     BALL_RADIUS_M,
     GOAL_HALF_WIDTH_M,
@@ -267,3 +270,53 @@ def learner_touches_keeper(lx, ly, lyaw, kx, ky, kyaw, pocket: bool = True,
         touch = touch | rects_touch(lx, ly, lyaw, rect, kx, ky, kyaw, CHASSIS_RECT,
                                     margin=margin)
     return touch
+
+
+# --- robot footprints: the walls and contact reaches (the fast simulator's kernel and its
+# numpy oracle share these definitions) ------------------------------------------------------
+_HL, _HW = ROBOT_LENGTH_M / 2, ROBOT_WIDTH_M / 2
+#: centre distance beyond which two chassis boxes cannot touch (within the margin)
+BOX_REACH_M = 2 * math.hypot(_HL, _HW) + CONTACT_MARGIN_M
+#: learner-keeper centre distance beyond which a pocket guide cannot touch the keeper's box
+POCKET_REACH_M = (math.hypot(_HL + POCKET_GUIDE_LENGTH_M, _HW) + math.hypot(_HL, _HW)
+                  + CONTACT_MARGIN_M)
+#: robots pushed apart end this far apart (m): then they no longer overlap whatever the
+#: rounding (which differs between the kernel and the numpy oracle)
+PUSH_GAP_M = 1e-6
+
+
+@numba.njit(inline="always")
+def clamp_footprint(x: float, y: float, c: float, s: float, fwd: float) -> tuple[float, float]:
+    """Clamp a robot's centre (heading cosine, sine ``c, s``) so that its footprint stays
+    inside the field walls: the chassis box, reaching ``fwd`` (m) further forward (the pocket
+    guides; 0: none). Scalars; compiled, and inlined into the fast simulator's kernel.
+
+    Returns:
+        the clamped ``(x, y)``, m.
+    """
+    ac, as_ = abs(c), abs(s)
+    hl = _HL + fwd / 2
+    ex, ey = hl * ac + _HW * as_, hl * as_ + _HW * ac
+    ox, oy = c * (fwd / 2), s * (fwd / 2)  # footprint centre from the robot centre
+    return (min(max(x, -HALF_LENGTH_M + ex - ox), HALF_LENGTH_M - ex - ox),
+            min(max(y, -HALF_WIDTH_M + ey - oy), HALF_WIDTH_M - ey - oy))
+
+
+@jit
+def _clamp_footprints(x, y, c, s, fwd, out_x, out_y):
+    for i in range(x.shape[0]):
+        out_x[i], out_y[i] = clamp_footprint(x[i], y[i], c[i], s[i], fwd)
+
+
+def clamp_box(x, y, yaw, fwd: float = 0.0):
+    """:func:`clamp_footprint` over arrays of robots (heading ``yaw``, rad).
+
+    Returns:
+        the clamped ``(x, y)``, m, broadcast over the inputs.
+    """
+    x, y, yaw = np.broadcast_arrays(*(np.asarray(v, float) for v in (x, y, yaw)))
+    shape = x.shape
+    out_x, out_y = np.empty(x.size), np.empty(x.size)
+    _clamp_footprints(np.ascontiguousarray(x).ravel(), np.ascontiguousarray(y).ravel(),
+                      np.cos(yaw).ravel(), np.sin(yaw).ravel(), float(fwd), out_x, out_y)
+    return out_x.reshape(shape), out_y.reshape(shape)

@@ -72,7 +72,7 @@ from sim.keeper import (
     GUARD_X_MAX_M,
     KEEPER_YAW_RAD,
     keeper_rule_edges,
-    keeper_velocity,
+    keeper_step_velocity,
     world_to_body,
 )
 from sim.rules import CONTACT_MARGIN_M, EVENT_BALL_OUT, EVENT_GOAL, ball_event, sample_starts
@@ -103,6 +103,7 @@ from spec.field import (
     PHYSICS_STEP_S,
     STEER_RATE_RPS,
     TRIAL_TIMEOUT_S,
+    VMAX_MPS,
     WALL_HEIGHT_M,
     WALL_THICKNESS_M,
     WHEEL_RADIUS_M,
@@ -548,8 +549,9 @@ class PybulletWorld:
     def _keeper_behaviour(self) -> None:
         kx, ky, kyaw = self._pose("keeper")
         bx, by, _ = self._p.getBasePositionAndOrientation(self._ball)[0]
-        vxw, vyw = keeper_velocity(kx, ky, bx, by, self.config.keeper_speed,
-                                   keeper_rule_edges(self.config.keeper_rule))
+        vmax = min(max(float(self.config.keeper_speed), 0.0), 1.0) * VMAX_MPS
+        vxw, vyw = keeper_step_velocity(kx, ky, bx, by, vmax,
+                                        *keeper_rule_edges(self.config.keeper_rule))
         vx, vy = world_to_body(vxw, vyw, kyaw)
         speed, steer = twist_to_modules(vx, vy, 0.0, hold_steer_rad=self._targets["keeper"][1])
         self.apply_module_command("keeper", speed, steer)

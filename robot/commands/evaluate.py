@@ -186,7 +186,7 @@ def loop_config(policy_path: str, speed: float, difficulty: float, n: int, seed:
     })
 
 
-def pybullet_trials(policy_path: str, speed: float, difficulty: float, n: int, seed: int,
+def closed_loop_trials(policy_path: str, speed: float, difficulty: float, n: int, seed: int,
                     resolution: tuple[int, int]) -> dict:
     """``n`` closed-loop trials through the robot's control loop (one worker's share): raw
     tallies."""
@@ -266,11 +266,11 @@ def evaluate_policy(policy_path: Path, speeds, difficulty: float, trials: int,
     parts: dict[int, list] = {i: [] for i in range(len(speeds))}
     if workers <= 1:
         for si, a in jobs:
-            parts[si].append(pybullet_trials(*a))
+            parts[si].append(closed_loop_trials(*a))
             _say(stream, f"speed {speeds[si]:.1f}: {sum(p['trials'] for p in parts[si])} trials")
     else:
         with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn")) as pool:
-            futs = [(si, pool.submit(pybullet_trials, *a)) for si, a in jobs]
+            futs = [(si, pool.submit(closed_loop_trials, *a)) for si, a in jobs]
             for si, f in futs:
                 parts[si].append(f.result())
                 _say(stream, f"speed {speeds[si]:.1f}: "

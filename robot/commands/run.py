@@ -5,7 +5,7 @@
                   [--telemetry udpout:HOST:PORT|udpin:HOST:PORT] [--key-file FILE]
 
 ``--controller explore`` drives the paper's exploration for identification (random actions
-held for random durations, :class:`robot.controllers.ExploreController`); in the simulator it
+held for random durations, :class:`robot.rule_controllers.ExploreController`); in the simulator it
 also puts the keeper at full speed, as identification wants. Record it and hand the log to
 ``soccerbot identify``.
 

@@ -31,11 +31,11 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    return run_trials(trials=args.trials, policy=args.policy, keeper_speed=args.keeper_speed,
+    return world_trials(trials=args.trials, policy=args.policy, keeper_speed=args.keeper_speed,
                       seed=args.seed, gui=args.gui, out=args.out)
 
 
-def run_trials(trials: int, policy: str, keeper_speed: float, seed: int, gui: bool,
+def world_trials(trials: int, policy: str, keeper_speed: float, seed: int, gui: bool,
                out: str | Path) -> int:
     """Run ``trials`` trials and report them; returns the exit code (0 ok, 2 bad input).
 

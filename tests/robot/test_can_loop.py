@@ -19,8 +19,8 @@ from hal.fake import FakeCamera  # noqa: E402
 from robot import safety as S  # noqa: E402
 from robot.assemble import run_config  # noqa: E402
 from robot.config import load_config  # noqa: E402
-from robot.controllers import FORWARD, ConstantController  # noqa: E402
 from robot.loop import ControlLoop, LoopConfig  # noqa: E402
+from robot.rule_controllers import FORWARD, ConstantController  # noqa: E402
 from sim.world import PybulletWorld, WorldConfig  # noqa: E402
 from tests.robot.test_full_loop import SIM_TOPICS, check_log, easy  # noqa: E402
 

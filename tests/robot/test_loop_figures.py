@@ -9,8 +9,8 @@ import time
 
 from hal.fake import FakeCamera, FakeDrive
 from robot import safety as S
-from robot.controllers import ConstantController
 from robot.loop import ControlLoop, LoopConfig
+from robot.rule_controllers import ConstantController
 from robot.timing import IdleWindow, ManualClock, WallClock, format_summary, measure_floor
 
 

@@ -8,8 +8,8 @@ import pytest
 from hal.errors import DriveFaultError
 from hal.fake import FakeCamera, FakeDrive
 from robot import safety as S
-from robot.controllers import FORWARD, ConstantController
 from robot.loop import ControlLoop, LoopConfig
+from robot.rule_controllers import FORWARD, ConstantController
 from robot.timing import ManualClock
 
 PERIOD = LoopConfig().period_ns

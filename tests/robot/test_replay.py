@@ -15,9 +15,9 @@ from logs.recorder import Recorder, RecorderConfig
 from robot import safety as S
 from robot.cli import main
 from robot.config import ControllerConfig
-from robot.controllers import ConstantController
 from robot.loop import ControlLoop, LoopConfig
 from robot.replay import replay_log
+from robot.rule_controllers import ConstantController
 from robot.timing import ManualClock
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"

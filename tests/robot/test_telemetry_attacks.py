@@ -20,9 +20,9 @@ from hypothesis import strategies as st
 
 from hal.errors import ConfigError
 from hal.fake import FakeCamera, FakeDrive
-from robot.controllers import FORWARD, ConstantController
 from robot.loop import ControlLoop, LoopConfig
 from robot.mavlink_wire import TICKS_PER_S, signing_timestamp_now, state_path_for
+from robot.rule_controllers import FORWARD, ConstantController
 from robot.safety import SafetyMonitor
 from robot.telemetry import MavlinkLink, TelemetryConfig
 from robot.testing import ACCEPTED, DENIED, PASS, Gcs, start_link, wait_until
