@@ -5,7 +5,10 @@ oracle of the compiled kernel (``tests/sim/test_projection.py``) and as the "bef
 The compiled kernel in :mod:`sim.projection` must reproduce, to rounding, the numpy
 implementation it replaced. That implementation is kept here verbatim (helpers prefixed
 ``_ref_``; the only addition is the optional ``stats`` counters that show the edge cases were
-exercised). It is the oracle: do not "fix" it to match the package.
+exercised), except for the outlines and the polygon clipping to the image, which are the numpy
+functions :mod:`sim.projection` keeps for drawing (:func:`~sim.projection.project_outlines`,
+:func:`~sim.projection.clip_to_image`). It is the oracle: do not "fix" it to match the
+kernel.
 """
 
 from __future__ import annotations
@@ -13,64 +16,11 @@ from __future__ import annotations
 import numpy as np
 
 from sim.camera import CameraModel
-from sim.projection import MIN_AREA_FRAC
-from spec.field import (
-    BALL_RADIUS_M,
-    goal_mouth_corners,
-    robot_box_corners,
-)
+from sim.projection import clip_to_image, project_outlines
+from spec.features import MIN_AREA_FRAC
 
-_GOAL_CORNERS = np.array(goal_mouth_corners(), dtype=float)  # (4, 3) world
-_BOX_CORNERS = np.array(robot_box_corners(), dtype=float)  # (8, 3) robot frame
-_BOX_FACES = np.array([
-    [0, 1, 3, 2], [4, 5, 7, 6],  # bottom, top
-    [0, 1, 5, 4], [2, 3, 7, 6],  # front, back
-    [0, 2, 6, 4], [1, 3, 7, 5],  # left, right
-])
+
 # --- convex polygon helpers (vectorised; polygons may repeat vertices) ------------------------
-def _ref_clip_polygons(poly: np.ndarray, dist: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Clip convex polygons to the half-space ``dist >= 0`` (Sutherland-Hodgman, batched).
-
-    Args:
-        poly: vertices in cyclic order, shape (..., M, D); repeated vertices are allowed.
-        dist: signed distance of each vertex to the clipping plane, shape (..., M).
-
-    Returns:
-        ``(clipped, empty)``: vertices (..., M + 1, D), padded by repeating the first vertex,
-        and a mask (...) of polygons that were clipped away entirely.
-    """
-    inside = dist >= 0
-    n_in = inside.sum(axis=-1)
-    m = poly.shape[-2]
-    # Most polygons lie wholly on one side: pad those, clip only the rest (speed).
-    out = np.concatenate([poly, poly[..., :1, :]], axis=-2)
-    sel = (n_in > 0) & (n_in < m)
-    if sel.any():
-        p, dd, ins = poly[sel], dist[sel], inside[sel]
-        nxt, dn = np.roll(p, -1, axis=-2), np.roll(dd, -1, axis=-1)
-        cross = ins != (dn >= 0)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            t = np.where(cross, dd / (dd - dn), 0.0)
-        hit = p + t[..., None] * (nxt - p)
-        cand = np.stack([p, hit], axis=-2).reshape(p.shape[0], 2 * m, p.shape[-1])
-        keep = np.stack([ins, cross], axis=-1).reshape(p.shape[0], 2 * m)
-        order = np.argsort(~keep, axis=-1, kind="stable")[:, : m + 1]
-        q = np.take_along_axis(cand, order[..., None], axis=-2)
-        slot = np.arange(m + 1)
-        q = np.where((slot < keep.sum(axis=-1)[:, None])[..., None], q, q[:, :1, :])
-        out[sel] = q
-    return out, n_in == 0
-
-
-def _ref_clip_to_image(poly: np.ndarray, width: float, height: float):
-    """Clip 2-D convex polygons (..., M, 2) to ``[0, W] x [0, H]``; returns (poly, empty)."""
-    empty = np.zeros(poly.shape[:-2], dtype=bool)
-    for axis, lim, sign in ((0, 0.0, 1), (0, width, -1), (1, 0.0, 1), (1, height, -1)):
-        poly, e = _ref_clip_polygons(poly, sign * (poly[..., axis] - lim))
-        empty |= e
-    return poly, empty
-
-
 def _ref_polygon_area_centroid(poly: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Signed area (...) and centroid (..., 2) of 2-D polygons (..., M, 2) (shoelace)."""
     x, y = poly[..., 0], poly[..., 1]
@@ -84,90 +34,12 @@ def _ref_polygon_area_centroid(poly: np.ndarray) -> tuple[np.ndarray, np.ndarray
     return area, np.nan_to_num(c)
 
 
-def _ref_to_pixels(camera: CameraModel, pc: np.ndarray) -> np.ndarray:
-    z = np.maximum(pc[..., 2], 1e-9)
-    return np.stack([camera.cx + camera.fx * pc[..., 0] / z,
-                     camera.cy + camera.fy * pc[..., 1] / z], axis=-1)
-
-
 def _ref_normalise_xy(camera: CameraModel, uv: np.ndarray) -> np.ndarray:
     half = np.array([camera.width / 2, camera.height / 2])
     return (uv - half) / half
 
 
 # --- the three objects ----------------------------------------------------------------------
-def _ref_project_outlines(camera: CameraModel, learner_x, learner_y, learner_yaw, ball_x, ball_y,
-                     keeper_x, keeper_y, keeper_yaw) -> dict[str, np.ndarray]:
-    """The objects' outlines in pixels, before clipping to the image (shared by
-    :func:`reference_project_features` and the tests that draw synthetic images).
-
-    All pose arguments broadcast to one shape and are flattened to N scenes (metres, rad).
-
-    Returns:
-        dict with
-        ``ball_center`` (N, 2) px of the ellipse centre, ``ball_axes`` (N, 2) px semi-axes
-        (along the radial direction from the image centre, across it), ``ball_angle`` (N,) rad
-        of the major axis from +u, ``ball_ok`` (N,) the sphere is wholly in front of the camera,
-        ``ball_depth`` (N,) m; ``goal_poly`` (N, 5, 2) px (near-plane clipped), ``goal_ok`` (N,);
-        ``robot_faces`` (N, 6, 5, 2) px, ``robot_faces_ok`` (N, 6) facing and in front,
-        ``robot_depth`` (N,) m of the keeper's centre.
-    """
-    args = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in (
-        learner_x, learner_y, learner_yaw, ball_x, ball_y, keeper_x, keeper_y, keeper_yaw)))
-    lx, ly, lyaw, bx, by, kx, ky, kyaw = (a.reshape(-1) for a in args)
-    n = lx.shape[0]
-    near = camera.near_m
-    out: dict[str, np.ndarray] = {}
-
-    # Ball: the silhouette of a sphere is an ellipse with its major axis along the radial line.
-    ball_w = np.stack([bx, by, np.full(n, BALL_RADIUS_M)], axis=-1)[:, None, :]
-    c = camera.world_to_camera(ball_w, lx, ly, lyaw)[:, 0, :]
-    d = np.linalg.norm(c, axis=-1)
-    rho = np.hypot(c[:, 0], c[:, 1])
-    with np.errstate(divide="ignore", invalid="ignore"):
-        sin_a = np.clip(BALL_RADIUS_M / d, 0.0, 1.0)
-        cos_a = np.sqrt(1.0 - sin_a**2)
-        cos_t, sin_t = c[:, 2] / d, rho / d
-        denom = cos_t**2 - sin_a**2
-        ok = (d > BALL_RADIUS_M) & (c[:, 2] > near) & (denom > 1e-6)
-        denom = np.where(ok, denom, 1.0)
-        r0 = sin_t * cos_t / denom
-        a = sin_a * cos_a / denom
-        b = sin_a / np.sqrt(denom)
-        ex = np.where(rho > 1e-12, c[:, 0] / np.maximum(rho, 1e-12), 1.0)
-        ey = np.where(rho > 1e-12, c[:, 1] / np.maximum(rho, 1e-12), 0.0)
-    out["ball_center"] = np.stack([camera.cx + camera.fx * r0 * ex,
-                                   camera.cy + camera.fy * r0 * ey], axis=-1)
-    out["ball_axes"] = np.stack([a * camera.fx, b * camera.fx], axis=-1)
-    out["ball_angle"] = np.arctan2(ey, ex)
-    out["ball_ok"] = ok
-    out["ball_depth"] = c[:, 2]
-
-    # Goal mouth: a planar quadrilateral, clipped to the near plane.
-    gc = camera.world_to_camera(_GOAL_CORNERS[None], lx, ly, lyaw)  # (N, 4, 3)
-    gc, g_empty = _ref_clip_polygons(gc, gc[..., 2] - near)
-    out["goal_poly"] = _ref_to_pixels(camera, gc)
-    out["goal_ok"] = ~g_empty
-
-    # Keeper box: the silhouette of a convex body is the union of its camera-facing faces.
-    ck, sk = np.cos(kyaw)[:, None], np.sin(kyaw)[:, None]
-    bw = np.stack([kx[:, None] + ck * _BOX_CORNERS[:, 0] - sk * _BOX_CORNERS[:, 1],
-                   ky[:, None] + sk * _BOX_CORNERS[:, 0] + ck * _BOX_CORNERS[:, 1],
-                   np.broadcast_to(_BOX_CORNERS[:, 2], (n, 8))], axis=-1)
-    vc = camera.world_to_camera(bw, lx, ly, lyaw)  # (N, 8, 3)
-    faces = vc[:, _BOX_FACES, :]  # (N, 6, 4, 3)
-    centre = vc.mean(axis=1)[:, None, :]
-    fc = faces.mean(axis=2)
-    normal = np.cross(faces[:, :, 1] - faces[:, :, 0], faces[:, :, 3] - faces[:, :, 0])
-    outward = np.sign(np.einsum("nfk,nfk->nf", normal, fc - centre))
-    facing = np.einsum("nfk,nfk->nf", normal * outward[..., None], -fc) > 0
-    faces, f_empty = _ref_clip_polygons(faces, faces[..., 2] - near)
-    out["robot_faces"] = _ref_to_pixels(camera, faces)
-    out["robot_faces_ok"] = facing & ~f_empty
-    out["robot_depth"] = centre[:, 0, 2]
-    return out
-
-
 def _ref_point_in_convex(p: np.ndarray, poly: np.ndarray) -> np.ndarray:
     """Whether points (..., 2) lie in convex polygons (..., M, 2) of either orientation."""
     e = np.roll(poly, -1, axis=-2) - poly
@@ -193,14 +65,14 @@ def reference_project_features(camera: CameraModel, learner_x, learner_y, learne
         ``(ball (N, 4), goal (N, 11), robot (N, 5))`` float arrays, all-zero rows for objects
         not in view; plus the visibility array when ``return_visible``.
     """
-    o = _ref_project_outlines(camera, learner_x, learner_y, learner_yaw, ball_x, ball_y,
+    o = project_outlines(camera, learner_x, learner_y, learner_yaw, ball_x, ball_y,
                          keeper_x, keeper_y, keeper_yaw)
     w, h = float(camera.width), float(camera.height)
     img_area = w * h
     n = o["ball_ok"].shape[0]
 
     # Robot: sum of the clipped facing faces.
-    faces, f_empty = _ref_clip_to_image(o["robot_faces"], w, h)
+    faces, f_empty = clip_to_image(o["robot_faces"], w, h)
     fok = o["robot_faces_ok"] & ~f_empty
     f_area, f_c = _ref_polygon_area_centroid(faces)
     f_area = np.where(fok, np.abs(f_area), 0.0)
@@ -233,7 +105,7 @@ def reference_project_features(camera: CameraModel, learner_x, learner_y, learne
     robot[~r_vis] = 0.0
 
     # Goal: the clipped mouth polygon and its diagonal-extreme vertices.
-    gp, g_empty = _ref_clip_to_image(o["goal_poly"], w, h)
+    gp, g_empty = clip_to_image(o["goal_poly"], w, h)
     g_area, g_c = _ref_polygon_area_centroid(gp)
     g_area = np.where(o["goal_ok"] & ~g_empty, np.abs(g_area), 0.0)
     g_vis = g_area >= MIN_AREA_FRAC * img_area
