@@ -165,11 +165,16 @@ def loop_config(policy_path: str, speed: float, difficulty: float, n: int, seed:
                 resolution: tuple[int, int], pocket: bool, keeper: str):
     """The robot config of ``n`` evaluation trials: the control loop in lock-step with the
     pybullet world (drive, camera and clock its backends), deciding and running at the
-    policy's control period, with the robot's safety. The safety's speed limit is the
-    drive's (:data:`spec.kinematics.MODULE_SPEED_LIMIT_MPS`, the fastest wheel of any action),
-    so that turns are those the policy was trained on."""
+    policy's control period, with the robot's safety. The safety's limits are the drive's
+    own: speed :data:`spec.kinematics.MODULE_SPEED_LIMIT_MPS` (the fastest wheel of any
+    action; the robot's default, ``VMAX_MPS``, would slow the outer wheels of a turn),
+    and a speed and steering slew that let any action's set-points follow any other's within
+    one control period, so that the wheels change as fast as the drive lets them (the
+    steering joints slew at :data:`spec.field.STEER_RATE_RPS`), as in the fast simulator the
+    policy was trained in (the robot's default acceleration, 4 m/s^2, takes three periods to
+    reverse)."""
     from robot.config import config_from_dict
-    from spec.field import CONTROL_PERIOD_S, STEER_RATE_RPS
+    from spec.field import CONTROL_PERIOD_S, MODULE_STEER_LIMIT_RAD
     from spec.kinematics import MODULE_SPEED_LIMIT_MPS
 
     return config_from_dict({
@@ -177,7 +182,9 @@ def loop_config(policy_path: str, speed: float, difficulty: float, n: int, seed:
         "loop": {"rate_hz": 1.0 / CONTROL_PERIOD_S, "decision_period_s": CONTROL_PERIOD_S,
                  "record_images_every": 0},
         "safety": {"auto_arm": True, "require_gcs": False,
-                   "max_speed_mps": MODULE_SPEED_LIMIT_MPS, "max_steer_rate_rps": STEER_RATE_RPS},
+                   "max_speed_mps": MODULE_SPEED_LIMIT_MPS,
+                   "max_accel_mps2": 2 * MODULE_SPEED_LIMIT_MPS / CONTROL_PERIOD_S,
+                   "max_steer_rate_rps": 2 * MODULE_STEER_LIMIT_RAD / CONTROL_PERIOD_S},
         "drive": {"backend": "pybullet"},
         "camera": {"backend": "pybullet", "width": resolution[0], "height": resolution[1]},
         "controller": {"kind": "learned", "policy": str(policy_path)},
