@@ -3,7 +3,7 @@
 The paper's settings are the defaults: discount ``GAMMA = 0.9``, ``EPSILON = 0.1`` random
 actions (semi-uniform undirected exploration), reward ``+1`` for a goal and ``-0.3`` for a
 collision (:data:`REWARD_GOAL`, :data:`REWARD_COLLISION`). The learning rate is not given in
-the paper; ``ALPHA = 0.05`` (LEARNING-NOTES found it the best of 0.02..0.2).
+the paper; ``ALPHA = 0.05`` (the best of 0.02..0.2 in short runs of the paper's protocol).
 
 Batched updates (many trials update one table in the same step): the targets are computed
 from the table as it was before the batch, then every entry ``(s, a)`` hit by ``m`` updates

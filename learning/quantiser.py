@@ -18,8 +18,8 @@ Decisions:
       (``0 .. 3**k - 1``; the first component is the most significant digit, so adding a
       component ``k+1`` splits every old code ``c`` into the children ``3c, 3c+1, 3c+2``);
       out of view -> ``3**k`` (lost left) or ``3**k + 1`` (lost right), whatever the estimate.
-      Objects out of view get their own states instead of sharing the "far left" bin
-      (LEARNING-NOTES).
+      Objects out of view get their own states instead of sharing the "far left" bin, so
+      that the learner can tell "lost" from "far to the left".
     * Lost side: where the object was last seen (its image centroid x, feature 1 of its
       block: negative = left). An object never seen in a trial counts as lost left.
 """

@@ -5,7 +5,7 @@ updating one set of tables (batched updates, :mod:`learning.qlearning`). The lea
 the camera features (:mod:`learning.policy` state pipeline); nothing here reads the
 simulator's ground truth.
 
-Learning protocol (decisions; LEARNING-NOTES explains why each matters):
+Learning protocol (decisions; ``experiments/learner/NOTEBOOK.md`` measures what each is worth):
     * **State-action deviation**: an action is held until the discrete state changes or for
       at most ``hold_cap`` control periods; one Q step spans one such decision, the rewards
       inside it are summed, and gamma discounts per decision.
@@ -22,7 +22,7 @@ Learning protocol (decisions; LEARNING-NOTES explains why each matters):
       Why: with 1,024 trials in flight, the first trials to finish after a change are the
       quick successes begun under the old setting; counted in finishing order they raised
       the easy-missions level every 300 trials before any trial at the new level was
-      judged (session 3, ``experiments/learner/NOTEBOOK.md`` section 10).
+      judged (``experiments/learner/NOTEBOOK.md`` section 10.1).
     * ``learner="modular"`` (the paper's, :class:`learning.modular.ModularQ`) or ``"plain"``
       (the non-modular baseline: one table over ball x goal x keeper, summed rewards).
     * Named departure ``lam`` (default ``None`` = the paper's one-step Q-learning): each

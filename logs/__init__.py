@@ -1,7 +1,7 @@
 """Logs: MCAP recording, reading, replay and recovery.
 
-Imports nothing of the project (see DESIGN.md). The heavy parts (mcap, cv2, protobuf) are
-imported when first used.
+Imports nothing of the project (the import contract in ``pyproject.toml``). The heavy parts
+(mcap, cv2, protobuf) are imported when first used.
 
 * :class:`~logs.recorder.Recorder` - bounded hand-off + writer thread -> MCAP (zstd chunks);
   its settings and counters in :mod:`logs.recorder_config`.

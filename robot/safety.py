@@ -5,7 +5,7 @@ control loop every cycle; :class:`SafetyMonitor` holds the little state that mus
 (armed, e-stop latch, consecutive overruns) behind a lock, because the MAVLink thread arms,
 disarms and e-stops while the loop thread reads.
 
-Rules (issue 9):
+Rules:
     * Motion only when armed. Arming is refused while the e-stop is latched.
     * Stop the motors (zero speed, this cycle, without slew limiting) when
         - the newest camera frame is older than ``frame_timeout_s`` (200 ms),

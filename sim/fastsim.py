@@ -76,10 +76,10 @@ pybullet world has to agree with them):
   (0: the pybullet chassis-ball friction is low, and a gripping bumper sent the ball off
   sideways on turning pushes: -34 degrees against pybullet's -9).
   The learner's front face is a flat bumper: a ball touching it is pushed straight ahead,
-  along the robot's heading, which is what makes dribbling and shooting learnable (see
-  LEARNING-NOTES). A ball penetrating by less than 1e-9 m is not in contact, so that a ball
-  left exactly touching is not decided by rounding (which differs between the kernel and
-  the numpy oracle).
+  along the robot's heading, which is what makes dribbling and shooting learnable
+  (``experiments/learner/NOTEBOOK.md`` section 3). A ball penetrating by less than 1e-9 m is
+  not in contact, so that a ball left exactly touching is not decided by rounding (which
+  differs between the kernel and the numpy oracle).
 * A ball pinned between the learner and a wall stops the learner (it is moved back out of the
   ball), so the bumper cannot squeeze the ball through the wall.
 * Ball: rolls with a constant deceleration ``BALL_ROLL_DECEL_MPS2`` (measured in the pybullet

@@ -1,4 +1,4 @@
-"""Reproduction of the paper's Figures 4-8 and claims C1-C8 (issue 8).
+"""Reproduction of the paper's Figures 4-8 and claims C1-C8.
 
 :mod:`plan` (what runs), :mod:`adapter` (the one seam to :mod:`learning.train`),
 :mod:`executors` (local process pool or Ray), :mod:`sweep` (the runner and its progress

@@ -175,9 +175,9 @@ def test_no_other_socket_can_share_the_link_port(link, gcs, option):
     assert gcs.ack().result == ACCEPTED  # the traffic still reaches the link
 
 
-def readme_mavproxy_line() -> str:
-    """The MAVProxy command line of the README's robot section."""
-    lines = [x.strip() for x in (ROOT / "README.md").read_text().splitlines()
+def documented_mavproxy_line() -> str:
+    """The MAVProxy command line of the robot's page (docs/robot.md)."""
+    lines = [x.strip() for x in (ROOT / "docs" / "robot.md").read_text().splitlines()
              if x.strip().startswith("mavproxy.py --master=")]
     assert len(lines) == 1, lines
     return lines[0]
@@ -187,14 +187,14 @@ MAVPROXY = shutil.which("mavproxy.py") or str(Path(sys.executable).parent / "mav
 
 
 @pytest.mark.skipif(not Path(MAVPROXY).exists(), reason="mavproxy.py (MAVProxy) not installed")
-def test_mavproxy_with_the_readme_command_line_signs_arms_and_disarms(tmp_path):
+def test_mavproxy_with_the_documented_command_line_signs_arms_and_disarms(tmp_path):
     home = tmp_path / "home"
     folder = home / ".config" / "soccerbot"
     folder.mkdir(parents=True)
     key = write_key(folder)
     port = free_port()
     ln = start_link(key, url=f"udpout:127.0.0.1:{port}")
-    line = readme_mavproxy_line()
+    line = documented_mavproxy_line()
     assert "14550" in line
     env = dict(os.environ, HOME=str(home),
                PATH=f"{Path(MAVPROXY).parent}{os.pathsep}{os.environ.get('PATH', '')}")
