@@ -192,9 +192,10 @@ def main() -> int:
     a = ap.parse_args()
 
     from hal.fake import FakeCamera, FakeDrive
-    from robot.loop import ControlLoop, LoopConfig, apply_realtime
+    from robot.loop import ControlLoop, LoopConfig
     from robot.rule_controllers import ScriptedController
     from robot.safety import SafetyConfig, SafetyMonitor
+    from robot.scheduling import apply_realtime
     from robot.telemetry import MavlinkLink, TelemetryConfig
     from robot.timing import WallClock
 

@@ -55,7 +55,7 @@ import numpy as np
 from logs import channels as ch
 from logs.errors import LogWriteError, UnknownTopicError
 from logs.files import lock_file
-from logs.recorder_config import RecorderConfig, RecorderStats, rotated_path  # noqa: F401
+from logs.recorder_config import RecorderConfig, RecorderStats, rotated_path
 from logs.recorder_config import check_stamp as _check_stamp
 from logs.recorder_config import encode_image as _encode_image
 from logs.recorder_config import json_of as _json_of

@@ -39,7 +39,6 @@ import numpy as np
 from hal.errors import HalError
 from hal.types import DriveCommand, Frame
 from robot import safety as S
-from robot.scheduling import apply_helper_priority, apply_realtime  # noqa: F401 - re-export
 from robot.timing import Clock, IdleWindow, LoopStats, is_lockstep
 from spec.field import CONTROL_PERIOD_S
 from spec.kinematics import NUM_ACTIONS, twist_of_action, twist_to_modules

@@ -44,7 +44,7 @@ import numpy as np
 
 from sim.fastsim import FastSim
 from sim.keeper import GUARD_X_MAX_M, KEEPER_YAW_RAD
-from sim.rules import Starts, sample_starts, start_is_clear  # noqa: F401 (re-exported)
+from sim.rules import Starts, sample_starts, start_is_clear
 from spec.field import CONTROL_PERIOD_S, GOAL_HALF_WIDTH_M, HALF_WIDTH_M
 from spec.kinematics import ACTION_BY_NAME, ACTIONS, NUM_ACTIONS, action_to_modules
 
