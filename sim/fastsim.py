@@ -94,7 +94,8 @@ peaked at ~1.1 M trial-steps/s for the physics alone at batch 8192 after the ste
 added, against ~10 M for the kernel; with the camera features, the events
 (:func:`sim.fastsim_kernel.step_events`) and the resets the step runs at 2.7-3.5 M
 trial-steps/s at batch 8192, one core with the other busy, benchmarks/bench_fastsim.py). The
-numpy version stays as the oracle: a test checks that the two agree to 1e-9.
+numpy version stays as the oracle (:mod:`sim.testing.numpy_physics`): a test checks that the
+two agree to 1e-9.
 
 What a step costs besides the physics, and what was done about it (each change leaves every
 bit as it was; ``tests/sim/test_compiled_paths.py`` and ``tests/learning/test_seeded_runs.py``):
@@ -114,8 +115,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sim.camera import DEFAULT_CAMERA, CameraModel
-from sim.keeper import keeper_rule_edges, keeper_velocity
-from sim.robot_contact import push_apart
+from sim.keeper import keeper_rule_edges
 from sim.rules import (
     BOX_REACH_M,
     CHASSIS_RECT,
@@ -125,7 +125,6 @@ from sim.rules import (
     POCKET_GUIDES,
     POCKET_REACH_M,
     Starts,
-    clamp_box,
     sample_starts,
 )
 from sim.urdf import yaw_inertia_kgm2
@@ -133,10 +132,6 @@ from spec.features import FEATURE_DIM
 from spec.field import (
     BALL_RADIUS_M,
     CONTROL_PERIOD_S,
-    GOAL_HALF_WIDTH_M,
-    GOAL_LINE_X_M,
-    HALF_LENGTH_M,
-    HALF_WIDTH_M,
     POCKET_GUIDE_LENGTH_M,
     ROBOT_LENGTH_M,
     ROBOT_MASS_KG,
@@ -144,7 +139,7 @@ from spec.field import (
     STEER_RATE_RPS,
     TRIAL_TIMEOUT_S,
 )
-from spec.kinematics import ACTION_PHI, ACTION_V, NUM_ACTIONS, action_to_modules, modules_to_twist
+from spec.kinematics import ACTION_PHI, ACTION_V, NUM_ACTIONS, action_to_modules
 
 SUBSTEPS = 2  #: physics sub-steps per control period
 BALL_ROLL_DECEL_MPS2 = 0.2  #: rolling deceleration of the ball, m/s^2
@@ -189,6 +184,9 @@ class StepResult:
 
 #: Per-action module targets, each ``(NUM_ACTIONS, 4)``: rim speed (m/s), steering (rad).
 _MOD_SPEED, _MOD_STEER = action_to_modules(ACTION_V, ACTION_PHI)
+#: Other implementations of one physics sub-step, by name: ``step(sim, actions, live) ->
+#: overlap``; :mod:`sim.testing.numpy_physics` adds the numpy oracle as ``"numpy"``.
+PHYSICS: dict = {}
 
 
 class FastSim:
@@ -203,8 +201,9 @@ class FastSim:
         substeps: physics sub-steps per control period.
         difficulty: default start difficulty for :func:`sim.rules.sample_starts`.
         physics: ``"numba"`` (default: :func:`sim.fastsim_kernel.physics_step`, one compiled
-            loop over trials) or ``"numpy"`` (the batched-array implementation in this
-            class, kept as the kernel's oracle; several times slower).
+            loop over trials) or ``"numpy"`` (the batched-array implementation kept as the
+            kernel's oracle in :mod:`sim.testing.numpy_physics`, which registers it in
+            :data:`PHYSICS` when imported; several times slower).
         pocket: the learner has its ball-pocket guides; ``False`` (default): the flat
             bumper alone (module docstring says why;
             ``WorldConfig.learner_pocket`` is the pybullet world's switch).
@@ -227,8 +226,10 @@ class FastSim:
             raise ValueError(f"batch size n must be >= 1, got {n}")
         if int(substeps) < 1:
             raise ValueError(f"substeps must be >= 1, got {substeps}")
-        if physics not in ("numba", "numpy"):
-            raise ValueError(f"physics must be 'numba' or 'numpy', got {physics!r}")
+        if physics != "numba" and physics not in PHYSICS:
+            raise ValueError(f"physics must be 'numba' or one of {sorted(PHYSICS)} (the numpy "
+                             f"oracle registers 'numpy' when sim.testing.numpy_physics is "
+                             f"imported), got {physics!r}")
         self.n = int(n)
         self.physics = physics
         self.pocket = bool(pocket)
@@ -456,10 +457,10 @@ class FastSim:
     def _physics(self, a, live) -> np.ndarray:
         """All sub-steps of one control period; returns where the robots' bodies met
         (bool ``(n,)``, a new array)."""
-        if self.physics == "numpy":
+        if self.physics != "numba":
             overlap = np.zeros(self.n, dtype=bool)
             for _ in range(self.substeps):
-                overlap |= self._substep(a, live)
+                overlap |= PHYSICS[self.physics](self, a, live)
             return overlap
         from sim.fastsim_kernel import physics_step, settled_arcs
 
@@ -471,183 +472,6 @@ class FastSim:
                      self.lyaw, self.steer, self.kx, self.ky, self.kyaw, self.keeper_steer,
                      self._keeper_target, self.bx, self.by, self.bvx, self.bvy, overlap)
         return overlap
-
-    def _substep(self, a, live) -> np.ndarray:
-        """One physics sub-step; returns where the robots' bodies met."""
-        dt = self._dt
-        # Steering slews toward the action's angles; twist from the sub-step's mean steering.
-        rdt = STEER_RATE_RPS * dt
-        move = np.clip(_MOD_STEER[a] - self.steer, -rdt, rdt)
-        move[~live] = 0.0
-        end = self.steer + move
-        mean = end - move * np.abs(move) / (2 * rdt)
-        self.steer = end
-        vx, vy, om = modules_to_twist(_MOD_SPEED[a], mean)
-        om = np.where(live, om, 0.0)
-        dth = om * dt
-        small = np.abs(dth) < 1e-9
-        safe = np.where(small, 1.0, dth)
-        sa = np.where(small, 1.0 - dth ** 2 / 6, np.sin(safe) / safe)
-        ca = np.where(small, dth / 2, (1 - np.cos(safe)) / safe)
-        dxb, dyb = (vx * sa - vy * ca) * dt, (vx * ca + vy * sa) * dt
-        c, s = np.cos(self.lyaw), np.sin(self.lyaw)
-        nlx = np.where(live, self.lx + c * dxb - s * dyb, self.lx)
-        nly = np.where(live, self.ly + s * dxb + c * dyb, self.ly)
-        nlyaw = self.lyaw + dth
-        nlyaw = np.where(nlyaw > np.pi, nlyaw - 2 * np.pi,
-                         np.where(nlyaw <= -np.pi, nlyaw + 2 * np.pi, nlyaw))
-        nlx, nly = clamp_box(nlx, nly, nlyaw, self._fwd)
-        kvx, kvy = self._keeper_motion(live, rdt)
-        nkx, nky = clamp_box(self.kx + kvx * dt, self.ky + kvy * dt, self.kyaw)
-        overlap, kvx, kvy, lom = push_apart(
-            live, (self.lx, self.ly, self.lyaw, self.kx, self.ky, self.kyaw),
-            (nlx, nly, nlyaw, nkx, nky), kvx, kvy, om, self._learner_rects, self._fwd,
-            self._gyr2, dt)
-        # Learner's actual velocity over the sub-step (after clamping and pushing).
-        lvx, lvy = (nlx - self.lx) / dt, (nly - self.ly) / dt
-        self.lx, self.ly, self.lyaw = nlx, nly, nlyaw
-        self.kx, self.ky = nkx, nky
-        self._ball_motion(live, dt)
-        for k, rect in enumerate(self._learner_rects):  # chassis (bumper), then the guides
-            self._ball_box(self.lx, self.ly, self.lyaw, lvx, lvy, lom, BUMPER_RESTITUTION,
-                           BUMPER_GRIP if k == 0 else 0.0, rect)
-        self._ball_box(self.kx, self.ky, self.kyaw, kvx, kvy, np.zeros(self.n),
-                       KEEPER_RESTITUTION, 0.0, CHASSIS_RECT)
-        self._ball_walls()
-        self._unpin_learner()
-        return overlap
-
-    def _keeper_motion(self, live, rdt):
-        """The keeper's world velocity over the sub-step (its steering slewed), ``(n,)`` x 2."""
-        moving = live & (self.keeper_speed > 0)
-        kvx, kvy = keeper_velocity(self.kx, self.ky, self.bx, self.by, self.keeper_speed,
-                                   self._keeper_rule)
-        c, s = np.cos(self.kyaw), np.sin(self.kyaw)
-        vx, vy = c * kvx + s * kvy, -s * kvx + c * kvy  # body frame
-        speed = np.where(moving, np.hypot(vx, vy), 0.0)
-        ang = np.arctan2(vy, vx)
-        flip = np.abs(ang) > np.pi / 2 + 1e-12
-        ang = np.where(flip, ang - np.sign(ang) * np.pi, ang)
-        speed = np.where(flip, -speed, speed)
-        self._keeper_target = np.where(speed != 0, ang, self._keeper_target)
-        move = np.where(live, np.clip(self._keeper_target - self.keeper_steer, -rdt, rdt), 0.0)
-        end = self.keeper_steer + move
-        mean = end - move * np.abs(move) / (2 * rdt)
-        self.keeper_steer = end
-        vx, vy = speed * np.cos(mean), speed * np.sin(mean)
-        return c * vx - s * vy, s * vx + c * vy
-
-    def _unpin_learner(self) -> None:
-        """A ball the walls pushed back into the learner's chassis (or a pocket guide) is
-        pinned between them: the learner gives way (moved back out of the ball along the
-        contact normal; chassis first, then each guide), as a pinned ball stops the robot in
-        the pybullet world. Without this the bumper squeezed the ball through the wall (a
-        spurious "ball out")."""
-        c_all, s_all = np.cos(self.lyaw), np.sin(self.lyaw)
-        for ox, oy, hl, hw in self._learner_rects:
-            dx = self.bx - (self.lx + c_all * ox - s_all * oy)
-            dy = self.by - (self.ly + s_all * ox + c_all * oy)
-            near = np.flatnonzero(dx * dx + dy * dy < (np.hypot(hl, hw) + _R) ** 2)
-            if not len(near):
-                continue
-            c, s = c_all[near], s_all[near]
-            lx, ly = c * dx[near] + s * dy[near], -s * dx[near] + c * dy[near]
-            ex, ey = lx - np.clip(lx, -hl, hl), ly - np.clip(ly, -hw, hw)
-            d = np.hypot(ex, ey)
-            hit = (d < _R - 1e-9) & (d > 1e-9)
-            if not hit.any():
-                continue
-            i, c, s, ex, ey, d = near[hit], c[hit], s[hit], ex[hit], ey[hit], d[hit]
-            push = (_R - d) / d  # body-frame push of the ball, applied to the learner reversed
-            self.lx[i] -= (c * ex - s * ey) * push
-            self.ly[i] -= (s * ex + c * ey) * push
-
-    def _ball_motion(self, live, dt) -> None:
-        sp = np.hypot(self.bvx, self.bvy)
-        scale = np.where(sp > 1e-12, np.maximum(sp - BALL_ROLL_DECEL_MPS2 * dt, 0.0)
-                         / np.maximum(sp, 1e-12), 0.0)
-        scale = np.where(live, scale, 0.0)
-        self.bvx *= scale
-        self.bvy *= scale
-        self.bx += self.bvx * dt
-        self.by += self.bvy * dt
-
-    def _ball_box(self, rx, ry, ryaw, rvx, rvy, rom, restitution, grip, rect) -> None:
-        """Ball against a rectangle fixed to a robot (``rect``: centre x, y, half length,
-        width in its frame, as :data:`sim.rules.CHASSIS_RECT`) moving with the robot's rigid
-        twist ``(rvx, rvy, rom)`` (world frame)."""
-        ox, oy, hl, hw = rect
-        c_all, s_all = np.cos(ryaw), np.sin(ryaw)
-        dx = self.bx - (rx + c_all * ox - s_all * oy)
-        dy = self.by - (ry + s_all * ox + c_all * oy)
-        near = np.flatnonzero(dx * dx + dy * dy < (np.hypot(hl, hw) + _R) ** 2)
-        if not len(near):
-            return
-        c, s = c_all[near], s_all[near]
-        dxn, dyn = dx[near], dy[near]
-        lx, ly = c * dxn + s * dyn, -s * dxn + c * dyn
-        qx, qy = np.clip(lx, -hl, hl), np.clip(ly, -hw, hw)
-        ex, ey = lx - qx, ly - qy
-        d = np.hypot(ex, ey)
-        hit = d < _R - 1e-9  # as the kernel's _TOUCH_TOL_M: exact touching is no contact
-        if not hit.any():
-            return
-        sel = np.flatnonzero(hit)
-        i = near[sel]
-        c, s, lx, ly, qx, qy, ex, ey, d = (v[sel] for v in (c, s, lx, ly, qx, qy, ex, ey, d))
-        inside = d < 1e-9
-        if inside.any():  # centre inside the box: leave through the nearest face
-            pen = np.stack([hl - lx, hl + lx, hw - ly, hw + ly], -1)
-            face = np.argmin(pen, -1)
-            fx = np.array([1.0, -1.0, 0.0, 0.0])[face]
-            fy = np.array([0.0, 0.0, 1.0, -1.0])[face]
-            qx = np.where(inside, np.where(fx != 0, fx * hl, lx), qx)
-            qy = np.where(inside, np.where(fy != 0, fy * hw, ly), qy)
-            ex, ey, d = np.where(inside, fx, ex), np.where(inside, fy, ey), np.where(inside, 1, d)
-        nbx, nby = ex / d, ey / d
-        # World normal, new ball position r from the contact point q.
-        nx, ny = c * nbx - s * nby, s * nbx + c * nby
-        px, py = ox + qx, oy + qy  # the contact point in the robot frame
-        qwx, qwy = c * px - s * py, s * px + c * py
-        self.bx[i] = rx[i] + qwx + nx * _R
-        self.by[i] = ry[i] + qwy + ny * _R
-        vcx = rvx[i] - rom[i] * qwy
-        vcy = rvy[i] + rom[i] * qwx
-        relx, rely = self.bvx[i] - vcx, self.bvy[i] - vcy
-        vn = relx * nx + rely * ny
-        tx, ty = relx - vn * nx, rely - vn * ny
-        vn_new = np.where(vn < 0, -restitution * vn, vn)
-        keep_t = np.where(vn < 0, 1.0 - grip, 1.0)
-        self.bvx[i] = vcx + vn_new * nx + keep_t * tx
-        self.bvy[i] = vcy + vn_new * ny + keep_t * ty
-
-    def _ball_walls(self) -> None:
-        lo_x, hi_x, hi_y = -HALF_LENGTH_M + _R, HALF_LENGTH_M - _R, HALF_WIDTH_M - _R
-        e = WALL_RESTITUTION
-        m = self.bx < lo_x
-        self.bx = np.where(m, 2 * lo_x - self.bx, self.bx)
-        self.bvx = np.where(m, -e * self.bvx, self.bvx)
-        # The far wall, except the goal mouth.
-        m = (self.bx > hi_x) & (np.abs(self.by) >= GOAL_HALF_WIDTH_M) & (self.bx < GOAL_LINE_X_M)
-        self.bx = np.where(m, 2 * hi_x - self.bx, self.bx)
-        self.bvx = np.where(m, -e * np.abs(self.bvx), self.bvx)
-        for sign in (1.0, -1.0):
-            m = sign * self.by > hi_y
-            self.by = np.where(m, sign * 2 * hi_y - self.by, self.by)
-            self.bvy = np.where(m, -e * self.bvy, self.bvy)
-        # Goal posts (vertical edges of the mouth), as points.
-        for py in (GOAL_HALF_WIDTH_M, -GOAL_HALF_WIDTH_M):
-            dx, dy = self.bx - GOAL_LINE_X_M, self.by - py
-            d = np.hypot(dx, dy)
-            m = np.flatnonzero(d < _R)
-            if len(m):
-                nx, ny = dx[m] / np.maximum(d[m], 1e-9), dy[m] / np.maximum(d[m], 1e-9)
-                self.bx[m] = GOAL_LINE_X_M + nx * _R
-                self.by[m] = py + ny * _R
-                vn = self.bvx[m] * nx + self.bvy[m] * ny
-                dv = np.where(vn < 0, -(1 + e) * vn, 0.0)
-                self.bvx[m] += dv * nx
-                self.bvy[m] += dv * ny
 
 
 __all__ = ["FastSim", "StepResult", "SUBSTEPS", "TIMEOUT_STEPS",

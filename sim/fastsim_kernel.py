@@ -3,7 +3,7 @@
 :func:`physics_step` advances every live trial by ``substeps`` physics sub-steps in one call:
 trials are independent, so each one runs all its sub-steps in registers instead of numpy
 making ~100 full-batch temporaries per sub-step. It follows the numpy implementation in
-:class:`sim.fastsim.FastSim` (``physics="numpy"``, kept as the oracle) operation by operation,
+:mod:`sim.testing.numpy_physics` (``FastSim(physics="numpy")``, the oracle) operation by operation,
 in the same order and with the same formulas; ``tests/sim/test_fastsim.py`` checks that the
 two agree to 1e-9 over random batches with contacts of every kind. Trials that are not live
 are not touched at all (frozen until reset).

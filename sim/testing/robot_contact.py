@@ -1,7 +1,7 @@
 """Robot-robot contact of the fast simulator, in numpy: the oracle of the compiled kernel
 (:func:`sim.fastsim_kernel.physics_step`), operation by operation, for
-:class:`sim.fastsim.FastSim` with ``physics="numpy"``; the physics is described in
-:mod:`sim.fastsim` ("Robot-robot")."""
+:mod:`sim.testing.numpy_physics` (``FastSim(physics="numpy")``); the physics is described
+in :mod:`sim.fastsim` ("Robot-robot")."""
 
 from __future__ import annotations
 
