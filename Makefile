@@ -12,7 +12,7 @@ $(PY):
 	$(PY) -m pip install --quiet --upgrade pip
 
 $(STAMP): $(PY) pyproject.toml
-	$(PY) -m pip install --quiet -e '.[sim,test]'
+	$(PY) -m pip install --quiet -e '.[sim,train,test]'
 	rm -f $(VENV)/.installed-*
 	touch $(STAMP)
 
@@ -28,7 +28,7 @@ test: $(STAMP) lint
 	$(PY) -m pytest
 
 bench: $(STAMP)
-	$(PY) -m pip install --quiet -e '.[sim,test,bench]'
+	$(PY) -m pip install --quiet -e '.[sim,train,test,bench]'
 	$(PY) benchmarks/run_all.py
 
 clean:

@@ -43,7 +43,8 @@ REQUIRES: dict[tuple[str, str], tuple[str, ...]] = {
 }
 
 #: third-party module -> the extra of ``soccerbot`` that installs it
-EXTRAS: dict[str, str] = {"pybullet": "sim", "pybullet_data": "sim", "ray": "ray"}
+EXTRAS: dict[str, str] = {"pybullet": "sim", "pybullet_data": "sim", "ray": "ray",
+                          "matplotlib": "train", "gymnasium": "train"}
 
 
 def backend_names(kind: str) -> list[str]:
