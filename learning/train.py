@@ -70,6 +70,7 @@ import numpy as np
 
 from learning import kernels, loop_kernels
 from learning.curriculum import ComplexityScheduler, EasyMissions
+from learning.local_model import PAPER_ORDERS
 from learning.modular import CONFLICT_MARGIN, ModularQ
 from learning.policy import (
     OBJECTS,
@@ -93,7 +94,7 @@ from spec.kinematics import ACTION_PHI, ACTION_V, NUM_ACTIONS
 
 BIN_TRIALS = 100
 #: model orders are capped at the paper's dimensions (keeper 4, ball 4, goal 2)
-MAX_ORDERS = {"ball": 4, "goal": 2, "keeper": 4}
+MAX_ORDERS = PAPER_ORDERS
 
 
 # --- identification ----------------------------------------------------------------------------

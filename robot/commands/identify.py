@@ -43,8 +43,6 @@ from pathlib import Path
 import numpy as np
 
 K_STEPS = (1, 5, 10)
-#: the paper's orders, the default cap (the goal's correlations have no knee on sim data)
-PAPER_CAP = {"keeper": 4, "ball": 4, "goal": 2}
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -231,7 +229,7 @@ def visible_stretches(us, fs, obj: str, min_len: int) -> tuple[list, list]:
 def identify_models(us, fs, lag=None, criterion="aicc_knee", max_order=None,
                     min_segment: int = 30, whole_trials: bool = False):
     """The per-object models (see the module docstring); a clear error on too little data."""
-    from learning.local_model import OBJECTS, LocalPredictiveModel
+    from learning.local_model import OBJECTS, PAPER_ORDERS, LocalPredictiveModel
 
     models = {}
     for obj in OBJECTS:
@@ -245,7 +243,7 @@ def identify_models(us, fs, lag=None, criterion="aicc_knee", max_order=None,
             raise ValueError(f"no stretch of >= {min_segment} steps with the {obj} in view in "
                              f"{len(us)} trials ({sum(len(f) for f in fs)} steps; the longest "
                              f"is {longest}): record more exploration, or lower --min-segment")
-        cap = PAPER_CAP[obj] if max_order is None else max_order
+        cap = PAPER_ORDERS[obj] if max_order is None else max_order
         try:
             m = LocalPredictiveModel.identify(ou, of, objects=(obj,), lag=lag,
                                               criterion=criterion, max_order=cap)

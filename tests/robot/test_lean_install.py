@@ -9,6 +9,7 @@ is there.
 from __future__ import annotations
 
 import os
+import shutil
 import subprocess
 import venv
 from pathlib import Path
@@ -33,12 +34,18 @@ print("loop imports ok")
 @pytest.mark.slow
 @pytest.mark.timeout(900)
 def test_install_without_extras_runs_the_robot_commands_and_holds_no_training_tools(tmp_path):
+    # a copy of the project's own files: pip's build leaves nothing in the checkout, and
+    # nothing a build of the checkout left (build/, *.egg-info) gets into this install
+    src = tmp_path / "src"
+    shutil.copytree(ROOT, src, ignore=shutil.ignore_patterns(
+        ".git", ".venv", "build", "*.egg-info", "__pycache__", ".pytest_cache", ".ruff_cache",
+        ".hypothesis", "results", "experiments", "tests", "benchmarks", "demo-output", "runs"))
     env_dir = tmp_path / "venv"
     venv.create(env_dir, with_pip=True)
     py = env_dir / "bin" / "python"
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
     env["PIP_DISABLE_PIP_VERSION_CHECK"] = "1"
-    install = subprocess.run([str(py), "-m", "pip", "install", "--quiet", str(ROOT)],
+    install = subprocess.run([str(py), "-m", "pip", "install", "--quiet", str(src)],
                              cwd=tmp_path, env=env, capture_output=True, text=True, timeout=840)
     assert install.returncode == 0, install.stdout + install.stderr
     check = subprocess.run([str(py), "-c", CHECK], cwd=tmp_path, env=env,
