@@ -12,21 +12,23 @@ $(PY):
 	$(PY) -m pip install --quiet --upgrade pip
 
 $(STAMP): $(PY) pyproject.toml
-	$(PY) -m pip install --quiet -e '.[sim,test]'
+	$(PY) -m pip install --quiet -e '.[sim,train,test]'
 	rm -f $(VENV)/.installed-*
 	touch $(STAMP)
 
 demo: $(STAMP)
 	$(VENV)/bin/soccerbot demo $(DEMO_ARGS)
 
+# ruff, and the import contract of the README's package table (pyproject [tool.importlinter])
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
+	$(VENV)/bin/lint-imports
 
 test: $(STAMP) lint
 	$(PY) -m pytest
 
 bench: $(STAMP)
-	$(PY) -m pip install --quiet -e '.[sim,test,bench]'
+	$(PY) -m pip install --quiet -e '.[sim,train,test,bench]'
 	$(PY) benchmarks/run_all.py
 
 clean:

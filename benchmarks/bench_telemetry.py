@@ -100,7 +100,7 @@ def flood(port: int, rate: float, valid_share: float, flooding, stop, results) -
     """Send the station's heartbeat at 1 Hz and, while ``flooding`` is set, the flood."""
     from pymavlink.dialects.v20 import common as mav2
 
-    from tests.robot.gcs_peer import Gcs
+    from robot.testing import Gcs
 
     os.nice(10)  # the network, not a competitor of the robot's process for the CPU
     station = Gcs(port, PASSPHRASE)
@@ -192,9 +192,10 @@ def main() -> int:
     a = ap.parse_args()
 
     from hal.fake import FakeCamera, FakeDrive
-    from robot.controllers import ScriptedController
-    from robot.loop import ControlLoop, LoopConfig, apply_realtime
+    from robot.loop import ControlLoop, LoopConfig
+    from robot.rule_controllers import ScriptedController
     from robot.safety import SafetyConfig, SafetyMonitor
+    from robot.scheduling import apply_realtime
     from robot.telemetry import MavlinkLink, TelemetryConfig
     from robot.timing import WallClock
 

@@ -31,13 +31,11 @@ import numpy as np
 from learning import kernels
 from learning.modular import ModularQ
 from learning.quantiser import LostTracker, Quantiser, leading_code, n_codes
-from sim.kinematics import ACTION_PHI, ACTION_V
+from spec.features import FEATURE_SLICES, OBJECTS
+from spec.kinematics import ACTION_PHI, ACTION_V
 
 FORMAT = "soccerbot.policy"
 VERSION = 1
-OBJECTS = ("ball", "goal", "keeper")
-#: feature blocks of each object in the 20-vector (perception's layout)
-FEATURE_SLICES = {"ball": slice(0, 4), "goal": slice(4, 15), "keeper": slice(15, 20)}
 
 
 class PolicyError(ValueError):
@@ -199,7 +197,7 @@ def hold_codes(q: ModularQ, ball_code, goal_code, keeper_code, hold_on: dict) ->
     """The state whose change ends a held action under the ``hold_on`` departure: the
     combined code of each object's first ``hold_on[obj]`` components (lost codes kept).
 
-    Why (``learning/EXPERIMENTS.md`` section 10.6): on the quantised CVA state a change of
+    Why (``experiments/learner/NOTEBOOK.md`` section 10.6): on the quantised CVA state a change of
     any component ends a hold, and the ball's later components change every few periods
     while the robot pushes; that many decisions make one-step targets mostly noise.
     ``hold_on`` is checked once by the caller (:func:`check_hold_on`), not per step here;

@@ -12,14 +12,14 @@ Decisions:
       quantiles, deterministic). Why the second: terciles of exploration data put the ball
       on the bumper (a cluster of rare, large nearness values) in one bin with the ball
       still to be reached; 3-means gives that cluster its own bin. Measured in
-      ``learning/EXPERIMENTS.md`` section 10.
+      ``experiments/learner/NOTEBOOK.md`` section 10.
       Component ``j`` falls in bin 0 if ``x_j < lo_j``, 1 if ``lo_j <= x_j < hi_j``, else 2.
     * One object's code, for its first ``k`` components: visible -> ``sum_j bin_j * 3**(k-1-j)``
       (``0 .. 3**k - 1``; the first component is the most significant digit, so adding a
       component ``k+1`` splits every old code ``c`` into the children ``3c, 3c+1, 3c+2``);
       out of view -> ``3**k`` (lost left) or ``3**k + 1`` (lost right), whatever the estimate.
-      Objects out of view get their own states instead of sharing the "far left" bin
-      (LEARNING-NOTES).
+      Objects out of view get their own states instead of sharing the "far left" bin, so
+      that the learner can tell "lost" from "far to the left".
     * Lost side: where the object was last seen (its image centroid x, feature 1 of its
       block: negative = left). An object never seen in a trial counts as lost left.
 """

@@ -5,7 +5,7 @@ updating one set of tables (batched updates, :mod:`learning.qlearning`). The lea
 the camera features (:mod:`learning.policy` state pipeline); nothing here reads the
 simulator's ground truth.
 
-Learning protocol (decisions; LEARNING-NOTES explains why each matters):
+Learning protocol (decisions; ``experiments/learner/NOTEBOOK.md`` measures what each is worth):
     * **State-action deviation**: an action is held until the discrete state changes or for
       at most ``hold_cap`` control periods; one Q step spans one such decision, the rewards
       inside it are summed, and gamma discounts per decision.
@@ -22,27 +22,27 @@ Learning protocol (decisions; LEARNING-NOTES explains why each matters):
       Why: with 1,024 trials in flight, the first trials to finish after a change are the
       quick successes begun under the old setting; counted in finishing order they raised
       the easy-missions level every 300 trials before any trial at the new level was
-      judged (session 3, ``learning/EXPERIMENTS.md`` section 10).
+      judged (``experiments/learner/NOTEBOOK.md`` section 10.1).
     * ``learner="modular"`` (the paper's, :class:`learning.modular.ModularQ`) or ``"plain"``
       (the non-modular baseline: one table over ball x goal x keeper, summed rewards).
     * Named departure ``lam`` (default ``None`` = the paper's one-step Q-learning): each
       trial's decisions are kept and, when it ends, every module moves towards its offline
       lambda-returns (:func:`learning.qlearning.lambda_returns`; ``lam = 1`` is Monte
       Carlo), instead of the online one-step updates. Measured beside the paper's learner in
-      ``learning/EXPERIMENTS.md``.
+      ``experiments/learner/NOTEBOOK.md``.
     * ``eval_every``: periodic frozen-policy evaluations from the full start distribution
-      (their time is not counted in ``wall_s``), in ``RunResult.evals``; with ``keep_best``
+      (their time is not counted in ``wall_s``), in ``TrainResult.evals``; with ``keep_best``
       the policy returned is the best-evaluated of those snapshots (its trial and score in
       ``policy.meta["kept_snapshot"]``), not the last table. Why: on these aliased states the
       greedy table never settles (each update demotes the action just tried and failed), so
       the frozen last table scores well below the training rate and swings between
-      snapshots (``learning/EXPERIMENTS.md`` section 8).
+      snapshots (``experiments/learner/NOTEBOOK.md`` section 8).
     * Named departure ``hold_on`` (e.g. ``{"ball": 1, "goal": 2}``): a held action ends
       when the bins of the first ``hold_on[obj]`` components of an object change (or its
       lost code, or the hold cap), not on any change of the discrete state; the Q tables
       stay on the full state. Stored in the policy's meta, applied by :func:`evaluate` and
       :class:`learning.controller.LearnedController`. Why and what it does:
-      ``learning/EXPERIMENTS.md`` section 10.6.
+      ``experiments/learner/NOTEBOOK.md`` section 10.6.
     * Named departure ``alpha_end``: the learning rate falls linearly from ``alpha`` to
       ``alpha_end`` over the run's finished trials (section 10.6: a constant 0.05 keeps
       the greedy table moving once it is good).
@@ -51,7 +51,7 @@ Learning protocol (decisions; LEARNING-NOTES explains why each matters):
       in the policy's meta and applied by :func:`evaluate` and
       :class:`learning.controller.LearnedController`. ``eval_escape`` stores it for the
       frozen policy only (training acts without it): measured, escape helps frozen tables
-      and did not help while learning (``learning/EXPERIMENTS.md`` section 8).
+      and did not help while learning (``experiments/learner/NOTEBOOK.md`` section 8).
 
 Result file (JSON, one per run): the config, per-100-trial bins (success rate, collision rate
 = fraction of trials with a collision, mean keeper speed, keeper dimension, start difficulty),
@@ -70,6 +70,7 @@ import numpy as np
 
 from learning import kernels, loop_kernels
 from learning.curriculum import ComplexityScheduler, EasyMissions
+from learning.local_model import PAPER_ORDERS
 from learning.modular import CONFLICT_MARGIN, ModularQ
 from learning.policy import (
     OBJECTS,
@@ -89,11 +90,11 @@ from learning.qlearning import (
 )
 from learning.quantiser import Quantiser
 from sim.fastsim import FastSim
-from sim.kinematics import ACTION_PHI, ACTION_V, NUM_ACTIONS
+from spec.kinematics import ACTION_PHI, ACTION_V, NUM_ACTIONS
 
 BIN_TRIALS = 100
 #: model orders are capped at the paper's dimensions (keeper 4, ball 4, goal 2)
-MAX_ORDERS = {"ball": 4, "goal": 2, "keeper": 4}
+MAX_ORDERS = PAPER_ORDERS
 
 
 # --- identification ----------------------------------------------------------------------------
@@ -197,13 +198,13 @@ def build_model(seed: int = 0, n_trials: int = 600, steps: int = 200, starts: st
     ``"mixed"`` from the easy-mission difficulties 0, 0.5 and 1 in equal thirds, so that
     the data also hold the ball at the bumper and the goal ahead, which the learner meets at
     the easy starts (measured: the ball's bearing component correlates 0.48 with the true
-    bearing on full-start data, 0.95 on mixed; ``learning/EXPERIMENTS.md`` sections 9-10).
+    bearing on full-start data, 0.95 on mixed; ``experiments/learner/NOTEBOOK.md`` sections 9-10).
     The keeper runs at full speed either way, as in the paper. ``thresholds``: the
     quantiser's rule (:data:`learning.quantiser.RULES`). ``pocket``: explore in the
     ball-pocket world. ``n_trials``: exploration trials of ``steps`` periods each; with
     ``starts="mixed"`` in the pocket world, 2,000 instead of 600 lifts what the discrete
     state can hold from the full starts from 63.5 % to 69-72 % (identification seeds 0-2;
-    ``learning/EXPERIMENTS.md`` section 10.8).
+    ``experiments/learner/NOTEBOOK.md`` section 10.8).
     """
     if starts not in IDENTIFY_STARTS:
         raise ValueError(f"unknown identification starts {starts!r}; use one of "
@@ -276,7 +277,7 @@ class TrainConfig:
 
 
 @dataclass
-class RunResult:
+class TrainResult:
     config: dict
     bins: list
     changes: list
@@ -533,7 +534,7 @@ def _hold_on(hold_on, q: ModularQ) -> dict | None:
 
 
 def train(models: dict, quantiser: Quantiser, cfg: TrainConfig, progress=None,
-          eval_trials: int = 2000) -> RunResult:
+          eval_trials: int = 2000) -> TrainResult:
     """One training run (see the module docstring). ``progress(row)`` is called per bin."""
     check_dim(cfg.dim, models["keeper"].order)
     t0 = time.perf_counter()
@@ -615,7 +616,7 @@ def train(models: dict, quantiser: Quantiser, cfg: TrainConfig, progress=None,
                                         "success": best[0]}
     evaluation = evaluate(policy, eval_trials, speed=sched.speed, seed=cfg.seed + 1,
                           epsilon=cfg.epsilon) if eval_trials else {}
-    return RunResult(asdict(cfg), bins.rows, [asdict(c) for c in sched.changes],
+    return TrainResult(asdict(cfg), bins.rows, [asdict(c) for c in sched.changes],
                      lem.changes if lem else [], evaluation, wall, steps, policy, evals)
 
 

@@ -37,8 +37,14 @@ from typing import Any
 
 import numpy as np
 
-OBJECTS = {"ball": 4, "goal": 11, "robot": 5}
-STATE_OBJECTS = ("ball", "goal", "keeper")
+from spec.features import FEATURE_SIZES
+from spec.features import OBJECTS as STATE_ORDER
+
+#: The /perception/features record's blocks and their sizes (the record and perception name
+#: the keeper's block "robot").
+OBJECTS = {"ball": FEATURE_SIZES["ball"], "goal": FEATURE_SIZES["goal"],
+           "robot": FEATURE_SIZES["keeper"]}
+STATE_OBJECTS = STATE_ORDER
 INPUTS = ("auto", "perception", "recorded")
 TOPICS = ("/camera/image", "/perception/features", "/policy/action", "/estimator/state",
           "/state/discrete")
@@ -198,7 +204,7 @@ def build_controller(meta: dict, attachments: dict):
     """The controller a run used, from its metadata (and the policy attached to the log)."""
     from hal.config import config_from_mapping
     from robot.config import ControllerConfig
-    from robot.controllers import ExploreController, ScriptedController
+    from robot.rule_controllers import ExploreController, ScriptedController
 
     raw = meta.get("controller")
     if raw is None:
@@ -211,7 +217,7 @@ def build_controller(meta: dict, attachments: dict):
     if cfg.kind == "explore":
         return ExploreController(cfg.explore), "explore"
     from learning.controller import LearnedController
-    from robot.commands.run import POLICY_ATTACHMENT
+    from robot.assemble import POLICY_ATTACHMENT
 
     data = attachments.get(POLICY_ATTACHMENT)
     if data is None:

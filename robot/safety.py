@@ -5,7 +5,7 @@ control loop every cycle; :class:`SafetyMonitor` holds the little state that mus
 (armed, e-stop latch, consecutive overruns) behind a lock, because the MAVLink thread arms,
 disarms and e-stops while the loop thread reads.
 
-Rules (issue 9):
+Rules:
     * Motion only when armed. Arming is refused while the e-stop is latched.
     * Stop the motors (zero speed, this cycle, without slew limiting) when
         - the newest camera frame is older than ``frame_timeout_s`` (200 ms),
@@ -34,7 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from hal.types import DriveCommand
-from sim.field import MODULE_STEER_LIMIT_RAD, VMAX_MPS
+from spec.field import MODULE_STEER_LIMIT_RAD, VMAX_MPS
 
 # Reason names, used in STATUSTEXT, the recording and the tests.
 NOT_ARMED = "not_armed"

@@ -16,16 +16,20 @@ Events (checked after every control period, in this order of precedence):
       of each other (:func:`learner_touches_keeper`), so that robots resting against each
       other, or pushing and sliding, make one contact, but a pass that does not touch is
       none. It does not end the trial.
-    * ``timeout``: :data:`~sim.field.TRIAL_TIMEOUT_S` elapsed.
+    * ``timeout``: :data:`~spec.field.TRIAL_TIMEOUT_S` elapsed.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
-from sim.field import (
+from sim.keeper import GUARD_X_MAX_M, KEEPER_YAW_RAD
+from sim.numba_jit import jit
+from spec.field import (
     BALL_RADIUS_M,
     GOAL_HALF_WIDTH_M,
     GOAL_LINE_X_M,
@@ -36,7 +40,6 @@ from sim.field import (
     ROBOT_LENGTH_M,
     ROBOT_WIDTH_M,
 )
-from sim.keeper import GUARD_X_MAX_M, KEEPER_YAW_RAD
 
 #: A contact, once the bodies touched, lasts while they are within this distance (m); also
 #: the clearance of the starts (:func:`start_is_clear`).
@@ -44,7 +47,7 @@ CONTACT_MARGIN_M = 0.01
 #: At full difficulty the learner starts anywhere in the half-plane behind the ball (seen
 #: from the goal): its bearing from the ball is within +-90 degrees of "straight behind".
 #: (Up to +-135 degrees, i.e. between the ball and the goal, even a hand-written feature
-#: controller scored only 25-35 %; see learning/EXPERIMENTS.md.)
+#: controller scored only 25-35 %; see experiments/learner/NOTEBOOK.md.)
 START_BEARING_SPREAD_RAD = np.pi / 2
 #: A robot's chassis box in its body frame: ``(centre x, centre y, half length, half width)``
 #: (m). The keeper is this box alone; the learner also has :data:`POCKET_GUIDES`.
@@ -267,3 +270,53 @@ def learner_touches_keeper(lx, ly, lyaw, kx, ky, kyaw, pocket: bool = True,
         touch = touch | rects_touch(lx, ly, lyaw, rect, kx, ky, kyaw, CHASSIS_RECT,
                                     margin=margin)
     return touch
+
+
+# --- robot footprints: the walls and contact reaches (the fast simulator's kernel and its
+# numpy oracle share these definitions) ------------------------------------------------------
+_HL, _HW = ROBOT_LENGTH_M / 2, ROBOT_WIDTH_M / 2
+#: centre distance beyond which two chassis boxes cannot touch (within the margin)
+BOX_REACH_M = 2 * math.hypot(_HL, _HW) + CONTACT_MARGIN_M
+#: learner-keeper centre distance beyond which a pocket guide cannot touch the keeper's box
+POCKET_REACH_M = (math.hypot(_HL + POCKET_GUIDE_LENGTH_M, _HW) + math.hypot(_HL, _HW)
+                  + CONTACT_MARGIN_M)
+#: robots pushed apart end this far apart (m): then they no longer overlap whatever the
+#: rounding (which differs between the kernel and the numpy oracle)
+PUSH_GAP_M = 1e-6
+
+
+@numba.njit(inline="always")
+def clamp_footprint(x: float, y: float, c: float, s: float, fwd: float) -> tuple[float, float]:
+    """Clamp a robot's centre (heading cosine, sine ``c, s``) so that its footprint stays
+    inside the field walls: the chassis box, reaching ``fwd`` (m) further forward (the pocket
+    guides; 0: none). Scalars; compiled, and inlined into the fast simulator's kernel.
+
+    Returns:
+        the clamped ``(x, y)``, m.
+    """
+    ac, as_ = abs(c), abs(s)
+    hl = _HL + fwd / 2
+    ex, ey = hl * ac + _HW * as_, hl * as_ + _HW * ac
+    ox, oy = c * (fwd / 2), s * (fwd / 2)  # footprint centre from the robot centre
+    return (min(max(x, -HALF_LENGTH_M + ex - ox), HALF_LENGTH_M - ex - ox),
+            min(max(y, -HALF_WIDTH_M + ey - oy), HALF_WIDTH_M - ey - oy))
+
+
+@jit
+def _clamp_footprints(x, y, c, s, fwd, out_x, out_y):
+    for i in range(x.shape[0]):
+        out_x[i], out_y[i] = clamp_footprint(x[i], y[i], c[i], s[i], fwd)
+
+
+def clamp_box(x, y, yaw, fwd: float = 0.0):
+    """:func:`clamp_footprint` over arrays of robots (heading ``yaw``, rad).
+
+    Returns:
+        the clamped ``(x, y)``, m, broadcast over the inputs.
+    """
+    x, y, yaw = np.broadcast_arrays(*(np.asarray(v, float) for v in (x, y, yaw)))
+    shape = x.shape
+    out_x, out_y = np.empty(x.size), np.empty(x.size)
+    _clamp_footprints(np.ascontiguousarray(x).ravel(), np.ascontiguousarray(y).ravel(),
+                      np.cos(yaw).ravel(), np.sin(yaw).ravel(), float(fwd), out_x, out_y)
+    return out_x.reshape(shape), out_y.reshape(shape)

@@ -43,8 +43,6 @@ from pathlib import Path
 import numpy as np
 
 K_STEPS = (1, 5, 10)
-#: the paper's orders, the default cap (the goal's correlations have no knee on sim data)
-PAPER_CAP = {"keeper": 4, "ball": 4, "goal": 2}
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -67,12 +65,12 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _codes(actions: np.ndarray) -> np.ndarray:
-    from sim.kinematics import ACTION_PHI, ACTION_V
+    from spec.kinematics import ACTION_PHI, ACTION_V
 
     a = np.asarray(actions)
     if a.ndim == 1:
         if a.size and (a.min() < 0 or a.max() > 6):
-            raise ValueError("action indices must be 0..6 (sim.kinematics.ACTIONS)")
+            raise ValueError("action indices must be 0..6 (spec.kinematics.ACTIONS)")
         return np.stack([ACTION_V[a.astype(int)], ACTION_PHI[a.astype(int)]], axis=1)
     return a.astype(float)
 
@@ -231,7 +229,7 @@ def visible_stretches(us, fs, obj: str, min_len: int) -> tuple[list, list]:
 def identify_models(us, fs, lag=None, criterion="aicc_knee", max_order=None,
                     min_segment: int = 30, whole_trials: bool = False):
     """The per-object models (see the module docstring); a clear error on too little data."""
-    from learning.local_model import OBJECTS, LocalPredictiveModel
+    from learning.local_model import OBJECTS, PAPER_ORDERS, LocalPredictiveModel
 
     models = {}
     for obj in OBJECTS:
@@ -245,7 +243,7 @@ def identify_models(us, fs, lag=None, criterion="aicc_knee", max_order=None,
             raise ValueError(f"no stretch of >= {min_segment} steps with the {obj} in view in "
                              f"{len(us)} trials ({sum(len(f) for f in fs)} steps; the longest "
                              f"is {longest}): record more exploration, or lower --min-segment")
-        cap = PAPER_CAP[obj] if max_order is None else max_order
+        cap = PAPER_ORDERS[obj] if max_order is None else max_order
         try:
             m = LocalPredictiveModel.identify(ou, of, objects=(obj,), lag=lag,
                                               criterion=criterion, max_order=cap)
@@ -317,7 +315,7 @@ def _plots(model, out: Path) -> list[str]:
 
 def prediction_errors(model, us, fs) -> dict:
     """obj -> {k: mean NRMSE over trials} of each model's Kalman predictor (burn-in = lag)."""
-    from learning.cva import nrmse, predict_k_step
+    from learning.cva_predict import nrmse, predict_k_step
     from learning.local_model import OBJECT_SLICES
 
     out = {}
@@ -410,8 +408,8 @@ def explore_and_identify(config, folder: Path, trials: int = 20, duration_s: flo
     """
     import dataclasses
 
-    from robot.commands.run import apply_overrides, run_config
-    from robot.config import load_config
+    from robot.assemble import run_config
+    from robot.config import apply_overrides, load_config
 
     cfg = apply_overrides(load_config(config), record=f"{folder}/", trials=trials,
                           controller="explore", duration=duration_s)

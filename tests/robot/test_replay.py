@@ -15,9 +15,9 @@ from logs.recorder import Recorder, RecorderConfig
 from robot import safety as S
 from robot.cli import main
 from robot.config import ControllerConfig
-from robot.controllers import ConstantController
 from robot.loop import ControlLoop, LoopConfig
 from robot.replay import replay_log
+from robot.rule_controllers import ConstantController
 from robot.timing import ManualClock
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
@@ -28,7 +28,7 @@ CONTROLLER_META = {"controller": dataclasses.asdict(ControllerConfig())}
 def png_log(tmp_path_factory):
     """configs/sim.toml (pybullet, scripted) with every frame recorded as PNG."""
     pytest.importorskip("pybullet", reason="the simulator (sim extra) is not installed")
-    from robot.commands.run import run_config
+    from robot.assemble import run_config
     from robot.config import load_config
     from tests.robot.test_full_loop import easy
 
