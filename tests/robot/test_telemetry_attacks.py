@@ -282,7 +282,7 @@ def test_killed_link_thread_stops_the_motors_reports_and_comes_back(link, gcs, l
 
 
 # ---- random input -------------------------------------------------------------------------
-JUNK = st.one_of(
+JUNK_OPS = st.one_of(
     st.tuples(st.just("bytes"), st.binary(max_size=300)),
     st.tuples(st.just("bytes"), st.binary(max_size=30).map(lambda b: b"\xfd" + b)),
     st.tuples(st.just("bytes"), st.binary(max_size=30).map(lambda b: b"\xfe" + b)),
@@ -293,14 +293,14 @@ JUNK = st.one_of(
     st.tuples(st.just("wrong_key"), st.floats(width=32)),
     st.tuples(st.just("replay"), st.integers(0, 100)),
 )
-COMMANDS = st.one_of(
+COMMAND_OPS = st.one_of(
     st.tuples(st.just("command"), st.sampled_from([0.0, 1.0])),
     st.tuples(st.just("bad_param"), st.sampled_from([math.nan, math.inf, -1.0, 0.25, 3.0])),
     st.tuples(st.just("junk+command"), st.binary(max_size=40), st.sampled_from([0.0, 1.0])),
 )
 #: about one datagram in ten a command to be answered: each costs a round trip and, when it
 #: acts, a stored signing state, so the junk is where the volume is
-OPS = st.one_of(*([JUNK] * 9), COMMANDS)
+OPS = st.one_of(*([JUNK_OPS] * 9), COMMAND_OPS)
 DATAGRAMS_PER_EXAMPLE = 50
 EXAMPLES = 200  # 10,000 datagrams, about 1,000 of them commands
 
