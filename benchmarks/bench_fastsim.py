@@ -15,6 +15,7 @@ import time
 
 import numpy as np
 
+import sim.testing.numpy_physics  # noqa: F401  (registers the numpy oracle as physics="numpy")
 from sim.fastsim import FastSim
 
 
