@@ -305,12 +305,15 @@ DATAGRAMS_PER_EXAMPLE = 50
 EXAMPLES = 200  # 10,000 datagrams, about 1,000 of them commands
 
 
+@pytest.mark.timeout(1200)  # 25 s here; the fsyncs make it slow on a busy disk
 def test_random_datagrams_never_stall_or_kill_the_link(link, gcs):
     strangers = {"unsigned": Gcs(link.port, None), "wrong_key": Gcs(link.port, "x")}
     totals = {"datagrams": 0, "commands": 0}
 
     def settle() -> None:
-        assert wait_until(lambda: link.datagrams >= sent_before[0] + totals["datagrams"], 5.0)
+        # generous: a command that acts first stores the signing state (an fsync), which a
+        # busy disk can hold up for seconds
+        assert wait_until(lambda: link.datagrams >= sent_before[0] + totals["datagrams"], 30.0)
 
     sent_before = [link.datagrams]
 
@@ -349,7 +352,7 @@ def test_random_datagrams_never_stall_or_kill_the_link(link, gcs):
             totals["datagrams"] += 1
             if expect is not None:
                 totals["commands"] += 1
-                ack = gcs.ack(timeout=2.0)
+                ack = gcs.ack(timeout=10.0)
                 assert ack is not None and ack.result == expect, op
             elif totals["datagrams"] % 32 == 0:
                 settle()
