@@ -303,7 +303,7 @@ class ControlLoop:
             try:
                 import cv2
             except ImportError:
-                pass
+                pass  # no OpenCV, no perception threads to set: nothing to do
             else:
                 cv2.setNumThreads(self.config.perception_threads)
         if self.capture_mode in ("thread", "triggered") and self._capture is None:

@@ -85,7 +85,7 @@ def measure_machine_floor(cfg, clock, log) -> dict | None:
             try:
                 os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
             except OSError:
-                pass
+                pass  # best effort: the measurement is done, the run sets its own priority
         if affinity is not None and cfg.loop.cpu >= 0:
             os.sched_setaffinity(0, affinity)
     how = "; ".join(n for n in notes if "not applied" not in n) or "normal priority"
