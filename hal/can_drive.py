@@ -38,6 +38,7 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import ClassVar
 
 import can
 import numpy as np
@@ -63,7 +64,8 @@ class CanDriveConfig:
             ODrive default 250 kbit/s it would be ~80 %). SocketCAN takes it from ``ip link``.
         receive_own_messages: must stay false (the drive would read its own set-points).
         drive_node_ids, steer_node_ids: node ids per module, MODULE_NAMES order; all 8 unique.
-        heartbeat_timeout_s: a node silent this long is lost (<= 0.3 s; heartbeats are 10 Hz).
+        heartbeat_timeout_s: a node silent this long is lost (at most
+            :attr:`MAX_HEARTBEAT_TIMEOUT_S`, 0.3 s: heartbeats are 10 Hz).
         configure_timeout_s: how long ``configure`` waits for every node's heartbeat.
         activate_timeout_s: how long ``activate`` waits for every axis to be in closed loop.
         send_timeout_s: how long one send may block before it counts as failed.
@@ -75,6 +77,11 @@ class CanDriveConfig:
         log_path: when set, every frame sent and received is recorded there (candump
             ``.log`` or ``.blf``, see :mod:`hal.can_logging`), from configure to close.
     """
+
+    #: Longest heartbeat watchdog a config may set: a bus that stays silent longer than this
+    #: while the robot moves must stop it (links to a simulator may allow more, see
+    #: ``robot.sim_process.SimLinkDriveConfig``).
+    MAX_HEARTBEAT_TIMEOUT_S: ClassVar[float] = 0.3
 
     interface: str = "virtual"
     channel: str = "soccerbot"
@@ -109,9 +116,9 @@ class CanDriveConfig:
                              f"different; got {self.drive_node_ids} and {self.steer_node_ids}")
         if not all(0 <= n <= cp.MAX_NODE_ID for n in ids):
             raise ValueError(f"node ids must be in 0..{cp.MAX_NODE_ID}, got {ids}")
-        if not 0 < self.heartbeat_timeout_s <= 0.3:
-            raise ValueError(f"heartbeat_timeout_s must be in (0, 0.3] s, got "
-                             f"{self.heartbeat_timeout_s}")
+        if not 0 < self.heartbeat_timeout_s <= self.MAX_HEARTBEAT_TIMEOUT_S:
+            raise ValueError(f"heartbeat_timeout_s must be in (0, {self.MAX_HEARTBEAT_TIMEOUT_S}] "
+                             f"s, got {self.heartbeat_timeout_s}")
         for name in ("configure_timeout_s", "activate_timeout_s", "send_timeout_s",
                      "wheel_radius_m", "drive_gear_ratio", "steer_gear_ratio"):
             value = getattr(self, name)

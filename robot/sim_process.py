@@ -50,6 +50,7 @@ import threading
 import time
 from dataclasses import dataclass
 from multiprocessing import connection, shared_memory
+from typing import ClassVar
 
 import can
 import numpy as np
@@ -233,6 +234,12 @@ def _command(msg, view, stats: dict):
 # The parent's side
 # ---------------------------------------------------------------------------------------------
 LINK_HANDSHAKE_S = 5.0  # least configure/activate wait through the hub, s
+#: The heartbeat watchdog on the link to the child, s. The child is a process on a shared,
+#: non-real-time machine and its heartbeats cross a websocket hub, so whole stalls of a few
+#: hundred ms happen with nothing wrong in the simulated robot (0.26 s seen on a loaded CI
+#: machine, all eight nodes at once); a robot's bus keeps the 0.3 s ceiling of CanDriveConfig.
+#: A child that dies closes the hub's socket and is caught at once, not by this watchdog.
+LINK_HEARTBEAT_TIMEOUT_S = 1.0
 
 
 class SimProcess:
@@ -375,18 +382,20 @@ class SimProcess:
     def drive_config(self) -> SimLinkDriveConfig:
         """The parent's CanDrive config: the hub's ``remote`` bus, receive thread on.
 
-        Configure and activate wait at least :data:`LINK_HANDSHAKE_S` each: the nodes answer
+        Configure and activate wait at least :data:`LINK_HANDSHAKE_S` each, and a node is
+        lost after :data:`LINK_HEARTBEAT_TIMEOUT_S` of silence (at least): the nodes answer
         from another process through a websocket hub, which on a busy machine takes longer
         than a CAN bus's milliseconds (a robot's bus keeps the drive config's own timeouts).
         """
         self._require_started()
         c = self.drive_config_base
-        base = dataclasses.replace(
-            c, interface="remote", channel=self.url, receive_thread=True,
+        fields = {f.name: getattr(c, f.name) for f in dataclasses.fields(c)}
+        fields.update(
+            interface="remote", channel=self.url, receive_thread=True,
             configure_timeout_s=max(c.configure_timeout_s, LINK_HANDSHAKE_S),
-            activate_timeout_s=max(c.activate_timeout_s, LINK_HANDSHAKE_S))
-        return SimLinkDriveConfig(**{f.name: getattr(base, f.name)
-                                     for f in dataclasses.fields(base)})
+            activate_timeout_s=max(c.activate_timeout_s, LINK_HANDSHAKE_S),
+            heartbeat_timeout_s=max(c.heartbeat_timeout_s, LINK_HEARTBEAT_TIMEOUT_S))
+        return SimLinkDriveConfig(**fields)
 
     def camera(self) -> SimProcessCamera:
         """A camera on the child's frames (configure it, read it on one thread)."""
@@ -493,8 +502,11 @@ class SimLinkDriveConfig(CanDriveConfig):
 
     ``can_remote``'s client raises ``WebsocketClosed`` / ``OSError`` when the hub's process
     has gone; CanDrive (like python-can's own buses) expects ``can.CanError`` for a bus that
-    fails. Nothing else differs.
+    fails. Its heartbeat watchdog may be up to 2 s (:data:`LINK_HEARTBEAT_TIMEOUT_S` is what
+    :meth:`SimProcess.drive_config` sets). Nothing else differs.
     """
+
+    MAX_HEARTBEAT_TIMEOUT_S: ClassVar[float] = 2.0
 
     def open_bus(self) -> can.BusABC:
         return _LinkBus(CanDriveConfig.open_bus(self))

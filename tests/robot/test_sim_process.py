@@ -21,12 +21,16 @@ pytest.importorskip("pybullet", reason="the simulator (sim extra) is not install
 pytest.importorskip("can_remote", reason="python-can-remote is not installed "
                     "(pip install 'soccerbot[test]')")
 
-from hal.can_drive import CanDrive  # noqa: E402
+from hal.can_drive import CanDrive, CanDriveConfig  # noqa: E402
 from hal.errors import ConfigError, DeviceNotConnectedError, DriveFaultError  # noqa: E402
 from hal.types import DriveCommand  # noqa: E402
 from robot.assemble import run_config  # noqa: E402
 from robot.config import config_from_dict  # noqa: E402
-from robot.sim_process import SimProcess  # noqa: E402
+from robot.sim_process import (  # noqa: E402
+    LINK_HEARTBEAT_TIMEOUT_S,
+    SimLinkDriveConfig,
+    SimProcess,
+)
 from sim.world import WorldConfig  # noqa: E402
 from tests.hal.can_fixtures import eventually  # noqa: E402
 
@@ -140,6 +144,32 @@ def test_child_death_stops_the_motors_and_is_reported():
         cam.close()
         assert eventually(lambda: bool(reports), timeout_s=5.0)
     assert "killed by SIGKILL" in reports[0] and str(s.pid) in reports[0]
+
+
+def test_a_frozen_child_is_lost_on_the_link_watchdog_and_the_motors_stop():
+    with SimProcess(WorldConfig(), width=64, height=48) as s:
+        config = s.drive_config()
+        assert config.heartbeat_timeout_s == LINK_HEARTBEAT_TIMEOUT_S
+        with CanDrive(config) as drive:
+            drive.activate()
+            _forward(drive, 0.3, 0.2)
+            os.kill(s.pid, signal.SIGSTOP)  # hung, not dead: the socket stays open
+            try:
+                assert eventually(lambda: bool(drive.read().faults),
+                                  timeout_s=LINK_HEARTBEAT_TIMEOUT_S + 5.0)
+                assert any("no heartbeat" in f for f in drive.read().faults)
+                with pytest.raises(DriveFaultError, match="motors stopped"):
+                    drive.write(DriveCommand.from_arrays([0.3] * 4, [0.0] * 4))
+            finally:
+                os.kill(s.pid, signal.SIGCONT)
+
+
+def test_only_a_simulator_link_may_wait_longer_than_the_robot_watchdog():
+    with pytest.raises(ValueError, match=r"heartbeat_timeout_s must be in \(0, 0.3\]"):
+        CanDriveConfig(heartbeat_timeout_s=LINK_HEARTBEAT_TIMEOUT_S)
+    assert SimLinkDriveConfig(heartbeat_timeout_s=LINK_HEARTBEAT_TIMEOUT_S)
+    with pytest.raises(ValueError, match=r"heartbeat_timeout_s must be in \(0, 2.0\]"):
+        SimLinkDriveConfig(heartbeat_timeout_s=5.0)
 
 
 def _process_config(**run) -> dict:
