@@ -38,7 +38,10 @@ def test_lockstep_figures_are_cpu_time_without_the_renderer_and_no_jitter():
 def test_wall_clock_figures_put_the_jitter_beside_the_floor():
     loop = _loop(WallClock(), rate_hz=100.0, decision_period_s=0.01)
     loop.stats.floor = measure_floor(100.0, 0.2)
-    loop.run(max_cycles=20)
+    try:
+        loop.run(max_cycles=20)
+    finally:
+        loop.shutdown()  # stops its capture thread
     text = format_summary(loop.summary())
     assert "period jitter: median" in text
     assert "floor (an empty loop at 100 Hz" in text and "loop p99 - floor p99 =" in text
