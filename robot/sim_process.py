@@ -235,9 +235,10 @@ def _command(msg, view, stats: dict):
 # ---------------------------------------------------------------------------------------------
 LINK_HANDSHAKE_S = 5.0  # least configure/activate wait through the hub, s
 #: The heartbeat watchdog on the link to the child, s. The child is a process on a shared,
-#: non-real-time machine and its heartbeats cross a websocket hub, so whole stalls of a few
-#: hundred ms happen with nothing wrong in the simulated robot (0.26 s seen on a loaded CI
-#: machine, all eight nodes at once); a robot's bus keeps the 0.3 s ceiling of CanDriveConfig.
+#: non-real-time machine and its heartbeats cross a websocket hub into a process whose other
+#: threads compete for the GIL, so stalls of a few hundred ms happen with nothing wrong in the
+#: simulated robot (all eight nodes silent at once for 0.26 s on a busy machine); a robot's
+#: bus keeps the 0.3 s ceiling of CanDriveConfig.
 #: A child that dies closes the hub's socket and is caught at once, not by this watchdog.
 LINK_HEARTBEAT_TIMEOUT_S = 1.0
 
