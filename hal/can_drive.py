@@ -13,9 +13,10 @@ axis itself. Change them for a geared motor-side encoder.
 Lifecycle: ``configure`` opens the bus (acceptance filters pass our node ids only) and waits
 for a heartbeat from every node (:class:`~hal.errors.DeviceTimeoutError` names the missing
 ones); ``activate`` clears errors and puts every axis in closed loop, waiting until every
-heartbeat says so; each ``write`` sends the 8 set-points; ``read`` returns the latest encoder
-estimates with their reception stamps; ``deactivate`` sets every axis IDLE; ``close`` shuts the
-bus down.
+heartbeat says so; each ``write`` sends those of the 8 set-points that changed, and any not
+sent for ``setpoint_keepalive_s`` (the nodes' watchdog needs them); ``read`` returns the latest
+encoder estimates with their reception stamps; ``deactivate`` sets every axis IDLE; ``close``
+shuts the bus down.
 
 Faults: a node silent for longer than ``heartbeat_timeout_s``, a node that leaves closed loop
 or reports an error while active, or a failed send latch a drive fault: every healthy drive
@@ -69,6 +70,12 @@ class CanDriveConfig:
         configure_timeout_s: how long ``configure`` waits for every node's heartbeat.
         activate_timeout_s: how long ``activate`` waits for every axis to be in closed loop.
         send_timeout_s: how long one send may block before it counts as failed.
+        setpoint_keepalive_s: an axis's set-point goes on the bus when it changes, and again
+            when this long has passed since it was last sent (it feeds the nodes' set-point
+            watchdog: keep it at most a third of that timeout, 0.2 s on the simulated nodes);
+            0 sends every set-point on every write. A loop holds an action for several
+            cycles, so most writes repeat the last one: at 30 Hz with decisions at 10 Hz,
+            0.05 s sends about half the frames.
         receive_thread: receive on a thread of the drive's own (false: poll in read/write).
         max_speed_mps, max_steer_rad: limits the drive clips commands to.
         wheel_radius_m: wheel radius used for rim speed <-> turns/s.
@@ -93,6 +100,7 @@ class CanDriveConfig:
     configure_timeout_s: float = 2.0
     activate_timeout_s: float = 1.0
     send_timeout_s: float = 0.005
+    setpoint_keepalive_s: float = 0.05
     receive_thread: bool = True
     max_speed_mps: float = MODULE_SPEED_LIMIT_MPS
     max_steer_rad: float = MODULE_STEER_LIMIT_RAD
@@ -124,6 +132,9 @@ class CanDriveConfig:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be a positive number, got {value}")
+        if not (math.isfinite(self.setpoint_keepalive_s) and 0 <= self.setpoint_keepalive_s <= 0.1):
+            raise ValueError(f"setpoint_keepalive_s must be in [0, 0.1] s (0 = send every "
+                             f"write), got {self.setpoint_keepalive_s}")
         DriveLimits(self.max_speed_mps, self.max_steer_rad)  # validates
 
     def node_names(self) -> dict[int, str]:
@@ -153,7 +164,7 @@ class CanDriveConfig:
 
 class _Axis:
     __slots__ = ("node_id", "name", "hb_ns", "state", "error", "pos", "vel", "enc_ns",
-                 "sent_ns", "hb_count", "enc_count")
+                 "sent_ns", "hb_count", "enc_count", "setpoint", "fed_ns")
 
     def __init__(self, node_id: int, name: str) -> None:
         self.node_id, self.name = node_id, name
@@ -164,6 +175,8 @@ class _Axis:
         self.enc_ns = 0
         self.sent_ns: int | None = None
         self.hb_count = self.enc_count = 0
+        self.setpoint: float | None = None  # the last set-point sent (None: send the next)
+        self.fed_ns = 0  # when it was sent
 
 
 class CanDrive(DriveBase):
@@ -293,11 +306,12 @@ class CanDrive(DriveBase):
             with self._lock:
                 for a in self._axes.values():
                     a.state = cp.AxisState.UNDEFINED  # wait for a fresh heartbeat
+                    a.setpoint = None
             held = DriveCommand.stop(tuple(self._measured_steers()))
             self._last_applied = held
 
             def not_closed() -> list[_Axis]:
-                self._send_setpoints(held)  # feed the watchdogs while waiting
+                self._send_setpoints(held, force=True)  # feed the watchdogs while waiting
                 return [a for a in self._axes.values()
                         if a.state != cp.AxisState.CLOSED_LOOP_CONTROL or a.hb_ns is None
                         or a.hb_ns < start]
@@ -365,15 +379,21 @@ class CanDrive(DriveBase):
             lim = self.limits.max_steer_rad
             return [max(-lim, min(lim, a.pos / self._to_steer_turns)) for a in self._steer]
 
-    def _send_setpoints(self, cmd: DriveCommand) -> None:
+    def _send_setpoints(self, cmd: DriveCommand, force: bool = False) -> None:
+        """Each axis's set-point, if it changed or its keep-alive is due (or ``force``)."""
         now = self._clock()
+        due = now - int(self.config.setpoint_keepalive_s * 1e9)
         k_v, k_s = self._to_turns_s, self._to_steer_turns
-        for axis, m in zip(self._drive, cmd.modules):
-            axis.sent_ns = now  # before the send: the reply may arrive before it returns
-            self._send_raw(*cp.encode_input_vel(axis.node_id, m.speed_mps * k_v))
-        for axis, m in zip(self._steer, cmd.modules):
-            axis.sent_ns = now
-            self._send_raw(*cp.encode_input_pos(axis.node_id, m.steer_rad * k_s))
+        for axes, values, encode in (
+                (self._drive, [m.speed_mps * k_v for m in cmd.modules], cp.encode_input_vel),
+                (self._steer, [m.steer_rad * k_s for m in cmd.modules], cp.encode_input_pos)):
+            for axis, value in zip(axes, values):
+                if not force and value == axis.setpoint and axis.fed_ns > due:
+                    continue
+                axis.sent_ns = now  # before the send: the reply may arrive before it returns
+                axis.setpoint = None  # unknown until the send returns
+                self._send_raw(*encode(axis.node_id, value))
+                axis.setpoint, axis.fed_ns = value, now
 
     def _send_msg(self, msg: cp.Message) -> None:
         self._send_raw(*cp.encode(msg))
@@ -406,6 +426,8 @@ class CanDrive(DriveBase):
     def _stop_axes(self) -> None:
         """Best effort: zero speed on every drive axis, steering held (feeds the watchdogs)."""
         held = tuple(float(s) for s in self._last_applied.steers())
+        for a in self._drive + self._steer:
+            a.setpoint = None  # the next write sends every axis again
         for a in self._drive:
             try:
                 self._send_raw(*cp.encode_input_vel(a.node_id, 0.0))

@@ -218,3 +218,83 @@ def test_lost_node_is_reported_within_300ms_of_simulated_time(channel):
             sim.sleep(0.2)
             for node_id in (0, 1, 2, 3):
                 assert nodes.node(node_id).input_vel == 0.0
+
+
+def _setpoint_frames(bus) -> list[int]:
+    """Node ids of the set-point frames waiting on ``bus`` (a listener), in order."""
+    out = []
+    while (msg := bus.recv(0)) is not None:
+        node, cmd = cp.split_id(msg.arbitration_id)
+        if cmd in (cp.Command.SET_INPUT_VEL, cp.Command.SET_INPUT_POS):
+            out.append(node)
+    return out
+
+
+def test_unchanged_setpoints_wait_for_their_keepalive_and_changed_ones_go_at_once(channel):
+    from hal.can_sim_node import SimMotorControllers
+
+    with SimMotorControllers(channel=channel, config=FAST_NODES) as nodes:
+        sim = LockStep(nodes)
+        drive = CanDrive(drive_config(channel, receive_thread=False,
+                                      setpoint_keepalive_s=0.05),
+                         clock=sim.clock, sleep=sim.sleep)
+        with drive, listener(channel) as bus:
+            drive.activate()
+            forward = uniform(0.3, 0.0)
+            drive.write(forward)
+            _setpoint_frames(bus)
+            sim.sleep(0.01)
+            drive.write(forward)  # 10 ms later, nothing changed: nothing sent
+            assert _setpoint_frames(bus) == []
+            turned = DriveCommand.from_arrays([0.3] * 4, [0.2, 0.2, 0.0, 0.0])
+            drive.write(turned)  # only the two front steering axes changed
+            assert _setpoint_frames(bus) == [4, 5]
+            sim.sleep(0.045)  # the drive axes' keep-alive (sent 55 ms ago) is due
+            drive.write(turned)
+            assert sorted(_setpoint_frames(bus)) == [0, 1, 2, 3, 6, 7]
+            # held for 1 s (5x the nodes' 0.15 s watchdog) at 100 Hz: still in closed loop
+            for _ in range(100):
+                drive.write(turned)
+                sim.sleep(0.01)
+            state = drive.read()
+            assert not state.faults, state.faults
+            assert all(nodes.node(n).input_vel > 0 for n in cp.DEFAULT_DRIVE_NODE_IDS)
+
+
+def test_a_keepalive_of_zero_sends_every_setpoint_on_every_write(channel):
+    from hal.can_sim_node import SimMotorControllers
+
+    with SimMotorControllers(channel=channel, config=FAST_NODES) as nodes:
+        sim = LockStep(nodes)
+        drive = CanDrive(drive_config(channel, receive_thread=False, setpoint_keepalive_s=0.0),
+                         clock=sim.clock, sleep=sim.sleep)
+        with drive, listener(channel) as bus:
+            drive.activate()
+            _setpoint_frames(bus)
+            for _ in range(3):
+                drive.write(uniform(0.3, 0.0))
+            assert len(_setpoint_frames(bus)) == 3 * 8
+
+
+def test_after_a_fault_stop_the_same_command_is_sent_again(channel):
+    from hal.can_sim_node import SimMotorControllers
+
+    with SimMotorControllers(channel=channel, config=FAST_NODES) as nodes:
+        sim = LockStep(nodes)
+        drive = CanDrive(drive_config(channel, receive_thread=False), clock=sim.clock,
+                         sleep=sim.sleep)
+        with drive, listener(channel) as bus:
+            drive.activate()
+            drive.write(uniform(0.3, 0.0))
+            nodes.silence(7)
+            sim.sleep(0.4)
+            with pytest.raises(DriveFaultError):
+                drive.write(uniform(0.3, 0.0))
+            nodes.silence(7, False)
+            drive.deactivate()
+            drive.activate()
+            _setpoint_frames(bus)  # activate sent every axis its held set-point
+            drive.write(uniform(0.3, 0.0))  # as before the fault, but the fault's stop sent 0
+            assert sorted(_setpoint_frames(bus)) == [0, 1, 2, 3]
+            sim.sleep(0.02)
+            assert all(nodes.node(n).input_vel > 0 for n in cp.DEFAULT_DRIVE_NODE_IDS)
