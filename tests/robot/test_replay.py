@@ -26,7 +26,9 @@ CONTROLLER_META = {"controller": dataclasses.asdict(ControllerConfig())}
 
 @pytest.fixture(scope="module")
 def png_log(tmp_path_factory):
-    """configs/sim.toml (pybullet, scripted) with every frame recorded as PNG."""
+    """configs/sim.toml (pybullet, scripted) with every frame recorded as PNG, in chunks
+    closed by size only (the wall-time limit would make where they end, and so what a cut
+    file keeps, depend on the machine's speed)."""
     pytest.importorskip("pybullet", reason="the simulator (sim extra) is not installed")
     from robot.assemble import run_config
     from robot.config import load_config
@@ -37,7 +39,8 @@ def png_log(tmp_path_factory):
     cfg = dataclasses.replace(
         cfg, run=dataclasses.replace(cfg.run, duration_s=2.0),
         loop=dataclasses.replace(cfg.loop, record_images_every=1),
-        recorder=dataclasses.replace(cfg.recorder, image_format="png"))
+        recorder=dataclasses.replace(cfg.recorder, image_format="png", chunk_bytes=16 * 1024,
+                                     chunk_duration_s=3600.0))
     run_config(cfg, log=lambda *a: None)
     return path
 
