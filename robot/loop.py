@@ -27,6 +27,7 @@ the wall clock), ``"inline"`` (the loop reads the camera itself: lock-step simul
 
 from __future__ import annotations
 
+import functools
 import math
 import threading
 import time
@@ -37,7 +38,7 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 
 from hal.errors import HalError
-from hal.types import DriveCommand, Frame
+from hal.types import DriveCommand, Frame, WheelCommand
 from robot import safety as S
 from robot.timing import Clock, IdleWindow, LoopStats, is_lockstep
 from spec.field import CONTROL_PERIOD_S
@@ -172,12 +173,25 @@ class CaptureThread:
         self._thread.join(timeout=2.0)
 
 
-def action_command(action: int, hold_steer_rad: np.ndarray) -> DriveCommand:
-    """Module set-points of action ``action`` (0..6); wheels at rest keep their angle. Pure."""
+@functools.cache
+def _action_modules(action: int) -> tuple[tuple[float, ...], tuple[float | None, ...]]:
+    """Speeds and steering angles of one action's modules (None: a wheel at rest)."""
+    speed, steer = twist_to_modules(*twist_of_action(action), hold_steer_rad=np.nan)
+    return (tuple(float(v) for v in speed),
+            tuple(None if math.isnan(a) else float(a) for a in steer))
+
+
+def action_command(action: int, hold_steer_rad) -> DriveCommand:
+    """Module set-points of action ``action`` (0..6); wheels at rest keep their angle. Pure.
+
+    Called every cycle: the kinematics of the 7 actions are computed once (numpy calls on
+    4-element arrays cost ~0.1 ms a cycle here).
+    """
     if not 0 <= int(action) < NUM_ACTIONS:
         raise ValueError(f"action index must be in 0..{NUM_ACTIONS - 1}, got {action!r}")
-    speed, steer = twist_to_modules(*twist_of_action(int(action)), hold_steer_rad=hold_steer_rad)
-    return DriveCommand.from_arrays(speed, steer)
+    speed, steer = _action_modules(int(action))
+    return DriveCommand(tuple(WheelCommand(v, float(h) if a is None else a)
+                              for v, a, h in zip(speed, steer, hold_steer_rad)))
 
 
 def _default_perceive(image: np.ndarray):

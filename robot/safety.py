@@ -31,9 +31,7 @@ import math
 import threading
 from dataclasses import dataclass
 
-import numpy as np
-
-from hal.types import DriveCommand
+from hal.types import DriveCommand, WheelCommand
 from spec.field import MODULE_STEER_LIMIT_RAD, VMAX_MPS
 
 # Reason names, used in STATUSTEXT, the recording and the tests.
@@ -140,14 +138,18 @@ def limit_command(cfg: SafetyConfig, command: DriveCommand, previous: DriveComma
     if not command.is_finite():
         raise ValueError(f"command holds NaN or inf: {command}")
     dt = max(float(dt_s), 0.0)
-    v = np.clip(command.speeds(), -cfg.max_speed_mps, cfg.max_speed_mps)
-    s = np.clip(command.steers(), -cfg.max_steer_rad, cfg.max_steer_rad)
-    v0, s0 = previous.speeds(), previous.steers()
-    dv = cfg.max_accel_mps2 * dt
-    ds = cfg.max_steer_rate_rps * dt
-    v = np.clip(v, v0 - dv, v0 + dv)
-    s = np.clip(s, s0 - ds, s0 + ds)
-    return DriveCommand.from_arrays(v, s)
+    dv, ds = cfg.max_accel_mps2 * dt, cfg.max_steer_rate_rps * dt
+    vmax, smax = cfg.max_speed_mps, cfg.max_steer_rad
+    # plain floats: called every cycle on 4 modules (numpy's per-call cost would be ~0.06 ms)
+    return DriveCommand(tuple(
+        WheelCommand(_clip(_clip(m.speed_mps, -vmax, vmax), p.speed_mps - dv, p.speed_mps + dv),
+                     _clip(_clip(m.steer_rad, -smax, smax), p.steer_rad - ds, p.steer_rad + ds))
+        for m, p in zip(command.modules, previous.modules)))
+
+
+def _clip(x: float, lo: float, hi: float) -> float:
+    """``np.clip`` of one float (``hi`` wins where ``lo > hi``, as in numpy)."""
+    return float(min(max(x, lo), hi))
 
 
 class SafetyMonitor:
