@@ -8,7 +8,8 @@ sweep gathers them the same way.
 * :class:`LocalExecutor`: ``concurrent.futures.ProcessPoolExecutor`` (``spawn`` start
   method: no fork of a process that holds threads) over ``workers`` processes; progress
   travels through a ``multiprocessing.Manager`` queue. ``workers=0`` runs the tasks inline in
-  this process (debugging).
+  this process (debugging). Its workers exit within a second of the driver's end, however it
+  ended (:func:`exit_with_parent`): a killed sweep leaves no run computing for nobody.
 * :class:`RayExecutor`: each task a Ray task (``num_cpus=1``); progress travels through a
   ``ray.util.queue.Queue``. ``address=None`` starts a local Ray instance (``num_cpus``);
   with an address (:func:`make_executor`), this checkout's code is shipped to the cluster as
@@ -21,6 +22,7 @@ from __future__ import annotations
 import inspect
 import os
 import queue as queue_mod
+import threading
 import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
@@ -54,6 +56,24 @@ def _call(fn: Callable, args: tuple, q) -> object:
     if q is not None and _takes_progress(fn):
         return fn(*args, progress=_QueueProgress(q))
     return fn(*args)
+
+
+def exit_with_parent(parent_pid: int, poll_s: float = 1.0) -> None:
+    """Pool-worker initializer: exit when ``parent_pid`` is no longer the worker's parent.
+
+    A pool's worker that is running a task does not notice that the process which started it
+    was killed (SIGTERM, SIGKILL, a closed terminal); it would compute its task, minutes of
+    CPU on a shared machine, for nobody. A daemon thread watches the parent and ends the
+    worker (``os._exit``: nothing is left to report to). Use as
+    ``ProcessPoolExecutor(..., initializer=exit_with_parent, initargs=(os.getpid(),))``.
+    """
+    def watch() -> None:
+        while True:
+            time.sleep(poll_s)
+            if os.getppid() != parent_pid:
+                os._exit(1)
+
+    threading.Thread(target=watch, name="exit-with-parent", daemon=True).start()
 
 
 def default_workers() -> int:
@@ -90,7 +110,8 @@ class LocalExecutor:
 
         ctx = mp.get_context("spawn")
         with ctx.Manager() as manager, ProcessPoolExecutor(
-                max_workers=min(self.workers, max(1, len(tasks))), mp_context=ctx) as pool:
+                max_workers=min(self.workers, max(1, len(tasks))), mp_context=ctx,
+                initializer=exit_with_parent, initargs=(os.getpid(),)) as pool:
             q = manager.Queue()
             futures = {pool.submit(_call, fn, args, q): (i, key)
                        for i, (key, fn, args) in enumerate(tasks)}

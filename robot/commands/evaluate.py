@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -258,6 +259,7 @@ def evaluate_policy(policy_path: Path, speeds, difficulty: float, trials: int,
     from concurrent.futures import ProcessPoolExecutor
 
     from learning.policy import LearnedPolicy
+    from learning.reproduce.executors import exit_with_parent
     from learning.train import evaluate
 
     t0 = time.perf_counter()
@@ -276,7 +278,9 @@ def evaluate_policy(policy_path: Path, speeds, difficulty: float, trials: int,
             parts[si].append(closed_loop_trials(*a))
             _say(stream, f"speed {speeds[si]:.1f}: {sum(p['trials'] for p in parts[si])} trials")
     else:
-        with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn")) as pool:
+        with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"),
+                                 initializer=exit_with_parent,
+                                 initargs=(os.getpid(),)) as pool:
             futs = [(si, pool.submit(closed_loop_trials, *a)) for si, a in jobs]
             for si, f in futs:
                 parts[si].append(f.result())

@@ -105,3 +105,58 @@ def test_quick_plan_is_small_and_uses_the_profile():
     assert full.trials == 80_000 and len(full.evaluation.speeds) == 11
     assert full.evaluation.trials == 2000
     assert {s.variant for s in full.runs()} >= {"speed0-only", "direct-0.2", "direct-0.4"}
+
+
+_KILLED_DRIVER = """
+import os, sys, time
+import multiprocessing as mp
+from concurrent.futures import ProcessPoolExecutor
+from learning.reproduce.executors import exit_with_parent
+
+if __name__ == "__main__":
+    pool = ProcessPoolExecutor(2, mp_context=mp.get_context("spawn"),
+                               initializer=exit_with_parent, initargs=(os.getpid(),))
+    futures = [pool.submit(time.sleep, 120) for _ in range(2)]
+    while len(pool._processes) < 2:  # both workers started and busy
+        time.sleep(0.05)
+    time.sleep(0.5)
+    print(" ".join(str(p) for p in pool._processes), flush=True)
+    time.sleep(120)
+"""
+
+
+def _running(pid: int) -> bool:
+    from pathlib import Path
+
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except (FileNotFoundError, ProcessLookupError):
+        return False
+    return state not in ("Z", "X")
+
+
+def test_pool_workers_busy_with_a_task_exit_when_their_driver_is_killed(tmp_path):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    script = tmp_path / "driver.py"
+    script.write_text(_KILLED_DRIVER)
+    root = Path(__file__).resolve().parents[2]
+    proc = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, text=True,
+                            cwd=root, env={**os.environ, "PYTHONPATH": str(root)})
+    try:
+        workers = [int(p) for p in proc.stdout.readline().split()]
+        assert len(workers) == 2 and all(_running(p) for p in workers)
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(10)
+        end = time.monotonic() + 15
+        while any(_running(p) for p in workers) and time.monotonic() < end:
+            time.sleep(0.1)
+        assert not any(_running(p) for p in workers), "a worker outlived its killed driver"
+    finally:
+        proc.kill()
+        proc.wait()
