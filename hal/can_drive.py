@@ -426,7 +426,7 @@ class CanDrive(DriveBase):
     def _stop_axes(self) -> None:
         """Best effort: zero speed on every drive axis, steering held (feeds the watchdogs)."""
         held = tuple(float(s) for s in self._last_applied.steers())
-        for a in self._drive + self._steer:
+        for a in self._axes.values():
             a.setpoint = None  # the next write sends every axis again
         for a in self._drive:
             try:

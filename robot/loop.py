@@ -174,11 +174,10 @@ class CaptureThread:
 
 
 @functools.cache
-def _action_modules(action: int) -> tuple[tuple[float, ...], tuple[float | None, ...]]:
-    """Speeds and steering angles of one action's modules (None: a wheel at rest)."""
-    speed, steer = twist_to_modules(*twist_of_action(action), hold_steer_rad=np.nan)
-    return (tuple(float(v) for v in speed),
-            tuple(None if math.isnan(a) else float(a) for a in steer))
+def _action_modules(action: int) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """Speeds and steering angles of one action's modules (a wheel at rest has speed 0.0)."""
+    speed, steer = twist_to_modules(*twist_of_action(action))
+    return tuple(float(v) for v in speed), tuple(float(a) for a in steer)
 
 
 def action_command(action: int, hold_steer_rad) -> DriveCommand:
@@ -190,7 +189,7 @@ def action_command(action: int, hold_steer_rad) -> DriveCommand:
     if not 0 <= int(action) < NUM_ACTIONS:
         raise ValueError(f"action index must be in 0..{NUM_ACTIONS - 1}, got {action!r}")
     speed, steer = _action_modules(int(action))
-    return DriveCommand(tuple(WheelCommand(v, float(h) if a is None else a)
+    return DriveCommand(tuple(WheelCommand(v, float(h) if v == 0.0 else a)
                               for v, a, h in zip(speed, steer, hold_steer_rad)))
 
 

@@ -13,6 +13,7 @@ from learning.reproduce.executors import LocalExecutor, SweepError, make_executo
 from learning.reproduce.plan import SweepPlan, make_plan
 from learning.reproduce.sweep import Progress, run_sweep
 from tests.learning.reproduce_fixtures import check_sweep_output, tiny_plan, tiny_profile
+from tests.processes import gone
 
 
 def test_tiny_sweep_end_to_end_in_a_process_pool(tmp_path):
@@ -125,16 +126,6 @@ if __name__ == "__main__":
 """
 
 
-def _running(pid: int) -> bool:
-    from pathlib import Path
-
-    try:
-        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
-    except (FileNotFoundError, ProcessLookupError):
-        return False
-    return state not in ("Z", "X")
-
-
 def test_pool_workers_busy_with_a_task_exit_when_their_driver_is_killed(tmp_path):
     import os
     import signal
@@ -150,13 +141,13 @@ def test_pool_workers_busy_with_a_task_exit_when_their_driver_is_killed(tmp_path
                             cwd=root, env={**os.environ, "PYTHONPATH": str(root)})
     try:
         workers = [int(p) for p in proc.stdout.readline().split()]
-        assert len(workers) == 2 and all(_running(p) for p in workers)
+        assert len(workers) == 2 and not any(gone(p) for p in workers)
         proc.send_signal(signal.SIGKILL)
         proc.wait(10)
         end = time.monotonic() + 15
-        while any(_running(p) for p in workers) and time.monotonic() < end:
+        while not all(gone(p) for p in workers) and time.monotonic() < end:
             time.sleep(0.1)
-        assert not any(_running(p) for p in workers), "a worker outlived its killed driver"
+        assert all(gone(p) for p in workers), "a worker outlived its killed driver"
     finally:
         proc.kill()
         proc.wait()

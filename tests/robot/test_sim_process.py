@@ -33,17 +33,9 @@ from robot.sim_process import (  # noqa: E402
 )
 from sim.world import WorldConfig  # noqa: E402
 from tests.hal.can_fixtures import eventually  # noqa: E402
+from tests.processes import gone  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
-
-
-def _gone(pid: int) -> bool:
-    """The process no longer runs (reaped, or a zombie waiting for its new parent)."""
-    try:
-        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
-    except (FileNotFoundError, ProcessLookupError):
-        return True
-    return state in ("Z", "X")
 
 
 def _forward(drive: CanDrive, speed: float, seconds: float) -> None:
@@ -100,9 +92,9 @@ def test_close_leaves_no_process_when_the_parent_raises():
     with pytest.raises(RuntimeError, match="boom"):
         with SimProcess(WorldConfig(), width=64, height=48) as s:
             pid = s.pid
-            assert not _gone(pid)
+            assert not gone(pid)
             raise RuntimeError("boom")
-    assert _gone(pid)
+    assert gone(pid)
     assert not s.alive
 
 
@@ -121,7 +113,7 @@ def test_child_exits_when_its_parent_is_killed(tmp_path):
                          timeout=60, cwd=ROOT)
     assert out.returncode == -signal.SIGKILL
     pid = int(out.stdout.split()[0])
-    assert eventually(lambda: _gone(pid), timeout_s=10.0), f"simulator {pid} outlived its parent"
+    assert eventually(lambda: gone(pid), timeout_s=10.0), f"simulator {pid} outlived its parent"
 
 
 def test_child_death_stops_the_motors_and_is_reported():
@@ -193,7 +185,7 @@ def test_run_config_with_the_world_in_a_process_runs_the_loop(tmp_path):
     assert result.stopped_by == "duration"
     assert result.summary["cycles"] > 10
     assert loop._capture is None  # shut down
-    assert loop.clock.sim.pid is not None and _gone(loop.clock.sim.pid)
+    assert loop.clock.sim.pid is not None and gone(loop.clock.sim.pid)
     assert loop.drive.stats["rx_frames"] > 100
     assert loop._frame_seq > 3  # frames from the child were perceived
     assert (tmp_path / "r.mcap").stat().st_size > 0
