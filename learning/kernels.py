@@ -4,7 +4,7 @@ Why: at batch 1024 one control step of the learner was ~40 numpy calls per objec
 decision (estimator ring buffer, prediction, lost flags, quantiser, conflict test, greedy
 choice, history bookkeeping), each a few microseconds of overhead on 1024 rows; the learner
 took more time than the simulator. These kernels do the same arithmetic row by row in one
-call each, compiled with the project's :func:`sim.numba_jit.jit` (on-disk cache).
+call each, compiled with the project's :func:`spec.numba_jit.jit` (on-disk cache).
 
 Same arithmetic as the numpy code they replace (checked against it in
 ``tests/learning/test_kernels.py``): the CVA state ``x = W window - c`` and the prediction
@@ -33,7 +33,7 @@ import numba
 import numpy as np
 
 from learning.quantiser import LOST_LEFT, LOST_RIGHT, VISIBLE
-from sim.numba_jit import jit
+from spec.numba_jit import jit
 
 
 # --- CVA state estimator ------------------------------------------------------------------

@@ -9,7 +9,7 @@ bit).
 
 from __future__ import annotations
 
-from sim.numba_jit import jit
+from spec.numba_jit import jit
 
 
 @jit

@@ -28,7 +28,6 @@ import numba
 import numpy as np
 
 from sim.keeper import keeper_step_velocity
-from sim.numba_jit import jit
 from sim.rules import (
     BOX_REACH_M,
     POCKET_GUIDES,
@@ -48,6 +47,7 @@ from spec.field import (
     ROBOT_WIDTH_M,
     VMAX_MPS,
 )
+from spec.numba_jit import jit
 
 _HL, _HW, _R = ROBOT_LENGTH_M / 2, ROBOT_WIDTH_M / 2, BALL_RADIUS_M
 #: a ball penetrating a rectangle by less than this (m) is not in contact: a ball left exactly

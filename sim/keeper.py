@@ -25,8 +25,8 @@ import math
 import numba
 import numpy as np
 
-from sim.numba_jit import jit
 from spec.field import GOAL_HALF_WIDTH_M, GOAL_LINE_X_M, ROBOT_LENGTH_M, VMAX_MPS
+from spec.numba_jit import jit
 
 #: Guard area (world frame): the box the keeper's centre stays in.
 GUARD_X_MIN_M = GOAL_LINE_X_M - 1.0

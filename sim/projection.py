@@ -47,9 +47,9 @@ import numba
 import numpy as np
 
 from sim.camera import CameraModel
-from sim.numba_jit import jit
 from spec.features import FEATURE_SLICES, MIN_AREA_FRAC, OBJECTS
 from spec.field import BALL_RADIUS_M, goal_mouth_corners, robot_box_corners
+from spec.numba_jit import jit
 
 _GOAL_CORNERS = np.array(goal_mouth_corners(), dtype=float)  # (4, 3) world
 _BOX_CORNERS = np.array(robot_box_corners(), dtype=float)  # (8, 3) robot frame

@@ -28,7 +28,6 @@ import numba
 import numpy as np
 
 from sim.keeper import GUARD_X_MAX_M, KEEPER_YAW_RAD
-from sim.numba_jit import jit
 from spec.field import (
     BALL_RADIUS_M,
     GOAL_HALF_WIDTH_M,
@@ -40,6 +39,7 @@ from spec.field import (
     ROBOT_LENGTH_M,
     ROBOT_WIDTH_M,
 )
+from spec.numba_jit import jit
 
 #: A contact, once the bodies touched, lasts while they are within this distance (m); also
 #: the clearance of the starts (:func:`start_is_clear`).

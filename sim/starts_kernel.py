@@ -21,7 +21,7 @@ import math
 
 import numba
 
-from sim.numba_jit import jit
+from spec.numba_jit import jit
 
 
 @jit

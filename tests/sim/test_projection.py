@@ -342,7 +342,7 @@ def test_inputs_broadcast_and_convert_as_before(scene_sets):
 
 
 def test_kernel_is_compiled_without_a_disk_cache_where_none_is_writable(monkeypatch):
-    import sim.numba_jit as numba_jit
+    import spec.numba_jit as numba_jit
 
     calls = []
 

@@ -1,4 +1,5 @@
-"""The one way ``sim`` compiles its numba kernels (projection, fast-simulator physics)."""
+"""The one way the stack compiles its numba kernels (the simulators' projection and physics,
+the learner's per-step pipeline, perception's ball fit)."""
 
 from __future__ import annotations
 
