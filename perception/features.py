@@ -21,7 +21,7 @@ Method (one HSV conversion; per object one threshold of each HSV plane):
       outline is cut (border, keeper, the robot's own bumper at the image bottom),
       only the direction is fitted, for a ball resting on the ground (the calibration's camera
       height and pitch give its distance, hence its size): a short arc then still gives the
-      true centre and size.
+      true centre and size. Both fits are compiled kernels (:mod:`perception.ball_fit`).
     * Goal and robot: mask eroded by 3x3 (removes one- and two-pixel fringes from blur and
       noise), the convex hull of all remaining blobs (so the keeper in front of the goal, or
       the ball in front of the keeper, does not dent it), offset back out by the erosion. For
@@ -45,6 +45,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from perception.ball_fit import fit_cone, fit_ground
 from perception.calibration import Calibration, default_calibration
 from spec.features import FEATURE_SIZES, MIN_AREA_FRAC
 
@@ -146,105 +147,6 @@ def _ellipse_from_cone(c, sin_a: float, f: float, w: int, h: int):
     return w / 2 + f * r0 * ex, h / 2 + f * r0 * ey, a, b
 
 
-def _solve3(a: list[list[float]], b: list[float]) -> tuple[float, float, float] | None:
-    """Solve ``a x = b`` for a 3x3 ``a`` (Cramer's rule); None if singular."""
-    (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = a
-    c0, c1, c2 = a11 * a22 - a12 * a21, a12 * a20 - a10 * a22, a10 * a21 - a11 * a20
-    det = a00 * c0 + a01 * c1 + a02 * c2
-    if det == 0.0 or not math.isfinite(det):
-        return None
-    b0, b1, b2 = b
-    return ((b0 * c0 + b1 * (a02 * a21 - a01 * a22) + b2 * (a01 * a12 - a02 * a11)) / det,
-            (b0 * c1 + b1 * (a00 * a22 - a02 * a20) + b2 * (a02 * a10 - a00 * a12)) / det,
-            (b0 * c2 + b1 * (a01 * a20 - a00 * a21) + b2 * (a00 * a11 - a01 * a10)) / det)
-
-
-def _fit_cone(rays: np.ndarray, f: float):
-    """Fit a sphere's silhouette cone to outline rays (3, K), unit vectors in the camera
-    frame (linear, 3 unknowns).
-
-    Returns:
-        ``(c, alpha, all_used)``: unit axis (3,), half-angle (rad), whether no point was
-        dropped as cut by an occluder; None if the fit fails.
-    """
-    keep = None  # every point
-    c, alpha = None, 0.0
-    for _ in range(3):
-        rk = rays if keep is None else rays[:, keep]
-        if rk.shape[1] < 5:
-            return None
-        # normal equations of rays . m = 1 (3x3; well conditioned for a visible arc)
-        m = _solve3((rk @ rk.T).tolist(), rk.sum(axis=1).tolist())
-        if m is None:
-            return None
-        nm = math.sqrt(m[0] * m[0] + m[1] * m[1] + m[2] * m[2])
-        if not math.isfinite(nm) or nm <= 1.0:
-            return None
-        c, alpha = np.array(m) / nm, math.acos(1.0 / nm)
-        # Points well inside the cone (angle < alpha - 1.5 px) were cut by an occluder.
-        new = c @ rays <= math.cos(max(alpha - 1.5 / f, 0.0))
-        if new.all() if keep is None else np.array_equal(new, keep):
-            break
-        keep = new
-    return c, alpha, keep is None or bool(keep.all())
-
-
-def _ground_cone(x: float, y: float, ground: tuple[float, float, float]):
-    """Axis and half-angle of the cone of a ball resting on the ground, seen along image
-    direction (x, y) (normalised: (u - cx) / f); None if that ray does not go down."""
-    cam_h, pitch, radius = ground
-    n = math.sqrt(x * x + y * y + 1.0)
-    c = (x / n, y / n, 1.0 / n)
-    down = c[1] * math.cos(pitch) + c[2] * math.sin(pitch)  # -(c . up)
-    if down <= 1e-6 or cam_h <= radius:
-        return None
-    dist = (cam_h - radius) / down
-    if dist <= radius:
-        return None
-    return np.array(c), math.asin(radius / dist)
-
-
-def _fit_ground(rays: np.ndarray, c0: np.ndarray, f: float, ground):
-    """Fit only the direction of a ball known to rest on the ground (2 unknowns, Gauss-Newton
-    from ``c0``): robust where the border or the robot's own bumper leaves a short arc."""
-    if c0[2] <= 1e-6:
-        return None
-    p = [float(c0[0] / c0[2]), float(c0[1] / c0[2])]
-    edge = _BALL_EDGE_PX / f
-
-    def resid(x, y):
-        cone = _ground_cone(x, y, ground)
-        if cone is None:
-            return None
-        return np.arccos(np.maximum(np.minimum(cone[0] @ rays, 1.0), -1.0)) + edge - cone[1]
-
-    for _ in range(8):
-        r0 = resid(*p)
-        if r0 is None:
-            return None
-        keep = r0 >= -1.5 / f  # drop points cut by an occluder
-        if np.count_nonzero(keep) < 4:
-            return None
-        rx, ry = resid(p[0] + 1e-5, p[1]), resid(p[0], p[1] + 1e-5)
-        if rx is None or ry is None:
-            return None
-        r, jx, jy = r0[keep], (rx[keep] - r0[keep]) / 1e-5, (ry[keep] - r0[keep]) / 1e-5
-        # least squares by the 2x2 normal equations
-        axx, axy, ayy = float(jx @ jx), float(jx @ jy), float(jy @ jy)
-        gx, gy = float(jx @ r), float(jy @ r)
-        det = axx * ayy - axy * axy
-        if not det > 1e-12 * max(axx * ayy, 1e-300):
-            step, *_ = np.linalg.lstsq(np.column_stack([jx, jy]), -r, rcond=None)
-            sx, sy = float(step[0]), float(step[1])
-        else:
-            sx, sy = (-gx * ayy + gy * axy) / det, (-gy * axx + gx * axy) / det
-        p = [p[0] + sx, p[1] + sy]
-        if math.hypot(sx, sy) * f < 0.01:
-            break
-    cone = _ground_cone(p[0], p[1], ground)
-    return None if cone is None else (cone[0], cone[1])
-
-
 def _ball(mask: np.ndarray, robot_mask: np.ndarray, f: float, ground) -> np.ndarray | None:
     h, w = mask.shape
     box = _box(mask, 2)
@@ -294,20 +196,23 @@ def _ball(mask: np.ndarray, robot_mask: np.ndarray, f: float, ground) -> np.ndar
         else:
             touching = False
     ray_use = rays if use is None else rays[:, use]
-    fit = _fit_cone(ray_use, f)
-    if fit is not None and fit[2] and not cut and not touching:
-        c, alpha = fit[0], fit[1] + _BALL_EDGE_PX / f  # whole outline seen: free fit
+    ok, cx, cy, cz, alpha, all_used = fit_cone(ray_use, f)
+    if ok and all_used and not cut and not touching:
+        alpha += _BALL_EDGE_PX / f  # whole outline seen: free fit
     else:
         # Cut by the border or an occluder: fit the direction of a ball on the ground.
-        if fit is not None:
-            c0 = fit[0]
+        if ok and cz > 1e-6:
+            x, y = cx / cz, cy / cz
+        elif ok:
+            return None
         else:
             m = (ij + 0.5).mean(axis=0)
-            c0 = np.array([(m[0] - w / 2) / f, (m[1] - h / 2) / f, 1.0])
-        fit = _fit_ground(ray_use, c0, f, ground)
-        if fit is None:
+            x, y = (m[0] - w / 2) / f, (m[1] - h / 2) / f
+        ok, cx, cy, cz, alpha, _ = fit_ground(ray_use, float(x), float(y), f, *ground,
+                                              _BALL_EDGE_PX / f)
+        if not ok:
             return None
-        c, alpha = fit
+    c = np.array([cx, cy, cz])
     # The fitted silhouette must contain the whole blob (else the fit is degenerate): the
     # 95th percentile of the outline's angles from the axis is within 2 px of the cone's.
     dots = c @ rays
