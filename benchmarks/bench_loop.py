@@ -22,7 +22,7 @@ The figures, with their targets as ratios to this machine's floor (it moves from
 * perception per frame inside the loop against perception alone, in the same process after
   the run on frames of the run (thread CPU and wall time), back to back and paced at the
   loop's rate: the paced figure is the fair one (a sleep between frames leaves caches and
-  clocks cold, which costs perception 1.3-1.5x here by itself); the rest is what the loop's
+  clocks cold, which costs perception 1.3-2.5x here by itself); the rest is what the loop's
   other threads (capture, recorder, CAN receive) cost it;
 * ``--compare-recording``: the whole run twice, without and with recording, and what the
   recording adds to the compute per cycle (target <= 10 %). Wall-clock runs do not repeat
