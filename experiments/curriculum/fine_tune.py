@@ -25,6 +25,7 @@ ap.add_argument("--lam", type=float, default=None)
 ap.add_argument("--keeper", default="box")
 ap.add_argument("--consistent", action="store_true")
 ap.add_argument("--freeze-shoot", action="store_true")
+ap.add_argument("--freeze", default="", help="tables kept as they are: any of shoot,avoid,comb")
 ap.add_argument("--holdk", type=int, default=None)
 ap.add_argument("--eval-speeds", default="0,0.2,0.4"); ap.add_argument("--margin", type=float, default=None)
 a = ap.parse_args()
@@ -40,13 +41,15 @@ if a.allcomb:
     q.q_comb[new] = q.q_shoot[s_idx[new]] + q.q_avoid[k_idx[new]]
     q.relearn[:] = True
 speeds = [float(s) for s in a.eval_speeds.split(",")]
-if a.freeze_shoot:
+frozen = {t for t in a.freeze.split(",") if t} | ({"shoot"} if a.freeze_shoot else set())
+if frozen:
     from learning.modular import ModularQ
     orig = ModularQ.update_rows
     def upd(self, *args, **kw):
-        keep = self.q_shoot.copy()
+        keep = {t: getattr(self, "q_" + t).copy() for t in frozen}
         orig(self, *args, **kw)
-        self.q_shoot[:] = keep
+        for t, v in keep.items():
+            getattr(self, "q_" + t)[:] = v
     ModularQ.update_rows = upd
 def ev():
     return {s: round(evaluate(pol, 2000, speed=s, seed=99, epsilon=0.0)["success"], 3) for s in speeds}
