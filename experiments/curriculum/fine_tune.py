@@ -4,6 +4,8 @@ a policy learned at speed 0? (records/fine_tune/*.txt; records/fine_tune/INDEX.m
 command made which file.)
 
     python experiments/curriculum/fine_tune.py out/R0_s0.npz --speed 0.2 --alpha 0.03
+    python experiments/curriculum/fine_tune.py out/k1_s0.npz --speed 0.2 --alpha 0.03 \
+        --keeper guard --falling --chunks 10
 """
 import argparse
 import sys
@@ -20,6 +22,8 @@ ap = argparse.ArgumentParser()
 ap.add_argument("policy"); ap.add_argument("--speed", type=float, default=0.2)
 ap.add_argument("--alpha", type=float, default=0.03); ap.add_argument("--chunks", type=int, default=6)
 ap.add_argument("--chunk", type=int, default=2000); ap.add_argument("--pen", type=float, default=-0.3)
+ap.add_argument("--falling", action="store_true",
+                help="the learning rate falls linearly from --alpha to 0 over the chunks")
 ap.add_argument("--allcomb", action="store_true")
 ap.add_argument("--lam", type=float, default=None)
 ap.add_argument("--keeper", default="box")
@@ -57,6 +61,8 @@ print("start", ev(), "relearn", round(pol.q.relearn.mean(), 3), flush=True)
 rng = np.random.default_rng(5)
 cfg = TrainConfig(alpha=a.alpha, hold_cap=pol.hold_cap, reward_collision=a.pen, lam=a.lam, consistent=a.consistent)
 for c in range(a.chunks):
+    if a.falling:  # each chunk at the rate of its middle
+        cfg.alpha = a.alpha * (1.0 - (c + 0.5) / a.chunks)
     sim = FastSim(1024, seed=int(rng.integers(2**31)), pocket=True, keeper=a.keeper)
     coder = pol.coder(1024)
     out = []
