@@ -142,6 +142,14 @@ def test_the_shipped_unit_records_to_a_template_with_a_retention_rule(tmp_path):
     assert float(args[args.index("--keep-gib") + 1]) > 0
 
 
+def test_the_shipped_unit_gives_numba_a_cache_its_user_can_write():
+    unit = (ROOT / "deploy" / "soccerbot.service").read_text().splitlines()
+    (cache,) = [x.split("=", 1)[1] for x in unit if x.startswith("CacheDirectory=")]
+    (env,) = [x.split("=", 1)[1] for x in unit if x.startswith("Environment=NUMBA_CACHE_DIR")]
+    # systemd creates /var/cache/<CacheDirectory> owned by the unit's User
+    assert Path(env.split("=", 1)[1]).is_relative_to(Path("/var/cache") / cache)
+
+
 def test_a_config_record_folder_keeps_its_trailing_separator(tmp_path):
     from robot.config import load_config
 
