@@ -22,6 +22,9 @@ ap = argparse.ArgumentParser()
 ap.add_argument("policy"); ap.add_argument("--speed", type=float, default=0.2)
 ap.add_argument("--alpha", type=float, default=0.03); ap.add_argument("--chunks", type=int, default=6)
 ap.add_argument("--chunk", type=int, default=2000); ap.add_argument("--pen", type=float, default=-0.3)
+ap.add_argument("--mix", type=float, default=0.0,
+                help="share of the restarts (drawn per group of trials that restart together) "
+                     "at keeper speed 0 instead of --speed")
 ap.add_argument("--falling", action="store_true",
                 help="the learning rate falls linearly from --alpha to 0 over the chunks")
 ap.add_argument("--allcomb", action="store_true")
@@ -59,6 +62,7 @@ def ev():
     return {s: round(evaluate(pol, 2000, speed=s, seed=99, epsilon=0.0)["success"], 3) for s in speeds}
 print("start", ev(), "relearn", round(pol.q.relearn.mean(), 3), flush=True)
 rng = np.random.default_rng(5)
+mix_rng = np.random.default_rng(6)
 cfg = TrainConfig(alpha=a.alpha, hold_cap=pol.hold_cap, reward_collision=a.pen, lam=a.lam, consistent=a.consistent)
 for c in range(a.chunks):
     if a.falling:  # each chunk at the rate of its middle
@@ -67,7 +71,8 @@ for c in range(a.chunks):
     coder = pol.coder(1024)
     out = []
     run_trials(pol, sim, coder, a.chunk, rng, cfg, True, lambda i, s, c_, sp, d: out.append((s, c_)),
-               difficulty=lambda: 1.0, speed=lambda: a.speed)
+               difficulty=lambda: 1.0,
+               speed=lambda: 0.0 if a.mix and mix_rng.random() < a.mix else a.speed)
     tr = np.mean(out, axis=0)
     print(f"after {(c+1)*a.chunk}: train succ {tr[0]:.3f} coll {tr[1]:.3f} greedy", ev(),
           "relearn", round(pol.q.relearn.mean(), 3), flush=True)
