@@ -43,6 +43,10 @@ class LearnedController:
         check_hold_on(self._hold_on, policy.q)  # a bad value in a policy file fails here
         self._rng = np.random.default_rng(seed)
         self._coder = policy.coder(1)
+        # Compile (or load from numba's cache) the state pipeline's kernels now, not in the
+        # loop's first decision: from a cold cache that decision took ~2 s, from a warm one
+        # ~17 ms, against a 33 ms period.
+        self._coder.codes(action_codes([0]), np.zeros((1, 20)))
         self.reset()
 
     @classmethod

@@ -5,7 +5,7 @@ import pytest
 
 from learning.controller import LearnedController
 from learning.modular import ModularQ
-from learning.policy import LearnedPolicy, PolicyError, StateCoder
+from learning.policy import LearnedPolicy, PolicyError, StateCoder, action_codes
 from learning.train import TrainConfig, build_model, load_model, save_model, train
 
 
@@ -23,6 +23,45 @@ def test_policy_round_trip_and_controller_acts(model, tmp_path):
     assert np.array_equal(loaded.q.q_shoot, q.q_shoot) and loaded.meta["mode"] == "fixed"
     ctl = LearnedController.load(path)
     assert ctl.act(np.zeros(20), 0) == 1
+
+
+def test_a_new_controller_has_its_kernels_compiled_before_its_first_decision(model, tmp_path):
+    import subprocess
+    import sys
+
+    models, quantiser = model
+    q = ModularQ(models["ball"].order, models["goal"].order, 1)
+    path = LearnedPolicy(models, quantiser, q, 20, {"mode": "fixed"}).save(tmp_path / "p.npz")
+    probe = (  # a fresh interpreter: nothing compiled by other tests
+        "import sys\n"
+        "from learning import kernels\n"
+        "from learning.controller import LearnedController\n"
+        "LearnedController.load(sys.argv[1])\n"
+        "print(len(kernels.object_step.signatures))\n")
+    out = subprocess.run([sys.executable, "-c", probe, str(path)], capture_output=True,
+                         text=True, timeout=300, check=True).stdout
+    assert int(out.split()[-1]) >= 1
+
+
+def test_the_compile_at_construction_leaves_the_controller_at_rest(model):
+    models, quantiser = model
+    q = ModularQ(models["ball"].order, models["goal"].order, 1)
+    q.q_shoot[:] = np.random.default_rng(3).normal(size=q.q_shoot.shape)
+    policy = LearnedPolicy(models, quantiser, q, 20, {"mode": "fixed"})
+    ctl = LearnedController(policy)
+    assert ctl.explain() == {}
+    coder = policy.coder(1)  # the same pipeline, never run before
+    rng = np.random.default_rng(4)
+    for i in range(30):
+        f = np.abs(rng.normal(0.2, 0.2, size=20))
+        previous = ctl.action
+        ctl.act(f, i)
+        b, g, k = coder.codes(action_codes([previous]), f[None, :])
+        seen = ctl.explain()
+        codes = seen["codes"]
+        assert (codes["ball"], codes["goal"], codes["keeper"]) == (b[0], g[0], k[0])
+        for obj in ("ball", "goal", "keeper"):
+            assert np.array_equal(seen["states"][obj]["x"], coder.est[obj].state[0])
 
 
 def test_model_that_does_not_match_the_policy_is_refused(model, tmp_path):
