@@ -201,13 +201,13 @@ def _ball(mask: np.ndarray, robot_mask: np.ndarray, f: float, ground) -> np.ndar
         alpha += _BALL_EDGE_PX / f  # whole outline seen: free fit
     else:
         # Cut by the border or an occluder: fit the direction of a ball on the ground.
-        if ok and cz > 1e-6:
-            x, y = cx / cz, cy / cz
-        elif ok:
-            return None
-        else:
+        if not ok:  # from the blob's mean direction
             m = (ij + 0.5).mean(axis=0)
             x, y = (m[0] - w / 2) / f, (m[1] - h / 2) / f
+        elif cz > 1e-6:  # from the free fit's axis
+            x, y = cx / cz, cy / cz
+        else:
+            return None
         ok, cx, cy, cz, alpha, _ = fit_ground(ray_use, float(x), float(y), f, *ground,
                                               _BALL_EDGE_PX / f)
         if not ok:
@@ -219,7 +219,7 @@ def _ball(mask: np.ndarray, robot_mask: np.ndarray, f: float, ground) -> np.ndar
     k = len(ij) - 1 - int(0.95 * (len(ij) - 1))
     if np.partition(dots, k)[k] < math.cos(alpha + 2.0 / f):
         return None
-    ell = _ellipse_from_cone(c.tolist(), math.sin(alpha), f, w, h)
+    ell = _ellipse_from_cone((cx, cy, cz), math.sin(alpha), f, w, h)
     if ell is None:
         return None
     u, v, a, b = ell

@@ -125,6 +125,9 @@ class CaptureThread:
     and capture stops (the loop's frame watchdog then stops the motors).
     """
 
+    #: the thread's name (``tests/conftest.py`` looks for threads left running by it)
+    THREAD_NAME = "camera-capture"
+
     def __init__(self, camera, triggered: bool = False) -> None:
         self._camera = camera
         self._triggered = triggered
@@ -134,7 +137,7 @@ class CaptureThread:
         self._stop = threading.Event()
         self.error: BaseException | None = None
         self.frames = 0
-        self._thread = threading.Thread(target=self._run, name="camera-capture", daemon=True)
+        self._thread = threading.Thread(target=self._run, name=self.THREAD_NAME, daemon=True)
 
     def start(self) -> CaptureThread:
         self._thread.start()

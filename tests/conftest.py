@@ -14,11 +14,12 @@ import time
 
 import pytest
 
-CAPTURE_THREAD = "camera-capture"
+from robot.loop import CaptureThread
 
 
 def _capture_threads() -> set[threading.Thread]:
-    return {t for t in threading.enumerate() if t.name == CAPTURE_THREAD and t.is_alive()}
+    return {t for t in threading.enumerate()
+            if t.name == CaptureThread.THREAD_NAME and t.is_alive()}
 
 
 @pytest.fixture(autouse=True)
