@@ -141,6 +141,16 @@ def test_short_seeded_lambda_run_learns_to_score_from_easy_starts(full_model):
     assert trained > untrained + 0.1
 
 
+def test_lambda_run_whose_learning_rate_falls_to_zero_finishes(full_model):
+    """The lambda-return departure with the rate falling to 0 over the run (``alpha_end``
+    of the profiles): the last trials' returns are applied at rate 0, i.e. not at all."""
+    models, quantiser = full_model
+    cfg = TrainConfig(dim=1, trials=300, batch=100, seed=4, max_speed=0.0, lem_levels=(0.0,),
+                      lam=0.8, alpha=0.1, alpha_end=0.0)
+    res = train(models, quantiser, cfg, eval_trials=0)
+    assert len(res.bins) == 3 and res.policy.q.q_shoot.max() > 0   # goals credited
+
+
 def test_proposed_schedule_raises_the_speed_on_a_learning_run(full_model):
     """The proposed mode on the working learner (criterion, window and patience scaled down
     so that the schedule acts within a short run)."""
