@@ -11,6 +11,14 @@ learner's share of random actions):
   nothing of the keeper.
 
 :func:`evaluate_controller` returns the same fields as :func:`learning.train.evaluate`.
+
+Two more baselines need the learner's identified model: :func:`expert_table` tabulates the
+expert on the learner's own discrete state (its majority action in each state, over its
+rollouts at every keeper speed of the evaluation) as a greedy table policy, acted on with the
+learner's hold rule (``"expert-table"``) or with a held action ending at any change of the
+discrete state (``"expert-table-nohold"``). A table is a lower bound on what the learner's
+state and decision rule can hold: a learner below it leaves behind a policy its own tables can
+express.
 """
 
 from __future__ import annotations
@@ -21,6 +29,10 @@ from sim.fastsim import FastSim
 from spec.kinematics import ACTION_BY_NAME, NUM_ACTIONS
 
 CONTROLLERS = ("forward", "random", "expert")
+#: baselines on the learner's discrete state (:func:`expert_table`); they need its model
+TABLE_CONTROLLERS = ("expert-table", "expert-table-nohold")
+#: keeper components of the expert's table: the smallest state the schedules start from
+TABLE_KEEPER_DIM = 1
 FORWARD = ACTION_BY_NAME["forward"].index
 LEFT, RIGHT = ACTION_BY_NAME["forward_left"].index, ACTION_BY_NAME["forward_right"].index
 #: ball lower in the image than this (normalised y) = on or at the bumper
@@ -75,8 +87,11 @@ def evaluate_controller(name: str, n_trials: int, speed: float = 0.0, seed: int 
             "controller": name, "success": goals / n_trials, "collision": collisions / n_trials}
 
 
-def _rollout(sim: FastSim, name: str, rng: np.random.Generator, epsilon: float):
-    """Run every trial of ``sim`` to its end; per trial (goal, had a collision)."""
+def _rollout(sim: FastSim, name: str, rng: np.random.Generator, epsilon: float,
+             observe=None):
+    """Run every trial of ``sim`` to its end; per trial (goal, had a collision).
+    ``observe(features, own, taken, running)`` is called before every step with the
+    controller's own actions and the actions taken (some replaced by random ones)."""
     n = sim.n
     f = sim.features()
     ball_right, goal_right = np.zeros(n, bool), np.zeros(n, bool)
@@ -90,11 +105,57 @@ def _rollout(sim: FastSim, name: str, rng: np.random.Generator, epsilon: float):
             ball_right = np.where(f[:, 0] > 0, f[:, 1] > 0, ball_right)
             goal_right = np.where(f[:, 4] > 0, f[:, 5] > 0, goal_right)
             a = feature_expert(f, ball_right, goal_right)
+        own = a
         if epsilon > 0:
             a = np.where(rng.random(n) < epsilon, rng.integers(0, NUM_ACTIONS, n), a)
+        if observe is not None:
+            observe(f, own, a, ~done)
         # only the expert looks; its features are read before the next step
         res = sim.step(a, copy=False, features=name == "expert")
         goal |= res.goal & ~done
         collided |= res.collision & ~done
         done, f = res.done, res.features
     return goal, collided
+
+
+def expert_table(models: dict, quantiser, speeds, trials: int, seed: int = 0,
+                 epsilon: float = 0.1, pocket: bool = False, keeper: str = "box",
+                 hold_on: dict | None = None):
+    """The expert's majority action in each discrete state of the learner's state (ball and
+    goal codes, :data:`TABLE_KEEPER_DIM` keeper components), over ``trials`` rollouts at each
+    keeper speed of ``speeds`` from the full starts with ``epsilon`` random actions, as a greedy
+    table policy (:class:`learning.policy.LearnedPolicy`, plain table, hold cap 20, the given
+    ``hold_on`` rule; states the expert never met keep all-zero values).
+
+    It is coded the way the learner codes its inputs (:class:`learning.policy.StateCoder`,
+    the previous period's action as the estimators' input), so the table acts on exactly the
+    states the learner's tables are indexed by.
+    """
+    from learning.modular import ModularQ
+    from learning.policy import LearnedPolicy, StateCoder, action_codes, check_hold_on
+
+    if trials < 1:
+        raise ValueError(f"trials must be >= 1, got {trials}")
+    q = ModularQ(models["ball"].order, models["goal"].order, TABLE_KEEPER_DIM, plain=True)
+    check_hold_on(hold_on, q)
+    counts = np.zeros(q.q_comb.shape)
+    rng = np.random.default_rng(seed)
+    for speed in speeds:
+        sim = FastSim(trials, keeper_speed=float(speed), seed=int(rng.integers(2**31)),
+                      difficulty=1.0, pocket=pocket, keeper=keeper)
+        coder = StateCoder(models, quantiser, TABLE_KEEPER_DIM, trials)
+        u_prev = np.zeros((trials, 2))
+
+        def observe(f, own, taken, running, coder=coder):
+            nonlocal u_prev
+            b, g, k = coder.codes(u_prev, f)
+            c = q.comb_state(q.shoot_state(b, g), k)
+            np.add.at(counts, (c[running], own[running]), 1.0)
+            u_prev = action_codes(taken)
+
+        _rollout(sim, "expert", rng, epsilon, observe)
+    seen = np.flatnonzero(counts.sum(1) > 0)
+    q.q_comb[seen, counts[seen].argmax(1)] = 1.0
+    meta = {"mode": "expert-table", "pocket": bool(pocket), "keeper": str(keeper),
+            "hold_on": hold_on, "speed": float(max(speeds, default=0.0))}
+    return LearnedPolicy(models, quantiser, q, 20, meta)

@@ -153,10 +153,19 @@ def train_run(spec: RunSpec, model_files: dict[str, bytes], progress=None) -> di
     return {"record": record, "policy": policy}
 
 
-def baseline_run(seed: int, profile: dict, evaluation: EvalPlan, controllers) -> dict:
+#: expert rollouts per keeper speed behind an expert table (at most the evaluation's trials)
+TABLE_TRIALS_PER_SPEED = 1000
+
+
+def baseline_run(seed: int, profile: dict, evaluation: EvalPlan, controllers,
+                 model_files: dict[str, bytes] | None = None) -> dict:
     """The evaluation grid of the controllers that learn nothing, for one seed (the same
-    speeds, trials and seeds as the learned policies' grids)."""
-    from learning.baselines import evaluate_controller
+    speeds, trials and seeds as the learned policies' grids). The expert's tables
+    (:data:`learning.baselines.TABLE_CONTROLLERS`) are built on the seed's model
+    (``model_files``, :func:`identify_seed`) from expert rollouts at the evaluation's speeds,
+    and evaluated like a learned policy (``learning.train.evaluate``)."""
+    from learning.baselines import TABLE_CONTROLLERS, evaluate_controller, expert_table
+    from learning.train import evaluate
 
     prof = _profile(profile)
     ev = evaluation if isinstance(evaluation, EvalPlan) else EvalPlan(
@@ -164,6 +173,19 @@ def baseline_run(seed: int, profile: dict, evaluation: EvalPlan, controllers) ->
     t0 = time.perf_counter()
     grids = {}
     for name in controllers:
+        if name in TABLE_CONTROLLERS:
+            if model_files is None:
+                raise ValueError(f"baseline {name!r} needs the seed's model files")
+            models, quantiser = load_model_files(model_files)
+            table = expert_table(
+                models, quantiser, ev.speeds, min(TABLE_TRIALS_PER_SPEED, ev.trials),
+                seed=104729 * (seed + 1), epsilon=prof.learner.epsilon,
+                pocket=prof.world.pocket, keeper=prof.world.keeper,
+                hold_on=prof.learner.hold_on if name == "expert-table" else None)
+            grids[name] = _grid(lambda s, e, sd, table=table: evaluate(
+                table, ev.trials, speed=s, seed=sd, epsilon=e, difficulty=TARGET_DIFFICULTY),
+                ev, prof.learner.epsilon, seed)
+            continue
         grids[name] = _grid(lambda s, e, sd, name=name: evaluate_controller(
             name, ev.trials, speed=s, seed=sd, epsilon=e, difficulty=TARGET_DIFFICULTY,
             pocket=prof.world.pocket, keeper=prof.world.keeper),

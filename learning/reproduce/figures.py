@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from learning.reproduce.plan import BASELINES
 from learning.reproduce.results import Run, by_variant, mean_band
 
 FIGURES = {
@@ -149,7 +150,7 @@ def plot_speed_evaluation(rows: list[dict], path: Path) -> Path:
                 if not pts:
                     continue
                 x, y = zip(*pts)
-                base = pol in ("forward", "random", "expert")
+                base = pol in BASELINES
                 ax.plot(x, [100 * v for v in y], marker="o" if len(x) < 3 else ".",
                         ls=":" if base else "-", lw=2.2 if pol == "proposed" else 1.1,
                         color="k" if pol == "proposed" else cmap(k % 10), label=pol)

@@ -48,8 +48,9 @@ VARIANTS: dict[str, dict] = {
 FIXED_VARIANTS = ("fixed-k1", "fixed-k2", "fixed-k3", "fixed-k4")
 #: the premise's comparison: the learner trained directly at each of these speeds
 DIRECT_SPEEDS = {"direct-0.2": 0.2, "direct-0.4": 0.4}
-#: the controllers evaluated beside the learned policies (:mod:`learning.baselines`)
-BASELINES = ("forward", "random", "expert")
+#: the controllers evaluated beside the learned policies (:mod:`learning.baselines`); the
+#: last two are the expert's tables on each seed's own model (``expert_table``)
+BASELINES = ("forward", "random", "expert", "expert-table", "expert-table-nohold")
 
 QUICK_TRIALS = 300  #: trials per run of ``--quick``
 QUICK_SEEDS = 2  #: ``--quick`` runs at most this many seeds

@@ -137,9 +137,11 @@ def render_report(out) -> str:
     lines += setup_section(plan, sweep, runs, seeds)
     lines += ["## Verdicts", "", "| claim | verdict |", "|---|---|"]
     lines += [f"| {c.cid}: {c.text} | **{c.verdict}** |" for c in claims]
-    lines += [""] + premise_section(summary["premise"]) + deployment_section(
-        summary["deployment"]) + sizing_section(summary["schedule_sizing"]) + evaluation_section(
-        summary["evaluation"], out)
+    lines += [""] + premise_section(summary["premise"])
+    lines += ceiling_section(summary["state_ceiling"])
+    lines += deployment_section(summary["deployment"])
+    lines += sizing_section(summary["schedule_sizing"])
+    lines += evaluation_section(summary["evaluation"], out)
     lines += ["## Curves (per variant)", "",
               "| variant | seeds | trials | best success | final success | final collision "
               "| top speed (vmax) | final dim | wall s/run |", "|---" * 9 + "|"]
@@ -176,7 +178,8 @@ def setup_section(plan: dict, sweep: dict, runs, seeds) -> list[str]:
              "rate and shaded in the figures.",
              f"- Executor: {sweep.get('executor', 'n/a')}, workers {sweep.get('workers', 'n/a')}"
              f"; sweep wall time {sweep.get('wall_s', float('nan')):.0f} s "
-             f"(identification {sweep.get('identify_wall_s', float('nan')):.0f} s).", "",
+             f"(identification {sweep.get('identify_wall_s', float('nan')):.0f} s)"
+             + _resumed(sweep) + ".", "",
              "| section | setting | value |", "|---|---|---|"]
     for sec in ("world", "identify", "learner", "schedule"):
         for k, v in (prof.get(sec) or {}).items():
@@ -202,6 +205,32 @@ def premise_section(p: dict) -> list[str]:
                      f"{e.get('reason', '')} |")
     return lines + ["", "Success in percent, mean over seeds [95 % CI]; the differences are "
                     "paired by seed.", ""]
+
+
+def ceiling_section(c: dict) -> list[str]:
+    """The learned policies beside the expert's tables on the learner's own state."""
+    from learning.reproduce.summary import CEILING_POLICIES
+
+    speeds = c.get("speeds") or {}
+    if not any(set(e) & {"expert-table", "expert-table-nohold"} for e in speeds.values()):
+        return []
+    lines = ["## What the learner's own state holds", "",
+             "`expert-table` is the hand-written controller's majority action in each discrete "
+             "state of the seed's own model (keeper dimension 1, from its rollouts at every "
+             "evaluated speed), a greedy table acted on with the learner's hold rule; "
+             "`expert-table-nohold` is the same table with any change of the discrete state "
+             "ending a held action. Both are policies the learner's tables can express, so they "
+             "bound from below what learning on this state could reach. Greedy success in "
+             "percent, from the full starts, means over seeds; gap = `expert-table` minus the "
+             "best learned policy.", "",
+             "| keeper speed | " + " | ".join(CEILING_POLICIES) + " | gap |",
+             "|---" * (len(CEILING_POLICIES) + 2) + "|"]
+    for s, e in speeds.items():
+        cells = [("" if e.get(p) is None else f"{100 * e[p]:.1f}") for p in CEILING_POLICIES]
+        gap = e.get("gap")
+        cells.append("" if gap is None or not math.isfinite(gap) else f"{100 * gap:+.1f}")
+        lines.append(f"| {s} | " + " | ".join(cells) + " |")
+    return lines + [""]
 
 
 def deployment_section(d: dict) -> list[str]:
@@ -309,3 +338,14 @@ def write_report(out) -> Path:
     path.write_text(render_report(out))
     write_summary(out)
     return path
+
+
+def _resumed(sweep: dict) -> str:
+    """The earlier passes of a resumed sweep, for the set-up's executor line."""
+    earlier = sweep.get("earlier") or []
+    if not earlier:
+        return ""
+    walls = [float(p.get("wall_s", float("nan"))) for p in earlier]
+    runs = sum(int(p.get("runs", 0)) for p in earlier)
+    return (f"; resumed: {len(earlier)} earlier pass(es) ran {runs} of the runs in "
+            f"{sum(walls):.0f} s, this pass {int(sweep.get('runs', 0))} runs")

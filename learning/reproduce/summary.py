@@ -3,13 +3,14 @@
 Fields (``schema`` = :data:`SCHEMA`): ``version``, ``seeds``, ``trials_per_run``,
 ``target_difficulty``, ``profile`` (the set-up's name) and ``world``, ``verdicts``
 (``{"C1": "reproduced" | "partly" | "not" | "no data", ...}``), ``evaluation`` (rows of
-:func:`evaluation_rows`), ``premise`` (:func:`premise`) and ``deployment``
-(:func:`deployment`).
+:func:`evaluation_rows`), ``premise`` (:func:`premise`), ``state_ceiling``
+(:func:`state_ceiling`) and ``deployment`` (:func:`deployment`).
 
 An evaluation row is ``{"policy", "keeper_speed", "mode", "success", "collision", "trials",
 "ci95"}``: ``policy`` is a variant of the sweep (``"proposed"``, ``"fixed-k1"``, ...,
 ``"speed0-only"``), ``"direct"`` (the learner trained at that very speed, from the
-``direct-<speed>`` variants) or a baseline (``"forward"``, ``"random"``, ``"expert"``);
+``direct-<speed>`` variants) or a baseline (``"forward"``, ``"random"``, ``"expert"``, and
+the expert's tables on the seed's own state, ``"expert-table"``, ``"expert-table-nohold"``);
 ``mode`` is ``"greedy"`` (as the robot acts) or ``"epsilon"`` (the learner's exploration);
 rates are fractions, means over seeds; ``trials`` counts every evaluated trial over the
 seeds; ``ci95`` is the 95 % t-interval of the mean over seeds, clipped to [0, 1].
@@ -176,6 +177,29 @@ def deployment(runs: list[Run], baselines: list[dict]) -> dict:
             "verdict": "meets" if ok else ("no data" if not above else "falls short")}
 
 
+CEILING_SPEEDS = (0.0, 0.2, 0.4)  #: where the learned policies are set beside the tables
+CEILING_POLICIES = ("proposed", "speed0-only", "direct", "expert-table", "expert-table-nohold",
+                    "expert")
+
+
+def state_ceiling(rows: list[dict]) -> dict:
+    """What the learner's own state holds, beside what it learned: greedy success (means over
+    seeds, from :func:`evaluation_rows`) at :data:`CEILING_SPEEDS` of the proposed,
+    speed0-only and direct policies, the expert's tables on the learner's state (acted on
+    with the learner's hold rule, and with any change of the state ending a held action) and
+    the expert itself; ``gap`` = the expert's table under the learner's hold rule minus the
+    best of the three learned policies (NaN where either is missing)."""
+    out = {}
+    for s in CEILING_SPEEDS:
+        at = {r["policy"]: r["success"] for r in rows if r["mode"] == "greedy"
+              and abs(r["keeper_speed"] - s) < 1e-9 and r["policy"] in CEILING_POLICIES}
+        learned = [at[p] for p in ("proposed", "speed0-only", "direct") if p in at]
+        gap = (at["expert-table"] - max(learned) if learned and "expert-table" in at
+               else float("nan"))
+        out[str(s)] = {**{p: at[p] for p in CEILING_POLICIES if p in at}, "gap": gap}
+    return {"speeds": out}
+
+
 PLATEAU_WINDOW_BINS = 20  #: the running mean of the plateau measurement: 2,000 trials
 PLATEAU_FRACTION = 0.9  #: "plateaued" = at this fraction of the run's best running mean
 
@@ -236,8 +260,9 @@ def build_summary(out) -> dict:
             "world": {"pocket": bool(world.get("pocket", False)),
                       "keeper": world.get("keeper", "box")},
             "verdicts": {c.cid: c.verdict for c in all_claims(runs)},
-            "evaluation": evaluation_rows(runs, baselines),
+            "evaluation": (rows := evaluation_rows(runs, baselines)),
             "premise": premise(runs),
+            "state_ceiling": state_ceiling(rows),
             "deployment": deployment(runs, baselines),
             "schedule_sizing": schedule_sizing(runs, plan)}
 

@@ -122,14 +122,19 @@ def run_sweep(plan: SweepPlan, out, executor, stream=sys.stderr, resume: bool = 
     """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    earlier = _earlier_passes(out) if resume else []
     _write_json(out / "plan.json", plan.to_dict())
     t0 = time.perf_counter()
     specs = [s for s in plan.runs() if not (resume and _existing(out, s))]
     prog = Progress(sum(s.trials for s in specs), len(specs), stream)
 
-    # Stage 1: one model per seed (the seed's folder is reused when resuming).
+    base_seeds = [s for s in plan.seeds if plan.baselines and not (
+        resume and (out / "baselines" / f"baselines-s{s}.json").is_file())]
+
+    # Stage 1: one model per seed (the seed's folder is reused when resuming); the runs and
+    # the expert's tables among the baselines are built on it.
     models: dict[int, dict] = {}
-    need = sorted({s.seed for s in specs})
+    need = sorted({s.seed for s in specs} | set(base_seeds))
     for seed in list(need):
         folder = out / "models" / f"seed{seed}"
         if resume and folder.is_dir():
@@ -172,12 +177,11 @@ def run_sweep(plan: SweepPlan, out, executor, stream=sys.stderr, resume: bool = 
     def on_baselines(key, rec):
         _write_json(out / "baselines" / f"{key}.json", rec)
 
-    base_seeds = [s for s in plan.seeds if plan.baselines and not (
-        resume and (out / "baselines" / f"baselines-s{s}.json").is_file())]
     t2 = time.perf_counter()
     executor.run([(s.run_id, train_run, (s, models[s.seed])) for s in specs] +
                  [(f"baselines-s{s}", baseline_run, (s, plan.profile, plan.evaluation,
-                                                     plan.baselines)) for s in base_seeds],
+                                                     plan.baselines, models.get(s)))
+                  for s in base_seeds],
                  on_progress=prog.update,
                  on_done=lambda k, r: on_baselines(k, r) if k.startswith("baselines-")
                  else on_run(k, r))
@@ -188,10 +192,24 @@ def run_sweep(plan: SweepPlan, out, executor, stream=sys.stderr, resume: bool = 
                "wall_s": time.perf_counter() - t0, "identify_wall_s": ident_wall,
                "train_wall_s": time.perf_counter() - t2, "runs": len(specs),
                "seeds": list(plan.seeds), "quick": plan.quick}
+    if earlier:  # a resumed sweep keeps the wall times of the passes before it
+        summary["earlier"] = earlier
     _write_json(out / "sweep.json", summary)
     if report:
         finish(out)
     return summary
+
+
+def _earlier_passes(out: Path) -> list[dict]:
+    """The summaries of the passes an earlier ``sweep.json`` in ``out`` records (none if it
+    is missing or unreadable)."""
+    try:
+        prev = json.loads((out / "sweep.json").read_text())
+    except (OSError, ValueError):
+        return []
+    if not isinstance(prev, dict):
+        return []
+    return list(prev.pop("earlier", [])) + [prev]
 
 
 def finish(out) -> Path:

@@ -64,12 +64,17 @@ def write(out: Path, rec: dict) -> Path:
     return p
 
 
-def write_baselines(out: Path, seed: int, forward=0.05) -> Path:
+def write_baselines(out: Path, seed: int, forward=0.05, table=None) -> Path:
+    """The controllers' grids; ``table``: the expert tables' greedy success at every speed
+    (left out when None)."""
     p = Path(out) / "baselines" / f"baselines-s{seed}.json"
     p.parent.mkdir(parents=True, exist_ok=True)
     ev = {"forward": grid(lambda s: forward, lambda s: 0.2),
           "random": grid(lambda s: 0.0, lambda s: 0.01),
           "expert": grid(lambda s: 0.7 - 0.5 * s, lambda s: 0.4)}
+    if table is not None:
+        ev["expert-table"] = grid(lambda s: table, lambda s: 0.3)
+        ev["expert-table-nohold"] = grid(lambda s: table + 0.1, lambda s: 0.3)
     p.write_text(json.dumps({"schema": BASELINE_SCHEMA, "version": RUN_VERSION, "seed": seed,
                              "profile": "best", "evaluation": ev}))
     return p

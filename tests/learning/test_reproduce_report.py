@@ -22,7 +22,13 @@ from learning.reproduce.results import (
     trials_to_level,
 )
 from learning.reproduce.summary import build_summary, write_summary
-from tests.learning.reproduce_fixtures import paper_grid, paper_like_sweep, record, write
+from tests.learning.reproduce_fixtures import (
+    paper_grid,
+    paper_like_sweep,
+    record,
+    write,
+    write_baselines,
+)
 
 
 def _verdicts(out):
@@ -67,6 +73,23 @@ def test_summary_has_the_documented_fields(tmp_path):
     assert {r["keeper_speed"] for r in s["evaluation"] if r["policy"] == "direct"} == {0.2, 0.4}
     assert s["premise"]["verdict"] == "holds"
     assert s["deployment"]["verdict"] == "meets"
+
+
+def test_state_ceiling_sets_the_learned_policies_beside_the_expert_tables(tmp_path):
+    paper_like_sweep(tmp_path, seeds=3)
+    assert "What the learner's own state holds" not in render_report(tmp_path)  # no tables
+    for seed in range(3):
+        write_baselines(tmp_path, seed, table=0.9)
+    c = build_summary(tmp_path)["state_ceiling"]["speeds"]
+    at = c["0.2"]
+    # paper_grid: proposed 0.80-0.82 (seed jitter), speed0-only 0.58-0.60, direct 0.40
+    assert at["proposed"] == pytest.approx(0.81)
+    assert at["expert-table"] == pytest.approx(0.9)
+    assert at["expert-table-nohold"] == pytest.approx(1.0)
+    assert at["gap"] == pytest.approx(0.9 - 0.81)
+    assert set(c) == {"0.0", "0.2", "0.4"}
+    report = render_report(tmp_path)
+    assert "What the learner's own state holds" in report and "+9.0" in report
 
 
 def test_premise_does_not_hold_when_speed0_only_is_as_good(tmp_path):

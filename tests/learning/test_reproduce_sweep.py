@@ -36,6 +36,30 @@ def test_resume_keeps_finished_runs(tmp_path):
     assert summary["runs"] == 0 and path.stat().st_mtime_ns == stamp
 
 
+def test_resume_recomputes_missing_baselines_on_the_seeds_saved_model(tmp_path):
+    """A resumed sweep whose only missing files are a seed's baselines builds the expert's
+    table on that seed's saved model, leaves the runs alone, and keeps the earlier pass's
+    wall time beside its own."""
+    import dataclasses
+    import json
+
+    plan = dataclasses.replace(tiny_plan(("fixed-k1",)), baselines=("forward", "expert-table"))
+    run_sweep(plan, tmp_path, LocalExecutor(workers=0), stream=None, report=False)
+    base = tmp_path / "baselines" / "baselines-s0.json"
+    first = json.loads(base.read_text())
+    assert set(first["evaluation"]) == {"forward", "expert-table"}
+    run = tmp_path / "runs" / "fixed-k1-s0.json"
+    stamp = run.stat().st_mtime_ns
+    base.unlink()
+    summary = run_sweep(plan, tmp_path, LocalExecutor(workers=0), stream=None, resume=True)
+    assert summary["runs"] == 0 and run.stat().st_mtime_ns == stamp
+    again = json.loads(base.read_text())
+    assert again["evaluation"] == first["evaluation"]  # the same model, the same figures
+    sweep = json.loads((tmp_path / "sweep.json").read_text())
+    assert [p["runs"] for p in sweep["earlier"]] == [1]
+    assert "resumed: 1 earlier pass(es) ran 1 of the runs" in (tmp_path / "REPORT.md").read_text()
+
+
 def _boom(x):
     raise RuntimeError(f"bad {x}")
 
