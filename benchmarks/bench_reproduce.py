@@ -101,9 +101,9 @@ def measure_parts(profile_name: str, seed: int, variants: list[str]) -> dict:
               f"CPU ({rec['steps'] / 1e6:5.1f} M steps, {rec['steps'] / tc / 1e6:5.2f} M/s), "
               f"evaluation grid {c.cpu - tc:6.1f} s CPU", flush=True)
     with Stopwatch() as c:
-        baseline_run(seed, plan.profile, plan.evaluation, BASELINES)
+        baseline_run(seed, plan.profile, plan.evaluation, BASELINES, ident["files"])
     parts["baselines"] = (c.cpu, c.wall)
-    print(f"baselines {'x'.join(BASELINES):<18} {c.wall:7.1f} s wall, CPU {c.cpu:7.1f} s",
+    print(f"baselines ({len(BASELINES)}) {'':<15} {c.wall:7.1f} s wall, CPU {c.cpu:7.1f} s",
           flush=True)
     parts["runs"] = runs
     parts["all_variants"] = [s.variant for s in plan.runs()]

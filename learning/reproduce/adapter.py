@@ -19,12 +19,13 @@ learner's API changes, this is the only file to adapt.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import tempfile
 import time
 from pathlib import Path
 
-from learning.reproduce.plan import TARGET_DIFFICULTY, EvalPlan, RunSpec
+from learning.reproduce.plan import TABLE_SPEEDS, TARGET_DIFFICULTY, EvalPlan, RunSpec
 
 RUN_SCHEMA = "soccerbot.reproduce.run"
 BASELINE_SCHEMA = "soccerbot.reproduce.baselines"
@@ -163,7 +164,8 @@ def baseline_run(seed: int, profile: dict, evaluation: EvalPlan, controllers,
     speeds, trials and seeds as the learned policies' grids). The expert's tables
     (:data:`learning.baselines.TABLE_CONTROLLERS`) are built on the seed's model
     (``model_files``, :func:`identify_seed`) from expert rollouts at the evaluation's speeds,
-    and evaluated like a learned policy (``learning.train.evaluate``)."""
+    and evaluated like a learned policy (``learning.train.evaluate``) at the evaluation's
+    speeds among :data:`learning.reproduce.plan.TABLE_SPEEDS`."""
     from learning.baselines import TABLE_CONTROLLERS, evaluate_controller, expert_table
     from learning.train import evaluate
 
@@ -172,19 +174,26 @@ def baseline_run(seed: int, profile: dict, evaluation: EvalPlan, controllers,
         tuple(evaluation["speeds"]), int(evaluation["trials"]))
     t0 = time.perf_counter()
     grids = {}
+    table = None
+    table_ev = EvalPlan(tuple(s for s in ev.speeds if any(abs(s - t) < 1e-9
+                                                          for t in TABLE_SPEEDS)) or ev.speeds,
+                        ev.trials)
     for name in controllers:
         if name in TABLE_CONTROLLERS:
             if model_files is None:
                 raise ValueError(f"baseline {name!r} needs the seed's model files")
-            models, quantiser = load_model_files(model_files)
-            table = expert_table(
-                models, quantiser, ev.speeds, min(TABLE_TRIALS_PER_SPEED, ev.trials),
-                seed=104729 * (seed + 1), epsilon=prof.learner.epsilon,
-                pocket=prof.world.pocket, keeper=prof.world.keeper,
-                hold_on=prof.learner.hold_on if name == "expert-table" else None)
-            grids[name] = _grid(lambda s, e, sd, table=table: evaluate(
-                table, ev.trials, speed=s, seed=sd, epsilon=e, difficulty=TARGET_DIFFICULTY),
-                ev, prof.learner.epsilon, seed)
+            if table is None:  # one tabulation for both hold rules
+                models, quantiser = load_model_files(model_files)
+                table = expert_table(
+                    models, quantiser, ev.speeds, min(TABLE_TRIALS_PER_SPEED, ev.trials),
+                    seed=104729 * (seed + 1), epsilon=prof.learner.epsilon,
+                    pocket=prof.world.pocket, keeper=prof.world.keeper)
+            policy = dataclasses.replace(table, meta={
+                **table.meta, "hold_on": prof.learner.hold_on if name == "expert-table"
+                else None})
+            grids[name] = _grid(lambda s, e, sd, policy=policy: evaluate(
+                policy, ev.trials, speed=s, seed=sd, epsilon=e, difficulty=TARGET_DIFFICULTY),
+                table_ev, prof.learner.epsilon, seed)
             continue
         grids[name] = _grid(lambda s, e, sd, name=name: evaluate_controller(
             name, ev.trials, speed=s, seed=sd, epsilon=e, difficulty=TARGET_DIFFICULTY,

@@ -51,6 +51,9 @@ DIRECT_SPEEDS = {"direct-0.2": 0.2, "direct-0.4": 0.4}
 #: the controllers evaluated beside the learned policies (:mod:`learning.baselines`); the
 #: last two are the expert's tables on each seed's own model (``expert_table``)
 BASELINES = ("forward", "random", "expert", "expert-table", "expert-table-nohold")
+#: keeper speeds the expert's tables are evaluated at (those of the evaluation plan among
+#: them): speed 0 and the premise's speeds, where the report sets them beside the learners
+TABLE_SPEEDS = (0.0, 0.2, 0.4)
 
 QUICK_TRIALS = 300  #: trials per run of ``--quick``
 QUICK_SEEDS = 2  #: ``--quick`` runs at most this many seeds

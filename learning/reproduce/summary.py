@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from learning.reproduce.adapter import jsonable
-from learning.reproduce.plan import DIRECT_SPEEDS, TARGET_DIFFICULTY
+from learning.reproduce.plan import DIRECT_SPEEDS, TABLE_SPEEDS, TARGET_DIFFICULTY
 from learning.reproduce.results import Run, by_variant, grid_value, mean_ci
 
 SCHEMA = "soccerbot.reproduce.summary"
@@ -177,20 +177,20 @@ def deployment(runs: list[Run], baselines: list[dict]) -> dict:
             "verdict": "meets" if ok else ("no data" if not above else "falls short")}
 
 
-CEILING_SPEEDS = (0.0, 0.2, 0.4)  #: where the learned policies are set beside the tables
 CEILING_POLICIES = ("proposed", "speed0-only", "direct", "expert-table", "expert-table-nohold",
                     "expert")
 
 
 def state_ceiling(rows: list[dict]) -> dict:
     """What the learner's own state holds, beside what it learned: greedy success (means over
-    seeds, from :func:`evaluation_rows`) at :data:`CEILING_SPEEDS` of the proposed,
-    speed0-only and direct policies, the expert's tables on the learner's state (acted on
+    seeds, from :func:`evaluation_rows`) at the speeds of
+    :data:`learning.reproduce.plan.TABLE_SPEEDS`, of the proposed, speed0-only and direct
+    policies, the expert's tables on the learner's state (acted on
     with the learner's hold rule, and with any change of the state ending a held action) and
     the expert itself; ``gap`` = the expert's table under the learner's hold rule minus the
     best of the three learned policies (NaN where either is missing)."""
     out = {}
-    for s in CEILING_SPEEDS:
+    for s in TABLE_SPEEDS:
         at = {r["policy"]: r["success"] for r in rows if r["mode"] == "greedy"
               and abs(r["keeper_speed"] - s) < 1e-9 and r["policy"] in CEILING_POLICIES}
         learned = [at[p] for p in ("proposed", "speed0-only", "direct") if p in at]
