@@ -140,7 +140,7 @@ def plot_speed_evaluation(rows: list[dict], path: Path) -> Path:
     plt = _plt()
     fig, axes = plt.subplots(2, 2, figsize=(11, 7.5), dpi=100, sharex=True, sharey=True)
     policies = list(dict.fromkeys(r["policy"] for r in rows))
-    cmap = plt.get_cmap("tab10")
+    cmap = plt.get_cmap("tab20")  # one colour per line: up to 14 policies and baselines
     for j, mode in enumerate(("greedy", "epsilon")):
         for i, key in enumerate(("success", "collision")):
             ax = axes[i, j]
@@ -153,7 +153,7 @@ def plot_speed_evaluation(rows: list[dict], path: Path) -> Path:
                 base = pol in BASELINES
                 ax.plot(x, [100 * v for v in y], marker="o" if len(x) < 3 else ".",
                         ls=":" if base else "-", lw=2.2 if pol == "proposed" else 1.1,
-                        color="k" if pol == "proposed" else cmap(k % 10), label=pol)
+                        color="k" if pol == "proposed" else cmap(k % 20), label=pol)
             ax.set_title(f"{key}, {'greedy' if mode == 'greedy' else 'with exploration'}",
                          fontsize=9)
             ax.set_ylim(0, 100)
