@@ -220,7 +220,10 @@ def ceiling_section(c: dict) -> list[str]:
              "evaluated speed), a greedy table acted on with the learner's hold rule; "
              "`expert-table-nohold` is the same table with any change of the discrete state "
              "ending a held action. Both are policies the learner's tables can express, so they "
-             "bound from below what learning on this state could reach. Greedy success in "
+             "bound from below the success learning on this state could reach. The learner "
+             "maximises its reward, not the success: each contact costs it the collision "
+             "reward, so a table that scores more goals through more contacts can earn less. "
+             "Greedy success in "
              "percent, from the full starts, means over seeds; gap = `expert-table` minus the "
              "best learned policy.", "",
              "| keeper speed | " + " | ".join(CEILING_POLICIES) + " | gap |",
