@@ -53,7 +53,7 @@ for v, speeds in SPEEDS.items():
                 res.setdefault((v, rule, s), {})[seed] = (e["success"], e["collision"])
 print(f"seeds {seeds}; success / collision in %, means over seeds")
 print("variant       rule         0.0           0.2           0.4")
-for v, speeds in SPEEDS.items():
+for v in SPEEDS:
     for rule in RULES:
         cells = []
         for s in (0.0, 0.2, 0.4):
