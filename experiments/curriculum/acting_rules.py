@@ -8,7 +8,10 @@ speed, every seed of results/ (its policies/<variant>-s<seed>.npz, written by
 * ``composite``: the modules' sum ``Q_shoot + Q_avoid`` everywhere (the combined table unused);
 * ``shoot-only``: the shooting module alone (keeper ignored).
 
-    python experiments/curriculum/acting_rules.py > experiments/curriculum/records/acting_rules.txt
+    python experiments/curriculum/acting_rules.py [SWEEP ...] > experiments/curriculum/records/acting_rules.txt
+
+``SWEEP``: sweep folders whose ``policies/`` to read (default ``results``); seeds from several
+folders are pooled.
 
 Then, per rule, the premise's paired comparison at 0.2 and 0.4 vmax (proposed minus
 speed0-only and minus direct, mean over seeds and 95 % t-interval).
@@ -40,12 +43,14 @@ def acted(policy: LearnedPolicy, rule: str) -> LearnedPolicy:
     return p
 
 
-seeds = sorted(int(f.stem.rsplit("-s", 1)[1])
-               for f in (ROOT / "results" / "policies").glob("proposed-s*.npz"))
+folders = [Path(a) for a in sys.argv[1:]] or [ROOT / "results"]
+where = {int(f.stem.rsplit("-s", 1)[1]): folder for folder in folders
+         for f in (folder / "policies").glob("proposed-s*.npz")}
+seeds = sorted(where)
 res = {}  # (variant, rule, speed) -> {seed: (success, collision)}
 for v, speeds in SPEEDS.items():
     for seed in seeds:
-        pol = LearnedPolicy.load(ROOT / "results" / "policies" / f"{v}-s{seed}.npz")
+        pol = LearnedPolicy.load(where[seed] / "policies" / f"{v}-s{seed}.npz")
         for rule in RULES:
             p = acted(pol, rule)
             for s in speeds:
