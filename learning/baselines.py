@@ -29,8 +29,6 @@ from sim.fastsim import FastSim
 from spec.kinematics import ACTION_BY_NAME, NUM_ACTIONS
 
 CONTROLLERS = ("forward", "random", "expert")
-#: baselines on the learner's discrete state (:func:`expert_table`); they need its model
-TABLE_CONTROLLERS = ("expert-table", "expert-table-nohold")
 #: keeper components of the expert's table: the smallest state the schedules start from
 TABLE_KEEPER_DIM = 1
 FORWARD = ACTION_BY_NAME["forward"].index

@@ -225,7 +225,10 @@ class ModularQ:
                        alpha: float = ALPHA) -> None:
         """Move every module towards given targets (one-step or lambda-returns): the
         shooting table towards ``t_shoot``, the avoiding one towards ``t_avoid``, the
-        combined one towards ``t_comb`` where the state is in the re-learning region."""
+        combined one towards ``t_comb`` where the state is in the re-learning region. A
+        learning rate of 0 (a falling rate's end) leaves the tables as they are."""
+        if alpha == 0.0:
+            return
         shoot_s, keeper_s = np.asarray(shoot_s, np.int64), np.asarray(keeper_s, np.int64)
         a = np.asarray(action, np.int64)
         comb = self.comb_state(shoot_s, keeper_s)

@@ -391,9 +391,6 @@ class _Histories:
             return
         if not 0.0 <= cfg.lam <= 1.0:
             raise ValueError(f"lambda must be in [0, 1], got {cfg.lam}")
-        if cfg.alpha == 0.0:  # a rate fallen to 0 (alpha_end) leaves the tables as they are
-            self.p_rows = self.pending_n = 0
-            return
         p = self.p_rows
         h = self.pend[:p]
         gs, ga, gc = np.empty(p), np.empty(p), np.empty(p)

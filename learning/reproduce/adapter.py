@@ -25,7 +25,13 @@ import tempfile
 import time
 from pathlib import Path
 
-from learning.reproduce.plan import TABLE_SPEEDS, TARGET_DIFFICULTY, EvalPlan, RunSpec
+from learning.reproduce.plan import (
+    TABLE_BASELINES,
+    TABLE_SPEEDS,
+    TARGET_DIFFICULTY,
+    EvalPlan,
+    RunSpec,
+)
 
 RUN_SCHEMA = "soccerbot.reproduce.run"
 BASELINE_SCHEMA = "soccerbot.reproduce.baselines"
@@ -162,11 +168,11 @@ def baseline_run(seed: int, profile: dict, evaluation: EvalPlan, controllers,
                  model_files: dict[str, bytes] | None = None) -> dict:
     """The evaluation grid of the controllers that learn nothing, for one seed (the same
     speeds, trials and seeds as the learned policies' grids). The expert's tables
-    (:data:`learning.baselines.TABLE_CONTROLLERS`) are built on the seed's model
+    (:data:`learning.reproduce.plan.TABLE_BASELINES`) are built on the seed's model
     (``model_files``, :func:`identify_seed`) from expert rollouts at the evaluation's speeds,
     and evaluated like a learned policy (``learning.train.evaluate``) at the evaluation's
     speeds among :data:`learning.reproduce.plan.TABLE_SPEEDS`."""
-    from learning.baselines import TABLE_CONTROLLERS, evaluate_controller, expert_table
+    from learning.baselines import evaluate_controller, expert_table
     from learning.train import evaluate
 
     prof = _profile(profile)
@@ -179,7 +185,7 @@ def baseline_run(seed: int, profile: dict, evaluation: EvalPlan, controllers,
                                                           for t in TABLE_SPEEDS)) or ev.speeds,
                         ev.trials)
     for name in controllers:
-        if name in TABLE_CONTROLLERS:
+        if name in TABLE_BASELINES:
             if model_files is None:
                 raise ValueError(f"baseline {name!r} needs the seed's model files")
             if table is None:  # one tabulation for both hold rules
@@ -189,7 +195,7 @@ def baseline_run(seed: int, profile: dict, evaluation: EvalPlan, controllers,
                     seed=104729 * (seed + 1), epsilon=prof.learner.epsilon,
                     pocket=prof.world.pocket, keeper=prof.world.keeper)
             policy = dataclasses.replace(table, meta={
-                **table.meta, "hold_on": prof.learner.hold_on if name == "expert-table"
+                **table.meta, "hold_on": prof.learner.hold_on if name == TABLE_BASELINES[0]
                 else None})
             grids[name] = _grid(lambda s, e, sd, policy=policy: evaluate(
                 policy, ev.trials, speed=s, seed=sd, epsilon=e, difficulty=TARGET_DIFFICULTY),

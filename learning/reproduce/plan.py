@@ -48,9 +48,11 @@ VARIANTS: dict[str, dict] = {
 FIXED_VARIANTS = ("fixed-k1", "fixed-k2", "fixed-k3", "fixed-k4")
 #: the premise's comparison: the learner trained directly at each of these speeds
 DIRECT_SPEEDS = {"direct-0.2": 0.2, "direct-0.4": 0.4}
-#: the controllers evaluated beside the learned policies (:mod:`learning.baselines`); the
-#: last two are the expert's tables on each seed's own model (``expert_table``)
-BASELINES = ("forward", "random", "expert", "expert-table", "expert-table-nohold")
+#: the expert's tables on each seed's own model (``learning.baselines.expert_table``), acted on
+#: with the learner's hold rule and with any change of the discrete state ending a hold
+TABLE_BASELINES = ("expert-table", "expert-table-nohold")
+#: the controllers evaluated beside the learned policies (:mod:`learning.baselines`)
+BASELINES = ("forward", "random", "expert") + TABLE_BASELINES
 #: keeper speeds the expert's tables are evaluated at (those of the evaluation plan among
 #: them): speed 0 and the premise's speeds, where the report sets them beside the learners
 TABLE_SPEEDS = (0.0, 0.2, 0.4)

@@ -209,10 +209,11 @@ def premise_section(p: dict) -> list[str]:
 
 def ceiling_section(c: dict) -> list[str]:
     """The learned policies beside the expert's tables on the learner's own state."""
+    from learning.reproduce.plan import TABLE_BASELINES
     from learning.reproduce.summary import CEILING_POLICIES
 
     speeds = c.get("speeds") or {}
-    if not any(set(e) & {"expert-table", "expert-table-nohold"} for e in speeds.values()):
+    if not any(set(e) & set(TABLE_BASELINES) for e in speeds.values()):
         return []
     lines = ["## What the learner's own state holds", "",
              "`expert-table` is the hand-written controller's majority action in each discrete "

@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from learning.reproduce.adapter import jsonable
-from learning.reproduce.plan import DIRECT_SPEEDS, TABLE_SPEEDS, TARGET_DIFFICULTY
+from learning.reproduce.plan import DIRECT_SPEEDS, TABLE_BASELINES, TABLE_SPEEDS, TARGET_DIFFICULTY
 from learning.reproduce.results import Run, by_variant, grid_value, mean_ci
 
 SCHEMA = "soccerbot.reproduce.summary"
@@ -177,8 +177,7 @@ def deployment(runs: list[Run], baselines: list[dict]) -> dict:
             "verdict": "meets" if ok else ("no data" if not above else "falls short")}
 
 
-CEILING_POLICIES = ("proposed", "speed0-only", "direct", "expert-table", "expert-table-nohold",
-                    "expert")
+CEILING_POLICIES = ("proposed", "speed0-only", "direct") + TABLE_BASELINES + ("expert",)
 
 
 def state_ceiling(rows: list[dict]) -> dict:
